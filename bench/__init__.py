@@ -1,0 +1,1 @@
+"""Benchmarks: each `bench_*.py` has `run(quick: bool) -> None`, writing under bench/results/."""

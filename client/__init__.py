@@ -1,0 +1,1 @@
+"""The thin stereo renderer: knows 3D meshes, cameras and walls, nothing of 4D."""

@@ -1,0 +1,3 @@
+"""hypercave: walk around inside four-dimensional data."""
+
+__version__ = "0.1.0"

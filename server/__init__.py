@@ -1,0 +1,1 @@
+"""The tracking and geometry server: tracker client, mapping, 4D core, scene, broadcast."""

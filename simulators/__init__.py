@@ -1,0 +1,1 @@
+"""Simulated MotionStar chassis speaking the real protocol over TCP."""
