@@ -1,0 +1,85 @@
+"""Records <-> room-frame poses: the edge where Ascension's units and axes become the room's."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from protocol.motionstar.choices import DEFAULT_FULL_SCALE_INCHES, WORD_DIVISOR
+from protocol.motionstar.codes import Format
+from protocol.motionstar.frames import (
+    TrackerToRoom,
+    angles_from_rotation,
+    matrix_from_quat,
+    quat_from_matrix,
+    quat_from_wire,
+    rotation_from_angles,
+    rotation_from_wire_matrix,
+    wire_from_quat,
+    wire_matrix_from_rotation,
+)
+from protocol.motionstar.records import Record, values_record
+
+_HAS_POS = {Format.POSITION: 0, Format.POS_ANGLES: 0, Format.POS_MATRIX: 0, Format.POS_QUAT: 0}
+# Offset of the orientation words and their kind, per format.
+_ORIENT = {Format.ANGLES: (0, "angles"), Format.POS_ANGLES: (3, "angles"),
+           Format.MATRIX: (0, "matrix"), Format.POS_MATRIX: (3, "matrix"),
+           Format.QUATERNION: (0, "quat"), Format.POS_QUAT: (3, "quat")}
+POSE_FORMATS = frozenset(_ORIENT) | {Format.POSITION}
+
+
+def _sensor_quats(words: np.ndarray, fmt: Format) -> np.ndarray | None:
+    """Sensor -> transmitter quaternions (n, 4) from (n, k) words, None without orientation."""
+    if fmt not in _ORIENT:
+        return None
+    start, kind = _ORIENT[fmt]
+    if kind == "quat":
+        return quat_from_wire(words[:, start:start + 4] / WORD_DIVISOR)
+    if kind == "matrix":
+        m = (words[:, start:start + 9] / WORD_DIVISOR).reshape(-1, 3, 3).transpose(0, 2, 1)
+        return quat_from_matrix(rotation_from_wire_matrix(m))
+    angles = words[:, start:start + 3] * (180.0 / WORD_DIVISOR)
+    return quat_from_matrix(rotation_from_angles(angles))
+
+
+def room_poses(records: Sequence[Record], transform: TrackerToRoom,
+               full_scale: Mapping[int, float] | float = DEFAULT_FULL_SCALE_INCHES,
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Room positions (n, 3) in metres and sensor -> room quaternions (n, 4) of pose records.
+
+    All records must carry one pose format (the usual case: vectorised in one pass). A format
+    without orientation gives the identity quaternion; one without position gives NaN.
+    """
+    n = len(records)
+    fmt = Format(records[0].format)
+    if any(r.format != fmt for r in records):
+        raise ValueError("room_poses needs records of one format; split them first")
+    words = np.array([r.words for r in records], dtype=np.float64).reshape(n, -1)
+    if isinstance(full_scale, Mapping):
+        fs = np.array([full_scale.get(r.address, DEFAULT_FULL_SCALE_INCHES) for r in records])
+    else:
+        fs = np.full(n, float(full_scale))
+    if fmt in _HAS_POS:
+        pos = transform.position_to_room(words[:, :3] * (fs / WORD_DIVISOR)[:, None])
+    else:
+        pos = np.full((n, 3), np.nan)
+    q = _sensor_quats(words, fmt)
+    if q is None:
+        quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    else:
+        quat = transform.quat_to_room(q)
+    return pos, quat
+
+
+def pose_record(address: int, fmt: Format, position_m: np.ndarray, quat_room: np.ndarray,
+                transform: TrackerToRoom, *, full_scale: float = DEFAULT_FULL_SCALE_INCHES,
+                buttons: int | None = None) -> Record:
+    """The record a chassis would send for a room-frame pose (the simulator's direction)."""
+    fmt = Format(fmt)
+    q_tx = transform.quat_from_room(np.asarray(quat_room, dtype=np.float64))
+    rot = matrix_from_quat(q_tx)
+    return values_record(
+        address, fmt, position=transform.position_from_room(position_m),
+        angles_deg=angles_from_rotation(rot), matrix=wire_matrix_from_rotation(rot),
+        quaternion=wire_from_quat(q_tx), buttons=buttons, full_scale=full_scale)

@@ -1,0 +1,122 @@
+"""The reassembler: any chunking, impossible headers, garbage and resync."""
+
+import random
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from protocol.motionstar import (
+    BirdStatus,
+    Format,
+    Msg,
+    ProtocolError,
+    Record,
+    StreamReassembler,
+    SystemStatus,
+    encode_packet,
+    encode_records,
+)
+
+
+def sample_stream(n=6):
+    body = encode_records([Record(a, Format.POS_QUAT, (a, -a, 7, 32767, 0, -1, 5))
+                           for a in (2, 3, 4)])
+    pkts = [encode_packet(Msg.RSP_WAKE_UP, 1), encode_packet(Msg.RSP_GET_STATUS, 2,
+            SystemStatus(devices=bytes([0xD1, 0xE0, 0xE0, 0xE0])).encode()),
+            encode_packet(Msg.RSP_GET_STATUS, 3, BirdStatus().encode(), xtype=2)]
+    pkts += [encode_packet(Msg.DATA_PACKET_MULTI, 10 + k, body, time=1_700_000_000 + k,
+                           milliseconds=k) for k in range(n)]
+    return pkts
+
+
+def test_one_byte_at_a_time():
+    pkts = sample_stream()
+    r = StreamReassembler()
+    got = []
+    for byte in b"".join(pkts):
+        r.feed(bytes([byte]))
+        got += r.drain()
+    assert [p.encode() for p in got] == pkts
+    assert r.errors == 0 and r.pending == 0
+    assert got[4].offset == sum(len(p) for p in pkts[:4])
+
+
+@given(st.lists(st.integers(1, 200), min_size=1, max_size=40))
+def test_random_chunks(cuts):
+    pkts = sample_stream()
+    data = b"".join(pkts)
+    r = StreamReassembler()
+    got, pos = [], 0
+    for c in cuts * 20:
+        if pos >= len(data):
+            break
+        r.feed(data[pos:pos + c])
+        pos += c
+        got += r.drain()
+    r.feed(data[pos:])
+    got += r.drain()
+    assert [p.encode() for p in got] == pkts
+
+
+def test_many_packets_in_one_chunk():
+    pkts = sample_stream(50)
+    r = StreamReassembler()
+    r.feed(b"".join(pkts))
+    assert len(r.drain()) == len(pkts)
+
+
+def test_impossible_header_raises_with_stream_offset_then_resyncs():
+    pkts = sample_stream(3)
+    bad = bytearray(pkts[3])
+    bad[10] = 9  # protocol byte
+    data = b"".join(pkts[:3]) + bytes(bad) + b"".join(pkts[4:])
+    r = StreamReassembler()
+    r.feed(data)
+    for _ in range(3):
+        assert r.next_packet() is not None
+    with pytest.raises(ProtocolError) as exc:
+        r.next_packet()
+    assert exc.value.field == "protocol"
+    assert exc.value.offset == sum(len(p) for p in pkts[:3]) + 10
+    rest = r.drain()
+    assert [p.encode() for p in rest] == pkts[4:]
+
+
+@settings(max_examples=300, deadline=None)
+@given(garbage=st.binary(min_size=1, max_size=300), chunk=st.integers(1, 64),
+       seed=st.integers(0, 2**16))
+def test_garbage_only_protocol_errors_and_next_good_packet_recovered(garbage, chunk, seed):
+    pkts = sample_stream(3)
+    good = pkts[3:]
+    data = pkts[0] + garbage + b"".join(good)
+    rng = random.Random(seed)
+    r = StreamReassembler()
+    got = []
+    pos = 0
+    while pos < len(data):
+        step = rng.randint(1, chunk)
+        r.feed(data[pos:pos + step])
+        pos += step
+        while True:
+            try:
+                p = r.next_packet()
+            except ProtocolError:
+                continue  # the only exception allowed
+            if p is None:
+                break
+            got.append(p.encode())
+    assert got[0] == pkts[0]
+    # Every good packet after the garbage comes out, in order, as the last packets.
+    assert got[-len(good):] == good
+
+
+def test_garbage_of_random_bytes_counts_errors_and_skips():
+    rng = random.Random(5)
+    garbage = bytes(rng.randrange(256) for _ in range(500))
+    pkts = sample_stream(4)
+    r = StreamReassembler()
+    r.feed(garbage + b"".join(pkts))
+    got = r.drain()
+    assert [p.encode() for p in got][-len(pkts):] == pkts
+    assert r.errors >= 1 and r.skipped_bytes >= 400
