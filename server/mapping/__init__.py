@@ -1,0 +1,37 @@
+"""Body to 4D view: tracker `Sample`s to `View4` (the S^3 map, the transported frame, the hands).
+
+A pure state machine (Murata & Hashimoto §5, Tables 1-3): `Mapper(config).update(sample)` per
+sample returns a `MappingOutput` (the `View4` plus object transform, drawing mode, tracking state
+and eye positions); `Mapper.apply(Control(...))` takes the optional keyboard / mouse controls.
+"""
+
+from server.mapping.config import FULL_SCALE_M, MappingConfig
+from server.mapping.controls import Control, ControlError, ObjectTransform, plane_rotation
+from server.mapping.filters import OneEuroConfig, PositionFilter
+from server.mapping.hands import DistanceMap, rotation3_array
+from server.mapping.mapper import Mapper
+from server.mapping.output import MappingOutput, MappingStats
+from server.mapping.sphere import geodesic_angle, radial_frame, sphere_normal, sphere_point
+from server.mapping.transport import TransportedFrame, orthonormality_error
+
+__all__ = [
+    "FULL_SCALE_M",
+    "Control",
+    "ControlError",
+    "DistanceMap",
+    "Mapper",
+    "MappingConfig",
+    "MappingOutput",
+    "MappingStats",
+    "ObjectTransform",
+    "OneEuroConfig",
+    "PositionFilter",
+    "TransportedFrame",
+    "geodesic_angle",
+    "orthonormality_error",
+    "plane_rotation",
+    "radial_frame",
+    "rotation3_array",
+    "sphere_normal",
+    "sphere_point",
+]

@@ -1,0 +1,104 @@
+"""Configuration of the mapping: sphere, sensors, hands, robustness, filtering."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from server.fourd.view import Mode
+from server.mapping.filters import OneEuroConfig
+from server.mapping.hands import DistanceMap
+
+# An extended-range transmitter's full scale: 144 inches.
+FULL_SCALE_M = 144 * 0.0254
+
+
+def _eye_distance_map() -> DistanceMap:
+    # hands apart = object bigger = eye closer, as with the scale; View4's default 4 in between
+    return DistanceMap(at_low=8.0, neutral=4.0, at_high=2.5)
+
+
+def _scale_map() -> DistanceMap:
+    return DistanceMap(at_low=0.3, neutral=1.0, at_high=3.0)
+
+
+def _depth_map() -> DistanceMap:
+    # +-2 reaches past the default objects ([-1, 1]^4 has half-diagonal 2)
+    return DistanceMap(at_low=-2.0, neutral=0.0, at_high=2.0)
+
+
+@dataclass(frozen=True)
+class MappingConfig:
+    """Everything the mapper can be told. Lengths in room metres, times in seconds.
+
+    radius_m: R of the sphere; 3/pi by default, so walking 3 m (across a 3 m CAVE) from home
+      reaches the antipode and 6 m comes back.
+    home_m: the room point that maps to (0, 0, 0, R); the floor centre at head height.
+    head / left / right: FBB addresses of the three sensors.
+    projection_hands: what the hand distance sets in projection mode.
+    transmitter_m, full_scale_m: a pose farther than full scale from the transmitter is rejected.
+    max_speed_mps: a pose implying a faster move from the last accepted one is rejected as a
+      glitch, until `jump_accept_after` consecutive such poses agree it is a real relocation.
+      None turns the gate off.
+    hold_s: a missing sensor's last pose is held this long; then the view eases to neutral over
+      ease_s, and eases back over ease_s when the sensor returns.
+    max_substep_m: head moves larger than this between samples (a dropout, a relocation) are cut
+      into sub-steps along the straight room path, so the transported frame follows that path.
+    """
+
+    radius_m: float = 3.0 / math.pi
+    home_m: tuple[float, float, float] = (0.0, 1.6, 0.0)
+    head: int = 2
+    left: int = 3
+    right: int = 4
+    mode: Mode = "projection"
+    projection_hands: Literal["eye_distance", "scale"] = "eye_distance"
+    eye_distance: DistanceMap = field(default_factory=_eye_distance_map)
+    scale: DistanceMap = field(default_factory=_scale_map)
+    slice_depth: DistanceMap = field(default_factory=_depth_map)
+    vertical_cos: float = 0.1  # hand line within ~84 degrees of vertical: yaw holds
+    min_hand_separation_m: float = 0.03  # closer than this the hand line has no direction
+    mode_button_mask: int = 0x01  # a press (rising edge) of these bits toggles the mode
+    freeze_button_mask: int = 0x02  # a press toggles freeze
+    transmitter_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    full_scale_m: float = FULL_SCALE_M
+    max_speed_mps: float | None = 20.0
+    jump_accept_after: int = 3
+    hold_s: float = 0.5
+    ease_s: float = 1.0
+    max_substep_m: float = 0.03
+    max_substeps: int = 256
+    reortho_every: int = 8
+    filter: OneEuroConfig = field(default_factory=OneEuroConfig)
+    lead_s: float = 0.0  # constant-velocity prediction of every sensor by this time
+    ipd_m: float = 0.064
+    # Where the eyes' midpoint sits in the head sensor's frame (sensor on the glasses' bridge).
+    eye_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    object_name: str = "tesseract"
+    draw_mode: Literal["polygon", "wireframe"] = "polygon"
+
+    def __post_init__(self) -> None:
+        problems = []
+        if not (math.isfinite(self.radius_m) and self.radius_m > 0):
+            problems.append(f"radius_m must be > 0, got {self.radius_m}")
+        if len(self.home_m) != 3 or not all(math.isfinite(v) for v in self.home_m):
+            problems.append(f"home_m must be 3 finite numbers, got {self.home_m}")
+        if self.mode not in ("projection", "slice"):
+            problems.append(f"mode must be projection or slice, got {self.mode!r}")
+        if self.projection_hands not in ("eye_distance", "scale"):
+            problems.append(f"projection_hands must be eye_distance or scale, "
+                            f"got {self.projection_hands!r}")
+        if len({self.head, self.left, self.right}) != 3:
+            problems.append(f"head, left and right need three different addresses, got "
+                            f"{self.head}, {self.left}, {self.right}")
+        if self.hold_s < 0 or self.ease_s < 0 or self.lead_s < 0:
+            problems.append("hold_s, ease_s and lead_s must be >= 0")
+        if not self.max_substep_m > 0 or self.max_substeps < 1:
+            problems.append("max_substep_m must be > 0 and max_substeps >= 1")
+        if not self.full_scale_m > 0:
+            problems.append(f"full_scale_m must be > 0, got {self.full_scale_m}")
+        if self.draw_mode not in ("polygon", "wireframe"):
+            problems.append(f"draw_mode must be polygon or wireframe, got {self.draw_mode!r}")
+        if problems:
+            raise ValueError("mapping configuration: " + "; ".join(problems))

@@ -1,0 +1,161 @@
+"""Optional controls (keyboard and mouse, forwarded by the screens) as plain command values.
+
+The server builds a `Control` from a display-protocol `control` message (`Control.from_message`)
+and hands it to `Mapper.apply`. Controls compose with the tracked view: the object transform they
+build (a 4D rotation about the object's origin, then a translation) is applied to the object in
+the scene, the scale multiplies the hands' scale, and mode / draw / object / freeze switch state.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+PLANES = ("xy", "xz", "xw", "yz", "yw", "zw")
+AXES = "xyzw"
+KINDS = ("rotate", "translate", "scale", "mode", "draw", "object", "freeze", "reset")
+MODES = ("projection", "slice")
+DRAW_MODES = ("polygon", "wireframe")
+# Limits on the keyboard scale, so a held key never makes the object vanish or explode.
+SCALE_RANGE = (1e-3, 1e3)
+
+
+class ControlError(ValueError):
+    """A control command that cannot be applied; the message says which field and why."""
+
+
+@dataclass(frozen=True)
+class Control:
+    """One optional-control command.
+
+    kind:
+      rotate    `plane` in xy xz xw yz yw zw, `amount` radians; axis plane[0] turns toward plane[1]
+      translate `axis` in x y z w, `amount` in scene units along that axis of the scene
+      scale     `amount` a factor > 0, multiplies the current keyboard scale
+      mode      `value` projection | slice | toggle
+      draw      `value` polygon | wireframe | toggle
+      object    `value` the scene object's name
+      freeze    `value` on | off | toggle (the tracked view holds while frozen)
+      reset     back to the identity object transform and keyboard scale 1
+    """
+
+    kind: str
+    plane: str = ""
+    axis: str = ""
+    amount: float = 0.0
+    value: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ControlError(f"control kind {self.kind!r} unknown; expected one of {KINDS}")
+        if not math.isfinite(self.amount):
+            raise ControlError(f"control {self.kind}: amount must be finite, got {self.amount}")
+        if self.kind == "rotate" and self.plane not in PLANES:
+            raise ControlError(f"rotate: plane {self.plane!r} unknown; expected one of {PLANES}")
+        if self.kind == "translate" and (len(self.axis) != 1 or self.axis not in AXES):
+            raise ControlError(f"translate: axis {self.axis!r} unknown; expected x, y, z or w")
+        if self.kind == "scale" and not self.amount > 0.0:
+            raise ControlError(f"scale: factor must be > 0, got {self.amount}")
+        allowed = {"mode": (*MODES, "toggle"), "draw": (*DRAW_MODES, "toggle"),
+                   "freeze": ("on", "off", "toggle")}.get(self.kind)
+        if allowed is not None and self.value not in allowed:
+            raise ControlError(f"{self.kind}: value {self.value!r} unknown; expected {allowed}")
+        if self.kind == "object" and not self.value:
+            raise ControlError("object: value must name the object")
+
+    @classmethod
+    def from_message(cls, message: Mapping[str, Any]) -> Control:
+        """A Control from a decoded message {"kind": ..., "plane"/"axis"/"amount"/"value": ...}.
+
+        Unknown keys are ignored (forward compatibility); wrong types raise ControlError.
+        """
+        if not isinstance(message, Mapping):
+            raise ControlError(f"control message must be a map, got {type(message).__name__}")
+        kind = message.get("kind")
+        if not isinstance(kind, str):
+            raise ControlError(f"control message needs a string 'kind', got {kind!r}")
+        fields: dict[str, Any] = {"kind": kind}
+        for key in ("plane", "axis", "value"):
+            if key in message:
+                v = message[key]
+                if not isinstance(v, str):
+                    raise ControlError(f"control {kind}: {key!r} must be a string, got {v!r}")
+                fields[key] = v
+        if "amount" in message:
+            v = message["amount"]
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ControlError(f"control {kind}: 'amount' must be a number, got {v!r}")
+            fields["amount"] = float(v)
+        return cls(**fields)
+
+    def to_message(self) -> dict[str, Any]:
+        """The inverse of from_message: only the fields this kind uses."""
+        out: dict[str, Any] = {"kind": self.kind}
+        if self.kind == "rotate":
+            out.update(plane=self.plane, amount=self.amount)
+        elif self.kind == "translate":
+            out.update(axis=self.axis, amount=self.amount)
+        elif self.kind == "scale":
+            out["amount"] = self.amount
+        elif self.kind != "reset":
+            out["value"] = self.value
+        return out
+
+
+def plane_rotation(plane: str, angle: float) -> np.ndarray:
+    """The (4, 4) rotation by `angle` in a plane: column e_a goes to cos e_a + sin e_b."""
+    if plane not in PLANES:
+        raise ControlError(f"plane {plane!r} unknown; expected one of {PLANES}")
+    a, b = AXES.index(plane[0]), AXES.index(plane[1])
+    c, s = math.cos(angle), math.sin(angle)
+    m = np.eye(4)
+    m[a, a] = c
+    m[b, b] = c
+    m[b, a] = s
+    m[a, b] = -s
+    return m
+
+
+class ObjectTransform:
+    """The keyboard's transform of the object: x -> rotation @ x + translation, and a 3D scale."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        """Identity rotation, no translation, scale 1."""
+        self.rotation = np.eye(4)
+        self.translation = np.zeros(4)
+        self.scale = 1.0
+        self.revision = 0
+
+    def rotate(self, plane: str, angle: float) -> None:
+        """Turn the object about its origin in a plane of the scene's axes (after what it had)."""
+        self.rotation = plane_rotation(plane, angle) @ self.rotation
+        # Re-orthonormalise so a key held for hours stays a rotation (QR keeps the orientation
+        # when the diagonal of R is made positive).
+        q, r = np.linalg.qr(self.rotation)
+        self.rotation = q * np.sign(np.diag(r))
+        self.revision += 1
+
+    def translate(self, axis: str, amount: float) -> None:
+        """Move the object along a scene axis."""
+        self.translation = self.translation.copy()
+        self.translation[AXES.index(axis)] += amount
+        self.revision += 1
+
+    def multiply_scale(self, factor: float) -> None:
+        """Scale the shown 3D result by factor, within SCALE_RANGE."""
+        self.scale = min(max(self.scale * factor, SCALE_RANGE[0]), SCALE_RANGE[1])
+        self.revision += 1
+
+    def affine(self) -> np.ndarray:
+        """The (5, 5) homogeneous matrix [[rotation, translation], [0, 1]] of the 4D transform."""
+        out = np.eye(5)
+        out[:4, :4] = self.rotation
+        out[:4, 4] = self.translation
+        return out
