@@ -6,7 +6,13 @@ and eye positions); `Mapper.apply(Control(...))` takes the optional keyboard / m
 """
 
 from server.mapping.config import FULL_SCALE_M, MappingConfig
-from server.mapping.controls import Control, ControlError, ObjectTransform, plane_rotation
+from server.mapping.controls import (
+    Control,
+    ControlError,
+    ObjectTransform,
+    controls_from_display,
+    plane_rotation,
+)
 from server.mapping.filters import OneEuroConfig, PositionFilter
 from server.mapping.hands import DistanceMap, rotation3_array
 from server.mapping.mapper import Mapper
@@ -27,6 +33,7 @@ __all__ = [
     "OneEuroConfig",
     "PositionFilter",
     "TransportedFrame",
+    "controls_from_display",
     "geodesic_angle",
     "orthonormality_error",
     "plane_rotation",

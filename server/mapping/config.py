@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from server.fourd.view import Mode
+from server.mapping.controls import OBJECTS
 from server.mapping.filters import OneEuroConfig
 from server.mapping.hands import DistanceMap
 
@@ -76,7 +77,9 @@ class MappingConfig:
     # Where the eyes' midpoint sits in the head sensor's frame (sensor on the glasses' bridge).
     eye_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     object_name: str = "tesseract"
+    objects: tuple[str, ...] = OBJECTS  # what the object control's next / previous step through
     draw_mode: Literal["polygon", "wireframe"] = "polygon"
+    lighting: str = "diffuse"
 
     def __post_init__(self) -> None:
         problems = []

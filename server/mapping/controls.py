@@ -17,9 +17,15 @@ import numpy as np
 
 PLANES = ("xy", "xz", "xw", "yz", "yw", "zw")
 AXES = "xyzw"
-KINDS = ("rotate", "translate", "scale", "mode", "draw", "object", "freeze", "reset")
+KINDS = ("rotate", "translate", "scale", "set_scale", "mode", "draw", "object", "lighting",
+         "freeze", "reset")
 MODES = ("projection", "slice")
 DRAW_MODES = ("polygon", "wireframe")
+# The viewer's keyboard says "solid" for polygon mode.
+DRAW_SYNONYMS = {"solid": "polygon", "polygons": "polygon", "lines": "wireframe"}
+# The object names of the geometry core; "next" and "previous" step through them.
+OBJECTS = ("tesseract", "3-sphere", "superquadric", "gaussian", "complex", "timeseries",
+           "steiner", "flat-torus", "knotted-sphere")
 # Limits on the keyboard scale, so a held key never makes the object vanish or explode.
 SCALE_RANGE = (1e-3, 1e3)
 
@@ -36,9 +42,11 @@ class Control:
       rotate    `plane` in xy xz xw yz yw zw, `amount` radians; axis plane[0] turns toward plane[1]
       translate `axis` in x y z w, `amount` in scene units along that axis of the scene
       scale     `amount` a factor > 0, multiplies the current keyboard scale
+      set_scale `amount` > 0 becomes the keyboard scale (the viewer sends absolute values)
       mode      `value` projection | slice | toggle
-      draw      `value` polygon | wireframe | toggle
-      object    `value` the scene object's name
+      draw      `value` polygon | wireframe | toggle (solid is read as polygon)
+      object    `value` the scene object's name, or next | previous (through OBJECTS)
+      lighting  `value` passed on to the scene as it is (diffuse, specular, shadows, off, ...)
       freeze    `value` on | off | toggle (the tracked view holds while frozen)
       reset     back to the identity object transform and keyboard scale 1
     """
@@ -50,6 +58,8 @@ class Control:
     value: str = ""
 
     def __post_init__(self) -> None:
+        if self.kind == "draw" and self.value in DRAW_SYNONYMS:
+            object.__setattr__(self, "value", DRAW_SYNONYMS[self.value])
         if self.kind not in KINDS:
             raise ControlError(f"control kind {self.kind!r} unknown; expected one of {KINDS}")
         if not math.isfinite(self.amount):
@@ -58,14 +68,14 @@ class Control:
             raise ControlError(f"rotate: plane {self.plane!r} unknown; expected one of {PLANES}")
         if self.kind == "translate" and (len(self.axis) != 1 or self.axis not in AXES):
             raise ControlError(f"translate: axis {self.axis!r} unknown; expected x, y, z or w")
-        if self.kind == "scale" and not self.amount > 0.0:
+        if self.kind in ("scale", "set_scale") and not self.amount > 0.0:
             raise ControlError(f"scale: factor must be > 0, got {self.amount}")
         allowed = {"mode": (*MODES, "toggle"), "draw": (*DRAW_MODES, "toggle"),
                    "freeze": ("on", "off", "toggle")}.get(self.kind)
         if allowed is not None and self.value not in allowed:
             raise ControlError(f"{self.kind}: value {self.value!r} unknown; expected {allowed}")
-        if self.kind == "object" and not self.value:
-            raise ControlError("object: value must name the object")
+        if self.kind in ("object", "lighting") and not self.value:
+            raise ControlError(f"{self.kind}: value must not be empty")
 
     @classmethod
     def from_message(cls, message: Mapping[str, Any]) -> Control:
@@ -99,11 +109,51 @@ class Control:
             out.update(plane=self.plane, amount=self.amount)
         elif self.kind == "translate":
             out.update(axis=self.axis, amount=self.amount)
-        elif self.kind == "scale":
+        elif self.kind in ("scale", "set_scale"):
             out["amount"] = self.amount
         elif self.kind != "reset":
             out["value"] = self.value
         return out
+
+
+def controls_from_display(message: Any) -> list[Control]:
+    """The Controls in one display-protocol `control` message (or a map with its fields).
+
+    Fields (absent or None = unchanged): rotation6 six increments in radians in the planes
+    xy xz xw yz yw zw, translation a 4D increment, scale the absolute keyboard scale, mode,
+    object, draw_mode, lighting. Raises ControlError naming the field that is wrong.
+    """
+    def get(name: str) -> Any:
+        if isinstance(message, Mapping):
+            return message.get(name)
+        return getattr(message, name, None)
+
+    out: list[Control] = []
+    rotation6 = get("rotation6")
+    if rotation6 is not None:
+        angles = np.asarray(rotation6, dtype=np.float64).reshape(-1)
+        if angles.shape != (6,):
+            raise ControlError(f"rotation6 needs 6 angles, got {angles.shape[0]}")
+        out += [Control("rotate", plane=p, amount=float(a))
+                for p, a in zip(PLANES, angles, strict=True) if a != 0.0]
+    translation = get("translation")
+    if translation is not None:
+        offsets = np.asarray(translation, dtype=np.float64).reshape(-1)
+        if offsets.shape != (4,):
+            raise ControlError(f"translation needs 4 numbers, got {offsets.shape[0]}")
+        out += [Control("translate", axis=a, amount=float(d))
+                for a, d in zip(AXES, offsets, strict=True) if d != 0.0]
+    scale = get("scale")
+    if scale is not None:
+        out.append(Control("set_scale", amount=float(scale)))
+    for field_name, kind in (("mode", "mode"), ("object", "object"), ("draw_mode", "draw"),
+                             ("lighting", "lighting")):
+        value = get(field_name)
+        if value is not None:
+            if not isinstance(value, str):
+                raise ControlError(f"{field_name} must be a string, got {value!r}")
+            out.append(Control(kind, value=value))
+    return out
 
 
 def plane_rotation(plane: str, angle: float) -> np.ndarray:
@@ -146,6 +196,11 @@ class ObjectTransform:
         """Move the object along a scene axis."""
         self.translation = self.translation.copy()
         self.translation[AXES.index(axis)] += amount
+        self.revision += 1
+
+    def set_scale(self, scale: float) -> None:
+        """Set the keyboard scale, within SCALE_RANGE."""
+        self.scale = min(max(scale, SCALE_RANGE[0]), SCALE_RANGE[1])
         self.revision += 1
 
     def multiply_scale(self, factor: float) -> None:

@@ -148,6 +148,7 @@ class Mapper:
         self.object = ObjectTransform()
         self.object_name = cfg.object_name
         self.draw_mode = cfg.draw_mode
+        self.lighting = cfg.lighting
         self._buttons = 0
         self._time = 0.0
         self._sequence = -1
@@ -408,6 +409,8 @@ class Mapper:
             self.object.translate(control.axis, control.amount)
         elif kind == "scale":
             self.object.multiply_scale(control.amount)
+        elif kind == "set_scale":
+            self.object.set_scale(control.amount)
         elif kind == "reset":
             self.object.reset()
             self._obj_cache = None
@@ -422,9 +425,19 @@ class Mapper:
                 value = "wireframe" if self.draw_mode == "polygon" else "polygon"
             self.draw_mode = value
         elif kind == "object":
-            self.object_name = control.value
+            self.object_name = self._object_choice(control.value)
+        elif kind == "lighting":
+            self.lighting = control.value
         elif kind == "freeze":
             self._set_frozen({"on": True, "off": False}.get(control.value, not self.frozen))
+
+    def _object_choice(self, value: str) -> str:
+        names = self.config.objects
+        if value not in ("next", "previous") or not names:
+            return value
+        step = 1 if value == "next" else -1
+        i = names.index(self.object_name) if self.object_name in names else -step
+        return names[(i + step) % len(names)]
 
     def _set_mode(self, mode: str) -> None:
         if mode == self.mode:
@@ -475,7 +488,7 @@ class Mapper:
             self._obj_cache = cache
         scale = hand_scale * obj.scale
         key4 = (frame_list, self.mode, eye_distance, depth, obj.revision, self.object_name,
-                self.draw_mode)
+                self.draw_mode, self.lighting)
         key3 = (rot, scale)
         last = self._last_out
         if last is None:
@@ -516,6 +529,7 @@ class Mapper:
             object_translation=cache[3],
             object_name=self.object_name,
             draw_mode=self.draw_mode,
+            lighting=self.lighting,
             tracking="lost" if lost else "ok",
             frozen=self.frozen,
             head_position_m=buf[25:28],

@@ -24,7 +24,7 @@ class MappingOutput:
       x -> object_rotation @ x + object_translation (rows: points @ R.T + t); object_affine is
       the same as one (5, 5) homogeneous matrix.
     geometry_changed: the 4D result (view frame, mode, eye distance, slice depth, object, its
-      transform or drawing mode) differs from the previous output, so the scene must recompute;
+      transform, drawing mode or lighting) differs from the previous output: recompute;
       view3_changed: only rotation3 / scale differ, a transform for the screens suffices.
     tracking: "lost" once any of head, left or right has had no valid pose for longer than the
       hold time (the view then eases to neutral), else "ok".
@@ -40,6 +40,7 @@ class MappingOutput:
     object_translation: np.ndarray
     object_name: str
     draw_mode: Literal["polygon", "wireframe"]
+    lighting: str
     tracking: Tracking
     frozen: bool
     head_position_m: np.ndarray
