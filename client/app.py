@@ -1,0 +1,215 @@
+"""The viewer: connection, scene, renderer and stereo composed into one step per frame, and the
+headless loop (EGL, N frames or until stopped, PNG screenshots, frame timing printed)."""
+
+from __future__ import annotations
+
+import logging
+import socket
+import sys
+import time
+from dataclasses import dataclass, field
+
+import moderngl
+import numpy as np
+
+from client.connection import Connection
+from client.controls import HELP_LINES
+from client.messages import SceneUpdater, merge_frames, walls_from_room
+from client.offaxis import Wall
+from client.renderer import Renderer, RenderOptions
+from client.scene import ClientScene
+from client.stereo import compose_frame
+from protocol.display import Hello, Stats
+
+log = logging.getLogger(__name__)
+
+HELLO_EYE = {"mono": "mono", "left": "left", "right": "right"}
+
+
+@dataclass
+class ViewerSettings:
+    """What one viewer shows and how: the server, the wall, the stereo mode, the look."""
+
+    server: str
+    wall: Wall
+    wall_from_config: bool = True
+    stereo: str = "mono"
+    stereo_fallback: str = "side-by-side"
+    eye_separation: float | None = None
+    size: tuple[int, int] = (1280, 720)
+    samples: int = 4
+    render: RenderOptions = field(default_factory=RenderOptions)
+    name: str = ""
+    control_token: str | None = None
+
+    def hello(self) -> Hello:
+        """The hello this viewer sends on every (re)connection."""
+        caps = ["mesh", "transform", "float16", "swap"]
+        return Hello(client=self.name or f"{socket.gethostname()}-{self.wall.name}",
+                     role="display", wall=self.wall.name,
+                     eye=HELLO_EYE.get(self.stereo, "stereo"), capabilities=caps,
+                     token=self.control_token)
+
+
+def percentile(values: list[float], q: float) -> float:
+    """The q-th percentile of values (nan when empty)."""
+    return float(np.percentile(values, q)) if values else float("nan")
+
+
+class Viewer:
+    """One screen's client: takes what arrived, updates the scene, draws a frame, reports it."""
+
+    def __init__(self, ctx: moderngl.Context, settings: ViewerSettings,
+                 connection: Connection | None = None) -> None:
+        self.ctx = ctx
+        self.settings = settings
+        self.scene = ClientScene()
+        self.updater = SceneUpdater(self.scene, legend=settings.render.legend)
+        self.renderer = Renderer(ctx, settings.render)
+        self.connection = connection or Connection(settings.server, settings.hello())
+        self.wall = settings.wall
+        self.mode = settings.stereo
+        self.show_help = False
+        self.set_draw_buffer = None
+        self.render_ms: list[float] = []
+        self.arrival_to_pixels_ms: list[float] = []
+        self.presented = 0
+        self.dropped = 0
+        self._held = None  # a frame waiting for its swap (--sync servers)
+        self._pending: tuple[int, float, float] | None = None  # frame id, arrival, decode ms
+        self._last_status = (False, "ok")
+
+    def start(self) -> Viewer:
+        """Start the connection thread."""
+        self.connection.start()
+        return self
+
+    def update(self) -> bool:
+        """Apply what arrived; True when there is something new to draw."""
+        box = self.connection.take()
+        changed = False
+        if box.welcome is not None:
+            self.updater.welcome(box.welcome)
+            if not self.settings.wall_from_config:
+                walls = walls_from_room(box.welcome.room)
+                if self.wall.name in walls:
+                    self.wall = walls[self.wall.name]
+            changed = True
+        for mesh in box.meshes:
+            self.updater.mesh(mesh)
+            changed = True
+        self.dropped += box.frames_merged
+        frame, arrival, decode_ms = box.frame, box.frame_arrival, box.frame_decode_ms
+        if self.scene.server_info.get("sync"):
+            if frame is not None:
+                if self._held is not None:
+                    frame = merge_frames(self._held[0], frame)
+                    self.dropped += 1
+                self._held = (frame, arrival, decode_ms)
+            frame = None
+            if self._held is not None and box.swap_id >= self._held[0].frame_id:
+                frame, arrival, decode_ms = self._held
+                self._held = None
+        if frame is not None:
+            self.updater.frame(frame)
+            self._pending = (int(frame.frame_id), arrival, decode_ms)
+            changed = True
+        self.scene.connected = box.connected
+        status = (box.connected, self.scene.tracking)
+        if status != self._last_status:
+            self._last_status = status
+            changed = True
+        return changed
+
+    @property
+    def has_pending_frame(self) -> bool:
+        """True when the next draw shows a server frame not yet presented."""
+        return self._pending is not None
+
+    def draw(self, fbo: moderngl.Framebuffer, size: tuple[int, int]) -> None:
+        """Upload what changed and draw the whole frame (every eye pass) into `fbo`."""
+        t0 = time.perf_counter()
+        self.renderer.sync(self.scene)
+        compose_frame(self.renderer, self.scene, self.wall, self.mode, fbo, size,
+                      self.settings.eye_separation, HELP_LINES if self.show_help else None,
+                      self.set_draw_buffer)
+        self._draw_start = t0
+
+    def frame_presented(self) -> None:
+        """Call once the frame's pixels are done (after finish/read or swap): timing and stats."""
+        now = time.perf_counter()
+        render_ms = (now - self._draw_start) * 1e3
+        self.render_ms.append(render_ms)
+        if self._pending is None:
+            return
+        frame_id, arrival, decode_ms = self._pending
+        self._pending = None
+        self.presented += 1
+        self.arrival_to_pixels_ms.append((now - arrival) * 1e3)
+        latency = (time.time() - self.scene.sensor_time) * 1e3
+        self.connection.send(Stats(frame_id=frame_id, presented=True,
+                                   latency_ms=latency if 0 <= latency < 1e6 else None,
+                                   decode_ms=decode_ms, render_ms=render_ms,
+                                   dropped=self.dropped))
+
+    def timing_line(self) -> str:
+        """One line of frame timing for the terminal."""
+        return (f"frames {self.presented}  render p50 {percentile(self.render_ms, 50):.2f} ms "
+                f"p99 {percentile(self.render_ms, 99):.2f} ms  arrival->pixels p50 "
+                f"{percentile(self.arrival_to_pixels_ms, 50):.2f} ms p99 "
+                f"{percentile(self.arrival_to_pixels_ms, 99):.2f} ms  skipped {self.dropped}  "
+                f"{'connected' if self.scene.connected else 'waiting for server'}"
+                f"  tracking {self.scene.tracking}")
+
+    def close(self) -> None:
+        """Stop the connection and free GL objects."""
+        self.connection.stop()
+        self.renderer.release()
+
+
+def run_headless(settings: ViewerSettings, frames: int = 0, screenshot: str | None = None,
+                 timeout_s: float | None = None, status_every_s: float = 1.0,
+                 out=sys.stdout) -> int:
+    """Render server frames offscreen until `frames` were presented (0: until interrupted).
+
+    Returns 0 when the frames were presented, 1 when `timeout_s` passed first. The screenshot
+    (the last picture) is written either way, so a run without a server shows why.
+    """
+    from client.headless import Offscreen, create_headless_context
+    from client.stereo import resolve_mode
+
+    ctx = create_headless_context()
+    mode, message = resolve_mode(settings.stereo, settings.stereo_fallback, False)
+    if message:
+        print(message, file=sys.stderr)
+    off = Offscreen(ctx, settings.size, settings.samples)
+    viewer = Viewer(ctx, settings).start()
+    viewer.mode = mode
+    start = last_status = time.perf_counter()
+    last_draw = 0.0
+    try:
+        while frames <= 0 or viewer.presented < frames:
+            now = time.perf_counter()
+            if timeout_s is not None and now - start > timeout_s:
+                break
+            new = viewer.update()
+            if new or now - last_draw > 0.1:  # idle screens still show their status
+                viewer.draw(off.fbo, off.size)
+                ctx.finish()
+                viewer.frame_presented()
+                last_draw = time.perf_counter()
+            else:
+                time.sleep(0.0005)
+            if status_every_s and now - last_status >= status_every_s:
+                print(viewer.timing_line(), file=out, flush=True)
+                last_status = now
+        if screenshot:
+            path = off.save_png(screenshot)
+            print(f"screenshot: {path}", file=out)
+        print(viewer.timing_line(), file=out, flush=True)
+        return 0 if frames <= 0 or viewer.presented >= frames else 1
+    finally:
+        viewer.close()
+        off.release()
+        ctx.release()
+

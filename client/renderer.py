@@ -1,0 +1,370 @@
+"""The moderngl renderer: objects with Gouraud colour and server-lit intensities, lines, points,
+sorted transparent geometry, colour maps, a floor grid and text overlays.
+
+Per frame only changed vertex buffers are written; topology (index) buffers are created once
+per mesh revision. The renderer draws one eye into one viewport of a framebuffer; stereo
+composition is `client.stereo`.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+from client.colormap import GLSL_HUE
+from client.offaxis import Wall, off_axis
+from client.scene import ClientScene, DrawObject
+from client.text import legend_image, text_image
+
+log = logging.getLogger(__name__)
+
+MESH_VS = """
+#version 330
+uniform mat4 mvp;
+uniform float point_size;
+in vec3 in_pos;
+in vec4 in_color;
+in float in_intensity;
+in float in_scalar;
+out vec4 v_color;
+out float v_intensity;
+out float v_scalar;
+void main() {
+    gl_Position = mvp * vec4(in_pos, 1.0);
+    gl_PointSize = point_size;
+    v_color = in_color;
+    v_intensity = in_intensity;
+    v_scalar = in_scalar;
+}
+"""
+
+# The colour map is applied per fragment to the interpolated scalar, so a triangle spanning
+# several hues shows them all rather than a blend of its corners' colours.
+MESH_FS = """
+#version 330
+uniform int colour_mode;      // 0 lit vertex colour, 1 hue map of the scalar, 2 flat (unlit)
+uniform vec2 scalar_range;
+uniform float opacity;
+uniform vec4 flat_colour;     // used when flat_mode == 1 (grid)
+uniform int flat_mode;
+in vec4 v_color;
+in float v_intensity;
+in float v_scalar;
+out vec4 f_color;
+%(hue)s
+void main() {
+    vec4 base = v_color;
+    if (colour_mode == 1) {
+        float span = scalar_range.y - scalar_range.x;
+        float t = span > 0.0 ? (v_scalar - scalar_range.x) / span : 0.5;
+        base = vec4(hue_map(t), v_color.a);
+    }
+    float light = colour_mode == 2 ? 1.0 : v_intensity;
+    f_color = vec4(base.rgb * light, base.a * opacity);
+    if (flat_mode == 1) { f_color = flat_colour; }
+}
+""".replace("%(hue)s", GLSL_HUE)
+
+OVERLAY_VS = """
+#version 330
+uniform vec4 rect;   // x0, y0, x1, y1 in normalised device coordinates
+in vec2 in_uv;
+out vec2 v_uv;
+void main() {
+    gl_Position = vec4(mix(rect.xy, rect.zw, in_uv), 0.0, 1.0);
+    v_uv = vec2(in_uv.x, 1.0 - in_uv.y);  // image rows run top to bottom
+}
+"""
+
+OVERLAY_FS = """
+#version 330
+uniform sampler2D tex;
+in vec2 v_uv;
+out vec4 f_color;
+void main() { f_color = texture(tex, v_uv); }
+"""
+
+# Above this many triangles a transparent object is drawn in object order only: sorting every
+# triangle per eye would cost more than the blending error it removes.
+SORT_TRIANGLE_LIMIT = 200_000
+
+
+@dataclass
+class RenderOptions:
+    """Look of the picture: background, floor grid, legend, point size, clip planes."""
+
+    background: tuple[float, float, float] = (0.05, 0.05, 0.08)
+    floor_grid: bool = False
+    grid_extent: float = 3.0
+    grid_step: float = 0.5
+    grid_colour: tuple[float, float, float, float] = (0.35, 0.35, 0.4, 1.0)
+    legend: bool = True
+    point_size: float = 4.0
+    near: float = 0.05
+    far: float = 100.0
+
+
+class _GpuObject:
+    """Buffers and vertex arrays of one object revision."""
+
+    def __init__(self, ctx: moderngl.Context, prog: moderngl.Program, obj: DrawObject) -> None:
+        n = len(obj.positions)
+        self.revision = obj.revision
+        self.ctx = ctx
+        self.pos = ctx.buffer(obj.positions.tobytes(), dynamic=True)
+        colors = obj.colors if obj.colors is not None else np.ones((n, 4), np.float32)
+        self.col = ctx.buffer(np.ascontiguousarray(colors, np.float32).tobytes(), dynamic=True)
+        inten = obj.intensity if obj.intensity is not None else np.ones(n, np.float32)
+        self.inten = ctx.buffer(inten.tobytes(), dynamic=True)
+        self.scal = ctx.buffer(np.zeros(n, np.float32).tobytes(), dynamic=True)
+        self.scalar_name = ""
+        self.positions_version = obj.positions_version
+        self.attributes_version = obj.attributes_version
+        content = [(self.pos, "3f", "in_pos"), (self.col, "4f", "in_color"),
+                   (self.inten, "1f", "in_intensity"), (self.scal, "1f", "in_scalar")]
+        self.vaos: dict[str, tuple[moderngl.VertexArray, int]] = {}
+        self.index_buffers: list[moderngl.Buffer] = []
+        for kind, idx in (("triangles", obj.triangles), ("edges", obj.edges),
+                          ("segments", obj.segments), ("points", obj.points)):
+            if len(idx):
+                ibo = ctx.buffer(np.ascontiguousarray(idx, np.uint32).tobytes(),
+                                 dynamic=kind == "triangles" and obj.transparent)
+                self.index_buffers.append(ibo)
+                self.vaos[kind] = (ctx.vertex_array(prog, content, index_buffer=ibo,
+                                                    index_element_size=4), idx.size)
+        # Points mode on a mesh without point cells draws every vertex.
+        self.vaos["all_points"] = (ctx.vertex_array(prog, content), n)
+
+    def sync(self, obj: DrawObject) -> int:
+        """Write the buffers whose data changed since the last sync; return bytes written."""
+        written = 0
+        if obj.positions_version != self.positions_version:
+            self.pos.write(obj.positions.tobytes())
+            self.positions_version = obj.positions_version
+            written += obj.positions.nbytes
+        want = obj.colouring.scalar if obj.colouring.mode == "scalar" else ""
+        if obj.attributes_version != self.attributes_version or want != self.scalar_name:
+            n = len(obj.positions)
+            if obj.colors is not None:
+                self.col.write(obj.colors.tobytes())
+            inten = obj.intensity if obj.intensity is not None else np.ones(n, np.float32)
+            self.inten.write(inten.tobytes())
+            if want and want in obj.scalars:
+                self.scal.write(obj.scalars[want].tobytes())
+            self.scalar_name = want
+            self.attributes_version = obj.attributes_version
+            written += n * 24
+        return written
+
+    def release(self) -> None:
+        """Free the GL objects."""
+        for vao, _ in self.vaos.values():
+            vao.release()
+        for b in (self.pos, self.col, self.inten, self.scal, *self.index_buffers):
+            b.release()
+
+
+class Renderer:
+    """Draws a `ClientScene` for one eye and one wall into a viewport of a framebuffer."""
+
+    def __init__(self, ctx: moderngl.Context, options: RenderOptions | None = None) -> None:
+        self.ctx = ctx
+        self.options = options or RenderOptions()
+        self.prog = ctx.program(vertex_shader=MESH_VS, fragment_shader=MESH_FS)
+        self.overlay_prog = ctx.program(vertex_shader=OVERLAY_VS, fragment_shader=OVERLAY_FS)
+        quad = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], np.float32)
+        self._quad_buf = ctx.buffer(quad.tobytes())
+        self._quad = ctx.vertex_array(self.overlay_prog, [(self._quad_buf, "2f", "in_uv")])
+        self._gpu: dict[str, _GpuObject] = {}
+        self._textures: dict[tuple, tuple[moderngl.Texture, int, int]] = {}
+        self._grid = self._make_grid()
+        self.uploaded_bytes = 0
+
+    def _make_grid(self) -> tuple[moderngl.VertexArray, moderngl.Buffer]:
+        o = self.options
+        ticks = np.arange(-o.grid_extent, o.grid_extent + 1e-9, o.grid_step)
+        e = o.grid_extent
+        a = np.stack([np.stack([ticks, np.zeros_like(ticks), np.full_like(ticks, -e)], 1),
+                      np.stack([ticks, np.zeros_like(ticks), np.full_like(ticks, e)], 1),
+                      np.stack([np.full_like(ticks, -e), np.zeros_like(ticks), ticks], 1),
+                      np.stack([np.full_like(ticks, e), np.zeros_like(ticks), ticks], 1)])
+        lines = np.concatenate([np.stack([a[0], a[1]], 1), np.stack([a[2], a[3]], 1)])
+        buf = self.ctx.buffer(lines.reshape(-1, 3).astype(np.float32).tobytes())
+        vao = self.ctx.vertex_array(self.prog, [(buf, "3f", "in_pos")])
+        return vao, buf
+
+    # -- buffers ---------------------------------------------------------------------------
+    def sync(self, scene: ClientScene) -> int:
+        """Create or update GPU buffers for every object; drop those of removed objects."""
+        written = 0
+        for oid in list(self._gpu):
+            obj = scene.objects.get(oid)
+            if obj is None or obj.revision != self._gpu[oid].revision:
+                self._gpu.pop(oid).release()
+        for oid, obj in scene.objects.items():
+            gpu = self._gpu.get(oid)
+            if gpu is None:
+                self._gpu[oid] = gpu = _GpuObject(self.ctx, self.prog, obj)
+                written += obj.positions.nbytes
+            written += gpu.sync(obj)
+        self.uploaded_bytes += written
+        return written
+
+    # -- drawing ---------------------------------------------------------------------------
+    def clear(self, fbo: moderngl.Framebuffer, viewport: tuple[int, int, int, int] | None = None,
+              ) -> None:
+        """Fill the viewport (or the whole framebuffer) with the background, depth to far."""
+        r, g, b = self.options.background
+        fbo.clear(r, g, b, 1.0, depth=1.0, viewport=viewport)
+
+    def draw_scene(self, scene: ClientScene, wall: Wall, eye: np.ndarray,
+                   fbo: moderngl.Framebuffer, viewport: tuple[int, int, int, int]) -> None:
+        """Draw every object as seen from `eye` through `wall`, opaque first, then blended."""
+        ctx = self.ctx
+        o = self.options
+        fbo.use()
+        fbo.viewport = viewport
+        proj, view = off_axis(wall, eye, o.near, o.far)
+        pv = proj @ view
+        ctx.enable(moderngl.DEPTH_TEST | moderngl.PROGRAM_POINT_SIZE)
+        ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
+        fbo.depth_mask = True
+        self.prog["point_size"].value = o.point_size
+        self.prog["flat_mode"].value = 0
+        if o.floor_grid:
+            self.prog["flat_mode"].value = 1
+            self.prog["flat_colour"].value = o.grid_colour
+            self.prog["mvp"].write(pv.T.astype(np.float32).tobytes())
+            self.prog["opacity"].value = 1.0
+            self.prog["colour_mode"].value = 0
+            self._grid[0].render(moderngl.LINES)
+            self.prog["flat_mode"].value = 0
+        opaque, blended = [], []
+        for oid, obj in scene.objects.items():
+            if obj.visible and oid in self._gpu:
+                (blended if obj.transparent else opaque).append(obj)
+        for obj in opaque:
+            self._draw_object(obj, pv, eye)
+        if blended:
+            # Back to front by the distance of each object's centre from the eye.
+            def distance(obj: DrawObject) -> float:
+                c = obj.model() @ np.append(obj.positions.mean(axis=0), 1.0)
+                return -float(np.linalg.norm(c[:3] - eye))
+            blended.sort(key=distance)
+            ctx.enable(moderngl.BLEND)
+            ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+            fbo.depth_mask = False
+            for obj in blended:
+                self._draw_object(obj, pv, eye, sort=True)
+            fbo.depth_mask = True
+            ctx.disable(moderngl.BLEND)
+
+    def _draw_object(self, obj: DrawObject, pv: np.ndarray, eye: np.ndarray,
+                     sort: bool = False) -> None:
+        gpu = self._gpu[obj.object_id]
+        model = obj.model()
+        self.prog["mvp"].write((pv @ model).T.astype(np.float32).tobytes())
+        scalar_ok = obj.colouring.mode == "scalar" and obj.colouring.scalar in obj.scalars
+        self.prog["colour_mode"].value = 1 if scalar_ok else (
+            2 if obj.colouring.mode == "flat" else 0)
+        self.prog["scalar_range"].value = (obj.colouring.lo, obj.colouring.hi)
+        self.prog["opacity"].value = obj.effective_opacity
+        mode = obj.draw_mode
+        vaos = gpu.vaos
+        if mode == "points":
+            vaos["all_points"][0].render(moderngl.POINTS)
+            return
+        if mode == "wireframe" and "edges" in vaos:
+            vaos["edges"][0].render(moderngl.LINES)
+        elif "triangles" in vaos:
+            if sort and len(obj.triangles) <= SORT_TRIANGLE_LIMIT:
+                gpu.index_buffers[0].write(self._sorted_triangles(obj, model, eye).tobytes())
+            vaos["triangles"][0].render(moderngl.TRIANGLES)
+        if mode != "wireframe" and "segments" in vaos:
+            vaos["segments"][0].render(moderngl.LINES)
+        if "points" in vaos:
+            vaos["points"][0].render(moderngl.POINTS)
+
+    @staticmethod
+    def _sorted_triangles(obj: DrawObject, model: np.ndarray, eye: np.ndarray) -> np.ndarray:
+        """Triangle indices ordered far to near from the eye (for blending)."""
+        centroids = obj.positions[obj.triangles].mean(axis=1) @ model[:3, :3].T + model[:3, 3]
+        d2 = np.einsum("ij,ij->i", centroids - eye, centroids - eye)
+        return np.ascontiguousarray(obj.triangles[np.argsort(-d2, kind="stable")])
+
+    # -- overlays --------------------------------------------------------------------------
+    def _texture(self, key: tuple, make) -> tuple[moderngl.Texture, int, int]:
+        if key not in self._textures:
+            if len(self._textures) > 64:  # labels change with the data; keep the cache bounded
+                for tex, _, _ in self._textures.values():
+                    tex.release()
+                self._textures.clear()
+            img = make()
+            h, w = img.shape[:2]
+            tex = self.ctx.texture((w, h), 4, img.tobytes())
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self._textures[key] = (tex, w, h)
+        return self._textures[key]
+
+    def draw_image(self, fbo: moderngl.Framebuffer, viewport: tuple[int, int, int, int],
+                   key: tuple, make, anchor: str = "top-left", margin: int = 10) -> None:
+        """Draw an RGBA image (made by `make()` once per `key`) at an anchor of the viewport."""
+        tex, w, h = self._texture(key, make)
+        vx, vy, vw, vh = viewport
+        if anchor == "centre":
+            x0, y0 = (vw - w) // 2, (vh - h) // 2
+        elif anchor == "top-right":
+            x0, y0 = vw - w - margin, vh - h - margin
+        elif anchor == "bottom-left":
+            x0, y0 = margin, margin
+        else:
+            x0, y0 = margin, vh - h - margin
+        rect = (2 * x0 / vw - 1, 2 * y0 / vh - 1, 2 * (x0 + w) / vw - 1, 2 * (y0 + h) / vh - 1)
+        fbo.use()
+        fbo.viewport = viewport
+        self.ctx.disable(moderngl.DEPTH_TEST)
+        self.ctx.enable(moderngl.BLEND)
+        self.ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+        tex.use(0)
+        self.overlay_prog["tex"].value = 0
+        self.overlay_prog["rect"].value = rect
+        self._quad.render(moderngl.TRIANGLE_STRIP)
+        self.ctx.disable(moderngl.BLEND)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+
+    def draw_text(self, fbo: moderngl.Framebuffer, viewport: tuple[int, int, int, int],
+                  lines: list[str], anchor: str = "top-left", size: int = 16) -> None:
+        """Draw lines of text on a translucent panel."""
+        key = ("text", tuple(lines), size)
+        self.draw_image(fbo, viewport, key, lambda: text_image(list(lines), size), anchor)
+
+    def draw_overlays(self, scene: ClientScene, fbo: moderngl.Framebuffer,
+                      viewport: tuple[int, int, int, int], help_lines: list[str] | None = None,
+                      ) -> None:
+        """Status messages, the colour legend and the help panel, as the scene asks for."""
+        if not scene.connected:
+            self.draw_text(fbo, viewport, ["waiting for server"], "centre", 24)
+        elif scene.tracking != "ok":
+            self.draw_text(fbo, viewport, ["tracking lost"], "centre", 24)
+        if self.options.legend:
+            for obj in scene.objects.values():
+                c = obj.colouring
+                if c.legend and c.mode == "scalar" and c.scalar in obj.scalars:
+                    key = ("legend", c.scalar, round(c.lo, 6), round(c.hi, 6))
+                    self.draw_image(fbo, viewport, key,
+                                    lambda c=c: legend_image(c.scalar, c.lo, c.hi), "top-right")
+                    break
+        if help_lines:
+            self.draw_text(fbo, viewport, help_lines, "top-left", 14)
+
+    def release(self) -> None:
+        """Free every GL object this renderer made."""
+        for gpu in self._gpu.values():
+            gpu.release()
+        self._gpu.clear()
+        for tex, _, _ in self._textures.values():
+            tex.release()
+        self._textures.clear()

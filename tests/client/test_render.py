@@ -1,0 +1,197 @@
+"""Rendering on EGL, asserting on pixels: coverage, colour, lighting, modes, transparency, text."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from client.colormap import hue_map
+from client.headless import Offscreen
+from client.renderer import Renderer, RenderOptions
+from client.scene import ClientScene, Colouring, DrawObject
+from client.stereo import compose_frame
+from tests.client.conftest import FRONT, project_to_wall, to_pixel
+
+BG = (0.0, 0.0, 0.0)
+EYE = np.array([0.2, 1.4, 1.0])
+
+
+def quad(oid, x0, x1, y0, y1, z, colour=(1, 1, 1, 1), **kw) -> DrawObject:
+    """An axis-aligned rectangle facing +z at depth z (room frame)."""
+    pos = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], np.float32)
+    colors = kw.pop("colors", np.tile(np.asarray(colour, np.float32), (4, 1)))
+    return DrawObject(oid, 1, pos, np.array([[0, 1, 2], [0, 2, 3]]), np.zeros((0, 2)),
+                      np.zeros(0), colors=colors, **kw)
+
+
+def scene_of(*objects, eye=EYE, connected=True, tracking="ok") -> ClientScene:
+    s = ClientScene(connected=connected, tracking=tracking, head_position=np.asarray(eye, float))
+    for o in objects:
+        s.add(o)
+    return s
+
+
+def render(gl, scene, wall=FRONT, mode="mono", size=(240, 240), sep=None, samples=0, **opts):
+    options = RenderOptions(background=BG, legend=opts.pop("legend", False), **opts)
+    r = Renderer(gl, options)
+    off = Offscreen(gl, size, samples=samples)
+    try:
+        r.sync(scene)
+        compose_frame(r, scene, wall, mode, off.fbo, size, sep)
+        return off.read().astype(int)
+    finally:
+        off.release()
+        r.release()
+
+
+def rect_pixels(wall, eye, corners, size):
+    """Pixel bounding box (c0, c1, r0, r1) of room points projected onto the wall from eye."""
+    px = np.array([to_pixel(wall, size, project_to_wall(wall, eye, c)) for c in corners])
+    return px[:, 0].min(), px[:, 0].max(), px[:, 1].min(), px[:, 1].max()
+
+
+def test_known_mesh_covers_expected_region_and_not_the_rest(gl):
+    obj = quad("q", -0.5, 0.3, 0.8, 1.9, -0.6)
+    size = (240, 240)
+    img = render(gl, scene_of(obj), size=size)
+    c0, c1, r0, r1 = rect_pixels(FRONT, EYE, obj.positions, size)
+    lit = img.sum(axis=2) > 600
+    inside = lit[int(np.ceil(r0)) + 1:int(r1) - 1, int(np.ceil(c0)) + 1:int(c1) - 1]
+    assert inside.all(), "the quad must fill its projected rectangle"
+    outside = lit.copy()
+    outside[int(r0) - 1:int(np.ceil(r1)) + 1, int(c0) - 1:int(np.ceil(c1)) + 1] = False
+    assert not outside.any(), "nothing may be drawn outside the projected rectangle"
+    assert abs(lit.sum() - (c1 - c0) * (r1 - r0)) < 2 * ((c1 - c0) + (r1 - r0))
+
+
+def test_gouraud_colours_and_server_intensity(gl):
+    colors = np.array([[1, 0, 0, 1], [0, 1, 0, 1], [0, 0, 1, 1], [1, 1, 1, 1]], np.float32)
+    lit = quad("q", -1, 1, 0.5, 2.5, -1.5, colors=colors, intensity=np.full(4, 0.5, np.float32))
+    img = render(gl, scene_of(lit, eye=(0, 1.5, 1.0)), size=(120, 120))
+    # Centre of the quad (the shared diagonal's midpoint): the mean of vertices 0 and 2.
+    centre = img[59:61, 59:61].reshape(-1, 3).mean(axis=0)
+    np.testing.assert_allclose(centre, 255 * 0.5 * np.array([0.5, 0, 0.5]), atol=6)
+    # Near the lower-left corner (vertex 0): red, at half intensity.
+    np.testing.assert_allclose(img[98, 22], 255 * 0.5 * np.array([1, 0, 0]), atol=12)
+    flat = quad("q", -1, 1, 0.5, 2.5, -1.5, colour=(0.2, 0.6, 1.0, 1),
+                intensity=np.full(4, 0.25, np.float32), colouring=Colouring("flat"))
+    img = render(gl, scene_of(flat, eye=(0, 1.5, 1.0)), size=(120, 120))
+    np.testing.assert_allclose(img[60, 60], 255 * np.array([0.2, 0.6, 1.0]), atol=2)
+
+
+@pytest.mark.parametrize("t", [0.0, 0.3, 0.55, 1.0])
+def test_hue_colour_map_of_a_scalar(gl, t):
+    obj = quad("q", -1, 1, 0.5, 2.5, -1.5, scalars={"w": np.full(4, -2 + 4 * t, np.float32)},
+               colouring=Colouring("scalar", "w", -2.0, 2.0))
+    img = render(gl, scene_of(obj, eye=(0, 1.5, 1.0)), size=(64, 64))
+    np.testing.assert_allclose(img[32, 32], 255 * hue_map(t), atol=2)
+
+
+def test_hue_map_runs_from_blue_to_red():
+    np.testing.assert_allclose(hue_map(0.0), [0, 0, 1])
+    np.testing.assert_allclose(hue_map(0.5), [0, 1, 0])
+    np.testing.assert_allclose(hue_map(1.0), [1, 0, 0])
+
+
+def test_wireframe_draws_edges_only_and_points_draws_vertices(gl):
+    eye = (0, 1.5, 1.0)
+    obj = quad("q", -1, 1, 0.5, 2.5, -1.5, draw_mode="wireframe")
+    img = render(gl, scene_of(obj, eye=eye), size=(120, 120))
+    lit = img.sum(axis=2) > 300
+    assert not lit[30:45, 30:45].any(), "the inside of a wireframe quad stays background"
+    # Left and bottom edges (a line on a pixel boundary may land on either side of it).
+    assert lit[20:100, 19:22].any(axis=1).sum() > 70
+    assert lit[99:102, 20:100].any(axis=0).sum() > 70
+    cols = np.arange(25, 95)
+    # The diagonal edge from vertex 0 to vertex 2.
+    assert (lit[118 - cols, cols] | lit[119 - cols, cols] | lit[120 - cols, cols]).sum() > 60
+    obj.draw_mode = "points"
+    img = render(gl, scene_of(obj, eye=eye), size=(120, 120), point_size=5.0)
+    lit = img.sum(axis=2) > 300
+    for col, row in [(20, 100), (100, 100), (100, 20), (20, 20)]:
+        assert lit[row - 1:row + 2, col - 1:col + 2].all()
+    assert lit.sum() < 4 * 7 * 7
+
+
+def test_transparent_drawn_after_opaque_and_sorted(gl):
+    eye = (0, 1.5, 1.0)
+    red = quad("a_red", -1, 1, 0.5, 2.5, -1.5, colour=(1, 0, 0, 1))
+    # Two half-transparent layers in front, given near-first so the renderer must sort them.
+    near = quad("b_near", -1, 1, 0.5, 2.5, -0.5, colour=(0, 0, 1, 0.5))
+    far = quad("c_far", -1, 1, 0.5, 2.5, -1.0, colour=(0, 1, 0, 0.5))
+    img = render(gl, scene_of(near, red, far, eye=eye), size=(64, 64))
+    # Back to front: red, then green over it, then blue over that.
+    after_green = 0.5 * np.array([1, 0, 0]) + 0.5 * np.array([0, 1, 0])
+    expected = 0.5 * after_green + 0.5 * np.array([0, 0, 1])
+    np.testing.assert_allclose(img[32, 32], 255 * expected, atol=3)
+
+
+def test_depth_test_hides_the_farther_opaque_object(gl):
+    eye = (0, 1.5, 1.0)
+    near = quad("a", -0.3, 0.3, 1.2, 1.8, -0.5, colour=(0, 1, 0, 1))
+    far = quad("b", -1, 1, 0.5, 2.5, -1.5, colour=(1, 0, 0, 1))
+    img = render(gl, scene_of(near, far, eye=eye), size=(64, 64))
+    assert tuple(img[32, 32]) == (0, 255, 0)
+    assert tuple(img[14, 14]) == (255, 0, 0)
+
+
+def test_transform_places_the_object_without_uploading(gl):
+    obj = quad("q", -0.25, 0.25, -0.25, 0.25, 0.0)
+    scene = scene_of(obj, eye=(0, 1.5, 1.0))
+    r = Renderer(gl, RenderOptions(background=BG, legend=False))
+    try:
+        assert r.sync(scene) > 0
+        assert r.sync(scene) == 0, "nothing changed: nothing may be uploaded"
+        m = np.eye(4)
+        m[:3, 3] = (0.5, 2.0, -1.5)  # move the quad to the upper right of the front wall
+        obj.set_transform(m)
+        assert r.sync(scene) == 0, "a transform is a uniform, not a buffer upload"
+        off = Offscreen(gl, (120, 120), samples=0)
+        compose_frame(r, scene, FRONT, "mono", off.fbo, off.size, None)
+        img = off.read().astype(int)
+        off.release()
+        c0, c1, r0, r1 = rect_pixels(FRONT, (0, 1.5, 1.0),
+                                     obj.positions + np.array([0.5, 2.0, -1.5]), (120, 120))
+        lit = np.argwhere(img.sum(axis=2) > 600)
+        assert abs(lit[:, 1].mean() - (c0 + c1) / 2) < 1
+        assert abs(lit[:, 0].mean() - (r0 + r1) / 2) < 1
+        obj.set_positions(obj.positions * 2)
+        assert r.sync(scene) == obj.positions.nbytes
+    finally:
+        r.release()
+
+
+def test_status_text_and_legend(gl):
+    obj = quad("q", -1, 1, 0.5, 2.5, -3.0, colour=(0, 0, 0, 1),
+               scalars={"w": np.array([0, 1, 1, 0], np.float32)},
+               colouring=Colouring("scalar", "w", 0, 1, legend=True))
+    obj.visible = False
+
+    def white_in_centre(img):
+        return int((img[100:140, 60:180].min(axis=2) > 200).sum())
+
+    ok = render(gl, scene_of(obj), legend=True)
+    waiting = render(gl, scene_of(obj, connected=False), legend=True)
+    lost = render(gl, scene_of(obj, tracking="lost"), legend=True)
+    assert white_in_centre(ok) == 0
+    assert white_in_centre(waiting) > 20 and white_in_centre(lost) > 20
+    assert (waiting != lost).any(), "the two messages differ"
+    # The legend (top right) shows the hue bar: a saturated red and a saturated blue pixel.
+    corner = ok[:, 150:].reshape(-1, 3)
+    assert ((corner[:, 0] > 200) & (corner[:, 1] < 60) & (corner[:, 2] < 60)).any()
+    assert ((corner[:, 2] > 200) & (corner[:, 0] < 60) & (corner[:, 1] < 60)).any()
+
+
+def test_floor_grid_lines_lie_on_the_floor(gl):
+    eye = np.array([0.0, 1.5, 1.0])
+    size = (200, 200)
+    img = render(gl, scene_of(eye=eye), size=size, floor_grid=True, grid_step=0.5,
+                 grid_colour=(1.0, 1.0, 1.0, 1.0))
+    lit = img.sum(axis=2) > 300
+    # The grid's far edge z = -3 (behind the wall) is seen 0.5625 m up the wall: row 162.5.
+    far_row = size[1] - project_to_wall(FRONT, eye, (0, 0, -3))[1] / 3 * size[1]
+    assert abs(far_row - 162.5) < 1e-9
+    assert not lit[: int(far_row) - 1].any()
+    assert lit[int(far_row) - 1:int(far_row) + 3].any(axis=0).sum() > 100  # the far edge line
+    # The x = 0 grid line (a floor line going away from the eye) projects to column 100.
+    assert lit[int(far_row) + 2:199, 99:102].any(axis=1).all()
