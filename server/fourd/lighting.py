@@ -1,0 +1,226 @@
+"""4D light (Hanson & Heng): Lambert diffuse (Eq. 3) and Phong specular (Eq. 6), per vertex.
+
+    I = ambient + I_0 max(0, n . L) + I_1 max(0, B . n)^k,    B = (C + L) / |C + L|
+
+n the unit 4D normal, L the unit vector toward the light (a point light or a directional one),
+C the unit vector toward the 4D camera. The intensity is stored in `Mesh4.scalars['intensity']`,
+so projection and slicing, which interpolate scalars, carry it to the screens. The paper's
+comparison (the 3D projection lit with 3D light, Figs. 8-10) is `light_mesh3`: the same formula
+in 3D with the normals of the projected 3D mesh.
+
+How the scene / export use it::
+
+    params = LightingParams.from_cli("4d", light_dir="1,1,1,1", specular=1, shininess=32)
+    if params.mode == "4d":
+        mesh4 = light_mesh4(mesh4, view, params)        # before projecting / slicing
+    mesh3 = project(mesh4, view)                          # carries 'intensity'
+    if params.mode == "3d":
+        mesh3 = light_mesh3(mesh3, view, params)        # after projecting
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+
+from server.fourd.mesh import GeometryError, Mesh3, Mesh4
+from server.fourd.normals import mesh_normals, normalize
+from server.fourd.view import View4
+
+LightMode = Literal["4d", "3d", "none"]
+INTENSITY = "intensity"
+
+
+class LightingError(GeometryError):
+    """Lighting parameters or a mesh the lighting cannot use; the message says what to change."""
+
+
+def _vector(value, name: str) -> tuple[float, ...] | None:
+    if value is None:
+        return None
+    if isinstance(value, str):
+        try:
+            value = [float(x) for x in value.replace(" ", "").split(",") if x != ""]
+        except ValueError as exc:
+            raise LightingError(f"{name} must be comma-separated numbers, got {value!r}") from exc
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.size not in (3, 4) or not np.all(np.isfinite(arr)):
+        raise LightingError(f"{name} must be 3 or 4 finite numbers, got {value!r}")
+    return tuple(float(x) for x in arr)
+
+
+@dataclass(frozen=True)
+class LightingParams:
+    """What lights an object: mode, one light, and the coefficients of Eqs. 3 and 6.
+
+    `light_dir` points toward the light (a directional light at infinity); `light_pos`, when
+    given, is a point light and wins over `light_dir`. Both are 4-vectors for 4D light and
+    3-vectors for 3D light (`in_view3` converts). Defaults are the export defaults: I_0 = 1,
+    I_1 = 1, no ambient, so the intensity is exactly Eq. 3 + Eq. 6.
+    """
+
+    mode: LightMode = "4d"
+    light_dir: tuple[float, ...] | None = (1.0, 1.0, 1.0, 1.0)
+    light_pos: tuple[float, ...] | None = None
+    diffuse: float = 1.0  # I_0
+    specular: float = 1.0  # I_1
+    shininess: float = 32.0  # k
+    ambient: float = 0.0
+    two_sided: bool = False  # flip normals that face away from the camera before lighting
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("4d", "3d", "none"):
+            raise LightingError(f"light mode must be '4d', '3d' or 'none', got {self.mode!r}")
+        object.__setattr__(self, "light_dir", _vector(self.light_dir, "light direction"))
+        object.__setattr__(self, "light_pos", _vector(self.light_pos, "light position"))
+        if self.light_pos is None:
+            if self.light_dir is None:
+                raise LightingError("give a light direction or a light position")
+            if np.linalg.norm(self.light_dir) == 0.0:
+                raise LightingError("the light direction must not be the zero vector")
+        for name in ("diffuse", "specular", "shininess", "ambient"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise LightingError(f"{name} must be a finite number >= 0, got {value!r}")
+
+    @classmethod
+    def from_cli(
+        cls,
+        mode: str = "4d",
+        light_dir: str | None = None,
+        light_pos: str | None = None,
+        specular: float = 1.0,
+        shininess: float = 32.0,
+        **extra,
+    ) -> LightingParams:
+        """Build from the command-line strings `--light-dir a,b,c,d` / `--light-pos a,b,c,d`."""
+        if light_dir is None and light_pos is None:
+            light_dir = "1,1,1,1" if mode != "3d" else "1,1,1"
+        return cls(
+            mode=mode, light_dir=light_dir, light_pos=light_pos, specular=specular,
+            shininess=shininess, **extra,
+        )
+
+    @property
+    def dim(self) -> int:
+        """3 or 4: the dimension the light lives in."""
+        return len(self.light_pos if self.light_pos is not None else self.light_dir)
+
+    def in_view3(self, view: View4) -> LightingParams:
+        """The same light in the 3D image axes e1, e2, e3 (for the 3D comparison mode).
+
+        A 4D light is expressed in the view frame and its n component dropped: a direction
+        is renormalised, a position keeps its e1, e2, e3 coordinates. 3D lights pass through.
+        """
+        if self.dim == 3:
+            return self
+        frame = np.asarray(view.frame, dtype=float)[:3]
+        if self.light_pos is not None:
+            return replace(self, light_pos=tuple(frame @ np.asarray(self.light_pos)))
+        d3 = frame @ np.asarray(self.light_dir)
+        if np.linalg.norm(d3) < 1e-12:
+            # Light straight along the 4D view axis: it lights the 3D image head-on.
+            d3 = np.array([0.0, 0.0, 1.0])
+        return replace(self, light_dir=tuple(d3))
+
+
+def shade(
+    points: np.ndarray,
+    normals: np.ndarray,
+    eye: np.ndarray,
+    params: LightingParams,
+    return_terms: bool = False,
+):
+    """Eq. 3 + Eq. 6 at points with unit normals, in any dimension (3 or 4), vectorised.
+
+    Returns intensities (N,), or (diffuse, specular) terms without I_0, I_1 and ambient when
+    `return_terms` is set.
+    """
+    x = np.asarray(points, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    dim = x.shape[-1]
+    if n.shape != x.shape:
+        raise LightingError(f"normals shape {n.shape} does not match points {x.shape}")
+    if params.dim != dim:
+        raise LightingError(
+            f"a {params.dim}D light cannot light {dim}D points (LightingParams.in_view3 "
+            "turns a 4D light into the 3D image's)"
+        )
+    eye = np.asarray(eye, dtype=float).reshape(-1)
+    if eye.shape != (dim,) or not np.all(np.isfinite(eye)):
+        raise LightingError(f"the camera must be a finite {dim}-vector, got {eye!r}")
+    if params.light_pos is not None:
+        to_light = normalize(np.asarray(params.light_pos) - x)
+    else:
+        to_light = np.broadcast_to(normalize(np.asarray(params.light_dir)), x.shape)
+    to_eye = normalize(eye - x)
+    if params.two_sided:
+        facing = np.einsum("ij,ij->i", n, to_eye)
+        n = n * np.where(facing < 0, -1.0, 1.0)[:, None]
+    diffuse = np.maximum(0.0, np.einsum("ij,ij->i", n, to_light))
+    half = normalize(to_eye + to_light)  # zero (no highlight) when camera and light oppose
+    specular = np.maximum(0.0, np.einsum("ij,ij->i", half, n)) ** params.shininess
+    if return_terms:
+        return diffuse, specular
+    return params.ambient + params.diffuse * diffuse + params.specular * specular
+
+
+def light_4d(mesh: Mesh4, eye_4d: np.ndarray, params: LightingParams) -> np.ndarray:
+    """Per-vertex 4D intensities of a 3-manifold (tetrahedra, or any mesh carrying normals)."""
+    if not isinstance(mesh, Mesh4):
+        raise LightingError(f"light_4d needs a Mesh4, got {type(mesh).__name__}")
+    return shade(mesh.vertices, mesh_normals(mesh), eye_4d, params)
+
+
+def light_3d(mesh3: Mesh3, eye3: np.ndarray, params: LightingParams) -> np.ndarray:
+    """Per-vertex 3D intensities of a projected triangle mesh from its own 3D normals."""
+    if not isinstance(mesh3, Mesh3):
+        raise LightingError(f"light_3d needs a Mesh3, got {type(mesh3).__name__}")
+    if mesh3.normals is None and mesh3.cell_size != 3:
+        raise LightingError(
+            f"3D lighting needs triangles (a projected surface or an isosurface), got "
+            f"{mesh3.kind}"
+        )
+    return shade(mesh3.vertices, mesh_normals(mesh3), eye3, params)
+
+
+def _with_intensity(mesh, intensity: np.ndarray, normals: np.ndarray | None):
+    scalars = dict(mesh.scalars)
+    scalars[INTENSITY] = intensity
+    return type(mesh)(mesh.vertices, mesh.cells, scalars, normals, mesh.name)
+
+
+def light_mesh4(mesh: Mesh4, view: View4, params: LightingParams) -> Mesh4:
+    """The Mesh4 with normals and an 'intensity' scalar from 4D light seen from view.eye_4d.
+
+    Modes '3d' and 'none' return the mesh unchanged (3D light happens after projection).
+    """
+    if params.mode != "4d":
+        return mesh
+    normals = mesh_normals(mesh)
+    intensity = shade(mesh.vertices, normals, view.eye_4d, params)
+    return _with_intensity(mesh, intensity, normals)
+
+
+def default_eye3(view: View4) -> np.ndarray:
+    """The 3D camera the comparison lighting assumes: on +e3 at the 4D eye distance."""
+    return np.array([0.0, 0.0, float(view.eye_distance)])
+
+
+def light_mesh3(
+    mesh3: Mesh3, view: View4, params: LightingParams, eye3: np.ndarray | None = None
+) -> Mesh3:
+    """The projected Mesh3 with an 'intensity' scalar from 3D light (the paper's comparison).
+
+    Mode '3d' only; other modes return the mesh unchanged. The light is carried into the image
+    axes by `LightingParams.in_view3`; the camera is `eye3` or `default_eye3(view)`.
+    """
+    if params.mode != "3d":
+        return mesh3
+    p3 = params.in_view3(view)
+    normals = mesh_normals(mesh3)
+    eye = default_eye3(view) if eye3 is None else np.asarray(eye3, dtype=float)
+    intensity = shade(mesh3.vertices, normals, eye, p3)
+    return _with_intensity(mesh3, intensity, normals)

@@ -1,0 +1,267 @@
+"""4D normals of 3-manifolds (Hanson & Heng, step 2 of the 4D rendering pipeline).
+
+Three ways, as the paper lists them: the 4D cross product of three tangent vectors (the cofactor
+vector of Eq. 5), the gradient of an implicit hypersurface (3-sphere, superquadric), and the
+volume-weighted average of the cell normals of a general tetrahedral mesh. Cells are first
+oriented consistently (neighbours induce opposite orientations on their shared face) and each
+connected piece is then turned outward (positive enclosed volume), so that averaged normals
+never cancel and point outward where there is an outside. Triangle meshes in 3D get the same
+treatment (the 3D comparison lighting uses it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from server.fourd.mesh import GeometryError, Mesh3, Mesh4
+
+_TINY = 1e-300
+
+
+def cross4(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The 4D cross product: n with v . n = det[v, a, b, c] (columns) for every v (Eq. 5)."""
+    a, b, c = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float), np.asarray(c, float))
+    if a.shape[-1] != 4:
+        raise GeometryError(f"cross4 needs 4-vectors, got shape {a.shape}")
+    # 2x2 minors of the (b, c) columns, then cofactors of the first column.
+    m01 = b[..., 0] * c[..., 1] - b[..., 1] * c[..., 0]
+    m02 = b[..., 0] * c[..., 2] - b[..., 2] * c[..., 0]
+    m03 = b[..., 0] * c[..., 3] - b[..., 3] * c[..., 0]
+    m12 = b[..., 1] * c[..., 2] - b[..., 2] * c[..., 1]
+    m13 = b[..., 1] * c[..., 3] - b[..., 3] * c[..., 1]
+    m23 = b[..., 2] * c[..., 3] - b[..., 3] * c[..., 2]
+    n0 = a[..., 1] * m23 - a[..., 2] * m13 + a[..., 3] * m12
+    n1 = a[..., 0] * m23 - a[..., 2] * m03 + a[..., 3] * m02
+    n2 = a[..., 0] * m13 - a[..., 1] * m03 + a[..., 3] * m01
+    n3 = a[..., 0] * m12 - a[..., 1] * m02 + a[..., 2] * m01
+    return np.stack([n0, -n1, n2, -n3], axis=-1)
+
+
+def normalize(v: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
+    """Unit vectors along the last axis; zero vectors become `fallback` (or zero), never NaN."""
+    v = np.asarray(v, dtype=float)
+    length = np.linalg.norm(v, axis=-1, keepdims=True)
+    ok = length > _TINY
+    out = np.where(ok, v / np.where(ok, length, 1.0), 0.0)
+    if fallback is not None:
+        out = np.where(ok, out, np.broadcast_to(fallback, out.shape))
+    return out
+
+
+def diffuse_eq5(light: np.ndarray, p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Hanson Eq. 5: det[L, P, Q, R] / (|L| |cofactor L|), clipped at zero (unit I_0)."""
+    light, p, q, r = np.broadcast_arrays(*(np.asarray(x, float) for x in (light, p, q, r)))
+    det = np.linalg.det(np.stack([light, p, q, r], axis=-1))
+    h = np.linalg.norm(light, axis=-1) * np.linalg.norm(cross4(p, q, r), axis=-1)
+    return np.maximum(0.0, np.divide(det, h, out=np.zeros_like(det), where=h > _TINY))
+
+
+def implicit_normals(points: np.ndarray, gradient) -> np.ndarray:
+    """Unit normals of the level set f = const from `gradient(points) -> (N, 4)`."""
+    pts = np.asarray(points, dtype=float)
+    g = np.asarray(gradient(pts), dtype=float)
+    if g.shape != pts.shape:
+        raise GeometryError(f"gradient returned shape {g.shape}, expected {pts.shape}")
+    # Where the gradient vanishes (a critical point) fall back to the radial direction.
+    return normalize(g, fallback=normalize(pts, fallback=np.array([0.0, 0.0, 0.0, 1.0])))
+
+
+def sphere3_normals(points: np.ndarray, center=(0.0, 0.0, 0.0, 0.0)) -> np.ndarray:
+    """Outward unit normals of a 3-sphere: the gradient of |x - c|^2, i.e. (x - c) / |x - c|."""
+    c = np.asarray(center, dtype=float)
+    return implicit_normals(np.asarray(points, float) - c, lambda x: 2.0 * x)
+
+
+def superquadric_gradient(points: np.ndarray, gamma: float) -> np.ndarray:
+    """Gradient of sum |x_i|^gamma (the superquadric of the paper; gamma >= 1)."""
+    if not gamma >= 1.0:
+        raise GeometryError(f"superquadric exponent must be >= 1, got {gamma}")
+    x = np.asarray(points, dtype=float)
+    return gamma * np.sign(x) * np.abs(x) ** (gamma - 1.0)
+
+
+def superquadric_normals(points: np.ndarray, gamma: float) -> np.ndarray:
+    """Outward unit normals of |x|^g + |y|^g + |z|^g + |w|^g = r from its gradient."""
+    return implicit_normals(points, lambda x: superquadric_gradient(x, gamma))
+
+
+def cell_normals(vertices: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Unnormalised normals of codimension-1 simplices: |n| = (d-1)! x cell volume.
+
+    Tetrahedra in 4D use the 4D cross product of their edges, triangles in 3D the ordinary one.
+    """
+    v = np.asarray(vertices, dtype=float)
+    c = np.asarray(cells)
+    dim = v.shape[1]
+    if c.shape[1] != dim:
+        raise GeometryError(
+            f"cell normals need {dim}-vertex cells in {dim}D (a hypersurface), got {c.shape[1]}"
+        )
+    p = v[c]
+    edges = p[:, 1:] - p[:, :1]
+    if dim == 4:
+        return cross4(edges[:, 0], edges[:, 1], edges[:, 2])
+    if dim == 3:
+        return np.cross(edges[:, 0], edges[:, 1])
+    raise GeometryError(f"cell normals are defined in 3D and 4D, not {dim}D")
+
+
+def _face_keys(cells: np.ndarray):
+    """Each cell's faces (opposite each vertex), sorted, with the orientation sign they inherit."""
+    m, k = cells.shape
+    faces = np.stack([np.delete(cells, i, axis=1) for i in range(k)], axis=1)  # (m, k, k-1)
+    inversions = np.zeros((m, k), dtype=np.int64)
+    for i in range(k - 1):
+        for j in range(i + 1, k - 1):
+            inversions += faces[:, :, i] > faces[:, :, j]
+    sign = np.where(inversions % 2 == 0, 1, -1) * np.where(np.arange(k) % 2 == 0, 1, -1)
+    return np.sort(faces, axis=2).reshape(m * k, k - 1), sign.reshape(-1)
+
+
+def cell_adjacency(cells: np.ndarray):
+    """Pairs of cells sharing a face (manifold faces only) and whether one must flip to agree.
+
+    Returns (a, b, flip): neighbouring cells agree when they induce opposite orientations on
+    their shared face; `flip` is True where they induce the same one.
+    """
+    cells = np.asarray(cells, dtype=np.int64)
+    m, k = cells.shape
+    keys, sign = _face_keys(cells)
+    owner = np.repeat(np.arange(m), k)
+    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    shared = counts[inverse] == 2
+    order = np.argsort(inverse[shared], kind="stable")
+    idx = np.nonzero(shared)[0][order]
+    first, second = idx[0::2], idx[1::2]
+    return owner[first], owner[second], sign[first] == sign[second]
+
+
+def connected_labels(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Component label (the smallest member index) of each of n nodes joined by edges (a, b)."""
+    labels = np.arange(n)
+    if len(a) == 0:
+        return labels
+    while True:
+        low = np.minimum(labels[a], labels[b])
+        new = labels.copy()
+        np.minimum.at(new, a, low)
+        np.minimum.at(new, b, low)
+        new = new[new]  # pointer jumping: shortcut chains of labels
+        if np.array_equal(new, labels):
+            return labels
+        labels = new
+
+
+def bfs_tree(n: int, a: np.ndarray, b: np.ndarray, roots: np.ndarray):
+    """Breadth-first forest over undirected edges (a, b): per level, arrays (child, parent, edge).
+
+    Vectorised per level (the number of levels is the graph's diameter), so it scales to large
+    meshes without a per-node Python loop.
+    """
+    src = np.concatenate([a, b])
+    dst = np.concatenate([b, a])
+    eid = np.concatenate([np.arange(len(a)), np.arange(len(a))])
+    visited = np.zeros(n, dtype=bool)
+    visited[roots] = True
+    levels = []
+    frontier = np.zeros(n, dtype=bool)
+    frontier[roots] = True
+    while True:
+        cand = frontier[src] & ~visited[dst]
+        if not cand.any():
+            return levels
+        child, first = np.unique(dst[cand], return_index=True)
+        parent = src[cand][first]
+        levels.append((child, parent, eid[cand][first]))
+        visited[child] = True
+        frontier[:] = False
+        frontier[child] = True
+
+
+def orient_cells(vertices: np.ndarray, cells: np.ndarray, outward: bool = True) -> np.ndarray:
+    """Cells reordered so neighbours agree and each connected piece faces outward.
+
+    Outward means a positive sum of (centroid - piece centre) . normal: for a closed hypersurface
+    that is d times its enclosed volume, independent of the centre; for an open piece it is the
+    side facing away from its centre. Non-orientable pieces keep a spanning-tree orientation.
+    """
+    v = np.asarray(vertices, dtype=float)
+    cells = np.array(cells, dtype=np.int64, copy=True)
+    m = len(cells)
+    if m == 0:
+        return cells
+    a, b, flip_rel = cell_adjacency(cells)
+    labels = connected_labels(m, a, b)
+    roots = np.nonzero(labels == np.arange(m))[0]
+    flip = np.zeros(m, dtype=bool)
+    for child, parent, edge in bfs_tree(m, a, b, roots):
+        flip[child] = flip[parent] ^ flip_rel[edge]
+    if outward:
+        n = cell_normals(v, cells) * np.where(flip, -1.0, 1.0)[:, None]
+        centroid = v[cells].mean(axis=1)
+        dim = v.shape[1]
+        count = np.bincount(labels, minlength=m).astype(float)
+        centre = np.stack(
+            [np.bincount(labels, centroid[:, i], minlength=m) for i in range(dim)], axis=1
+        ) / np.maximum(count, 1.0)[:, None]
+        flux = np.einsum("ij,ij->i", centroid - centre[labels], n)
+        piece_flux = np.bincount(labels, flux, minlength=m)
+        flip ^= piece_flux[labels] < 0
+    cells[flip, -2], cells[flip, -1] = cells[flip, -1].copy(), cells[flip, -2].copy()
+    return cells
+
+
+def vertex_normals(
+    vertices: np.ndarray, cells: np.ndarray, orient: bool = True
+) -> np.ndarray:
+    """Unit vertex normals: volume-weighted average of the (oriented) incident cell normals.
+
+    Vertices in no cell, or where the incident normals cancel, get a zero normal (never NaN):
+    lighting then gives them zero diffuse and specular intensity.
+    """
+    v = np.asarray(vertices, dtype=float)
+    c = orient_cells(v, cells) if orient else np.asarray(cells, dtype=np.int64)
+    n = cell_normals(v, c)  # magnitude proportional to volume: the weighting is built in
+    dim = v.shape[1]
+    flat = c.reshape(-1)
+    acc = np.stack(
+        [np.bincount(flat, np.repeat(n[:, i], c.shape[1]), minlength=len(v)) for i in range(dim)],
+        axis=1,
+    )
+    return normalize(acc)
+
+
+def mesh_normals(mesh: Mesh4 | Mesh3, orient: bool = True) -> np.ndarray:
+    """The mesh's own normals where it carries them, else averaged cell normals (see above)."""
+    if mesh.normals is not None:
+        return mesh.normals
+    if mesh.cell_size != mesh.DIM:
+        raise GeometryError(
+            f"{type(mesh).__name__} {mesh.name!r} has {mesh.kind}: normals need "
+            f"{'tetrahedra' if mesh.DIM == 4 else 'triangles'} (thicken points, curves and "
+            "surfaces first: server.fourd.thicken.thicken)"
+        )
+    return vertex_normals(mesh.vertices, mesh.cells, orient=orient)
+
+
+def with_normals(mesh: Mesh4 | Mesh3, orient: bool = True) -> Mesh4 | Mesh3:
+    """The mesh with its normals filled in (unchanged if it already has them)."""
+    if mesh.normals is not None:
+        return mesh
+    return mesh.with_vertices(mesh.vertices, mesh_normals(mesh, orient=orient))
+
+
+def double_cover(mesh: Mesh4 | Mesh3) -> Mesh4 | Mesh3:
+    """Both sides of a one-sided (or open) hypersurface: a copy with reversed cells and normals."""
+    n = mesh_normals(mesh)
+    nv = len(mesh.vertices)
+    cells = mesh.cells.copy()
+    cells[:, [-2, -1]] = cells[:, [-1, -2]]
+    return type(mesh)(
+        np.concatenate([mesh.vertices, mesh.vertices]),
+        np.concatenate([mesh.cells, cells + nv]),
+        {k: np.concatenate([s, s]) for k, s in mesh.scalars.items()},
+        np.concatenate([n, -n]),
+        mesh.name,
+    )

@@ -1,0 +1,379 @@
+"""Thickening (Hanson & Heng, Table 1 and Eq. 7): points, curves and surfaces made 3-manifolds.
+
+A d-manifold in 4D gets a (3 - d)-sphere of radius r in its normal space at every point: a
+surface a circle, a curve a 2-sphere, a point a 3-sphere. The result is a tetrahedral Mesh4
+whose vertex normals are exact (the unit vector from the base point, Eq. 7), ready to be lit,
+projected and sliced like any other 3-manifold.
+
+Normal spaces come from analytic tangents when the surface supplies them, else from the mesh:
+the area-weighted sum of the projectors onto the incident triangles' planes, whose smallest
+eigenvectors span the normal plane (no division by a tangent length, so stable at poles and
+zero tangents). Vertices with no usable triangle take the normal space of their neighbours.
+Frames (N1, N2) are carried from vertex to vertex by projection (a discrete parallel transport)
+along a breadth-first tree, and every mesh edge records how the circle samples at its two ends
+line up (a shift and possibly a reversal), so frames need not be globally consistent: the
+normal bundles of the Steiner surface and of other one-sided surfaces are handled without a
+double cover, since the circle bundle of a surface in 4D is a closed 3-manifold whichever side
+is which. Where the rounding of those shifts disagrees around a triangle (only along the seam
+of the transport tree), the tube has a crack of at most one circle step there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from server.fourd.mesh import GeometryError, Mesh4
+from server.fourd.normals import bfs_tree, connected_labels, normalize
+
+_EYE4 = np.eye(4)
+
+
+def _edges(cells: np.ndarray) -> np.ndarray:
+    """Unique undirected edges (i < j) of a simplicial cell array."""
+    k = cells.shape[1]
+    pairs = [cells[:, [i, j]] for i in range(k) for j in range(i + 1, k)]
+    e = np.sort(np.concatenate(pairs), axis=1)
+    e = e[e[:, 0] != e[:, 1]]
+    return np.unique(e, axis=0) if len(e) else e.reshape(0, 2)
+
+
+def _accumulate(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """Sum (M, ...) values into n bins by index, vectorised per component."""
+    flat = values.reshape(len(values), -1)
+    out = np.stack([np.bincount(index, flat[:, i], minlength=n) for i in range(flat.shape[1])], 1)
+    return out.reshape((n,) + values.shape[1:])
+
+
+def _span_projector(vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Projector onto span of (M, d, 4) vectors and whether they span d dimensions."""
+    g = np.einsum("mik,mjk->mij", vectors, vectors)
+    d = vectors.shape[1]
+    scale = np.maximum(np.einsum("mii->m", g), 1e-300)
+    if d == 1:
+        ok = g[:, 0, 0] > 1e-24
+        inv = np.where(ok, 1.0 / np.where(ok, g[:, 0, 0], 1.0), 0.0)[:, None, None]
+    else:
+        det = g[:, 0, 0] * g[:, 1, 1] - g[:, 0, 1] * g[:, 1, 0]
+        ok = det > 1e-12 * scale**2
+        safe = np.where(ok, det, 1.0)
+        inv = np.stack(
+            [np.stack([g[:, 1, 1], -g[:, 0, 1]], -1), np.stack([-g[:, 1, 0], g[:, 0, 0]], -1)], 1
+        ) / safe[:, None, None]
+        inv = np.where(ok[:, None, None], inv, 0.0)
+    proj = np.einsum("mia,mij,mjb->mab", vectors, inv, vectors)
+    return proj, ok
+
+
+def _normal_projectors_from_mesh(vertices: np.ndarray, cells: np.ndarray):
+    """Per-vertex normal-space projectors from the incident cells (triangles or segments)."""
+    n = len(vertices)
+    p = vertices[cells]
+    edges = p[:, 1:] - p[:, :1]  # (M, d, 4) tangent vectors of each cell
+    proj, ok = _span_projector(edges)
+    d = edges.shape[1]
+    if d == 2:
+        weight = 0.5 * np.sqrt(np.maximum(
+            np.einsum("mi,mi->m", edges[:, 0], edges[:, 0])
+            * np.einsum("mi,mi->m", edges[:, 1], edges[:, 1])
+            - np.einsum("mi,mi->m", edges[:, 0], edges[:, 1]) ** 2, 0.0))
+    else:
+        weight = np.linalg.norm(edges[:, 0], axis=1)
+    weight = np.where(ok, weight, 0.0)
+    k = cells.shape[1]
+    tangent = _accumulate(cells.reshape(-1), np.repeat(proj * weight[:, None, None], k, 0), n)
+    total = _accumulate(cells.reshape(-1), np.repeat(weight, k), n)
+    vals, vecs = np.linalg.eigh(tangent)  # ascending: the first 4 - d span the normal space
+    basis = np.swapaxes(vecs[:, :, : 4 - d], 1, 2)
+    valid = total > 0
+    # Tangent spread over more than d dimensions (a cusp, a pinch) still gives a best fit.
+    pn = np.einsum("nik,nil->nkl", basis, basis)
+    return pn, valid
+
+
+def _normal_projectors_from_tangents(tangents: np.ndarray):
+    """Normal-space projectors I - T T^+ from analytic tangents (N, d, 4)."""
+    proj, ok = _span_projector(np.asarray(tangents, dtype=float))
+    return _EYE4 - proj, ok
+
+
+def _fill_from_neighbours(pn: np.ndarray, valid: np.ndarray, edges: np.ndarray, m: int):
+    """Give invalid vertices the mean normal space of their valid neighbours, ring by ring."""
+    n = len(pn)
+    valid = valid.copy()
+    pn = pn.copy()
+    a, b = edges[:, 0], edges[:, 1]
+    while not valid.all():
+        src = np.concatenate([a, b])
+        dst = np.concatenate([b, a])
+        use = valid[src] & ~valid[dst]
+        if not use.any():
+            break
+        acc = _accumulate(dst[use], pn[src[use]], n)
+        got = np.zeros(n, dtype=bool)
+        got[dst[use]] = True
+        _, vecs = np.linalg.eigh(acc[got])
+        basis = np.swapaxes(vecs[:, :, 4 - m:], 1, 2)
+        pn[got] = np.einsum("nik,nil->nkl", basis, basis)
+        valid |= got
+    if not valid.all():
+        # An isolated vertex with no usable neighbour: any normal space is as good as another.
+        default = np.zeros((4, 4))
+        default[4 - m:, 4 - m:] = np.eye(m)
+        pn[~valid] = default
+    return pn
+
+
+def _basis_of(pn: np.ndarray, m: int) -> np.ndarray:
+    _, vecs = np.linalg.eigh(pn)
+    return np.swapaxes(vecs[:, :, 4 - m:], 1, 2)
+
+
+def _transport(parent_frame: np.ndarray, pn_child: np.ndarray, own: np.ndarray) -> np.ndarray:
+    """Project the parent's frame into the child's normal space and re-orthonormalise it.
+
+    Vectors that project to (almost) nothing are replaced by the child's own basis vectors
+    before Gram-Schmidt, so the result is always an orthonormal frame.
+    """
+    m = parent_frame.shape[1]
+    cand = np.einsum("nkl,nil->nik", pn_child, parent_frame)
+    out = np.empty_like(cand)
+    for i in range(m):
+        v = cand[:, i]
+        for j in range(i):
+            v = v - np.einsum("nk,nk->n", v, out[:, j])[:, None] * out[:, j]
+        ok = np.linalg.norm(v, axis=1) > 1e-6
+        if not ok.all():
+            # Pick the child's own basis vector least aligned with what is already there.
+            alt = own.copy()
+            for j in range(i):
+                alt = alt - np.einsum("nak,nk->na", alt, out[:, j])[:, :, None] * out[:, None, j]
+            best = np.argmax(np.linalg.norm(alt, axis=2), axis=1)
+            v = np.where(ok[:, None], v, alt[np.arange(len(alt)), best])
+        out[:, i] = normalize(v)
+    return out
+
+
+def normal_frames(
+    vertices: np.ndarray,
+    cells: np.ndarray,
+    tangents: np.ndarray | None = None,
+) -> np.ndarray:
+    """Orthonormal frames (N, 4 - d, 4) of the normal spaces of a d-mesh (d = 1 or 2) in 4D.
+
+    `tangents` (N, d, 4), when given, are analytic tangents; where they are degenerate (a zero
+    tangent at a pole) the mesh estimate is used, and where that fails too, the neighbours'.
+    Frames vary smoothly along a breadth-first tree of the mesh (discrete parallel transport).
+    """
+    v = np.asarray(vertices, dtype=float)
+    cells = np.asarray(cells, dtype=np.int64)
+    d = cells.shape[1] - 1
+    m = 4 - d
+    n = len(v)
+    pn, valid = _normal_projectors_from_mesh(v, cells)
+    if tangents is not None:
+        t = np.asarray(tangents, dtype=float)
+        if t.shape != (n, d, 4) or not np.all(np.isfinite(t)):
+            raise GeometryError(
+                f"analytic tangents must be finite with shape ({n}, {d}, 4), got {t.shape}"
+            )
+        pa, ok = _normal_projectors_from_tangents(t)
+        pn = np.where(ok[:, None, None], pa, pn)
+        valid = valid | ok
+    edges = _edges(cells)
+    pn = _fill_from_neighbours(pn, valid, edges, m)
+    own = _basis_of(pn, m)
+    frames = own.copy()
+    labels = connected_labels(n, edges[:, 0], edges[:, 1])
+    roots = np.nonzero(labels == np.arange(n))[0]
+    for child, parent, _ in bfs_tree(n, edges[:, 0], edges[:, 1], roots):
+        frames[child] = _transport(frames[parent], pn[child], own[child])
+    return frames
+
+
+def _edge_maps(frames: np.ndarray, edges: np.ndarray, k: int):
+    """For each edge (i < j): circle sample s at i meets sample (shift + sign * s) mod k at j."""
+    fa, fb = frames[edges[:, 0]], frames[edges[:, 1]]
+    a = np.einsum("eik,ejk->eij", fa, fb)  # (cos, sin) at i -> coordinates at j
+    det = a[:, 0, 0] * a[:, 1, 1] - a[:, 0, 1] * a[:, 1, 0]
+    sign = np.where(det < 0, -1, 1)
+    phi = np.arctan2(a[:, 0, 1], a[:, 0, 0])
+    shift = np.rint(phi * k / (2 * np.pi)).astype(np.int64) % k
+    return shift, sign
+
+
+# Dompierre et al.: a prism (bottom v0 v1 v2, top w0 w1 w2) split so that every quad face is
+# cut along the diagonal through its smallest global vertex id; the split of two prisms sharing
+# a quad then agrees. Positions 0..5 = v0 v1 v2 w0 w1 w2.
+_PRISM_ROTATIONS = np.array(
+    [[0, 1, 2, 3, 4, 5], [1, 2, 0, 4, 5, 3], [2, 0, 1, 5, 3, 4],
+     [3, 5, 4, 0, 2, 1], [4, 3, 5, 1, 0, 2], [5, 4, 3, 2, 1, 0]]
+)
+_SPLIT_A = np.array([[0, 1, 2, 5], [0, 1, 5, 4], [0, 4, 5, 3]])  # opposite quad cut v1-w2
+_SPLIT_B = np.array([[0, 1, 2, 4], [0, 4, 2, 5], [0, 4, 5, 3]])  # opposite quad cut v2-w1
+
+
+def split_prisms(prisms: np.ndarray) -> np.ndarray:
+    """Tetrahedra (3P, 4) of prisms (P, 6) given as global ids (v0, v1, v2, w0, w1, w2)."""
+    first = np.argmin(prisms, axis=1)
+    # The rotation that brings the smallest id to position 0 (v0), keeping prism structure.
+    rot = _PRISM_ROTATIONS[first]
+    p = np.take_along_axis(prisms, rot, axis=1)
+    cut_a = np.minimum(p[:, 1], p[:, 5]) < np.minimum(p[:, 2], p[:, 4])
+    tets_a = p[:, _SPLIT_A]
+    tets_b = p[:, _SPLIT_B]
+    return np.where(cut_a[:, None, None], tets_a, tets_b).reshape(-1, 4)
+
+
+def thicken_surface(
+    mesh: Mesh4,
+    radius: float,
+    segments: int = 12,
+    tangents: np.ndarray | None = None,
+) -> Mesh4:
+    """A triangle Mesh4 swept by a circle of `radius` in its normal plane (Eq. 7): tetrahedra.
+
+    Vertex i, sample s sits at x_i + r (cos t_s N1_i + sin t_s N2_i), t_s = 2 pi s / segments,
+    with that unit vector as its exact normal. Scalars are carried over and 'theta' is added.
+    """
+    _check_input(mesh, 3, "thicken_surface", radius)
+    if segments < 3:
+        raise GeometryError(f"a thickening circle needs at least 3 segments, got {segments}")
+    k = int(segments)
+    frames = normal_frames(mesh.vertices, mesh.cells, tangents)
+    theta = 2 * np.pi * np.arange(k) / k
+    circle = np.stack([np.cos(theta), np.sin(theta)], 1)  # (k, 2)
+    normals = np.einsum("sj,njk->nsk", circle, frames)  # (N, k, 4)
+    verts = mesh.vertices[:, None, :] + radius * normals
+    edges = _edges(mesh.cells)
+    shift, sign = _edge_maps(frames, edges, k)
+    tri = np.sort(mesh.cells, axis=1)
+    tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2])]
+    # Edge lookup for (a, b) and (a, c) with a the smallest id of the triangle.
+    nv = len(mesh.vertices)
+    keys = edges[:, 0] * nv + edges[:, 1]
+    e_ab = np.searchsorted(keys, tri[:, 0] * nv + tri[:, 1])
+    e_ac = np.searchsorted(keys, tri[:, 0] * nv + tri[:, 2])
+    s = np.arange(k)
+    s1 = (s + 1) % k
+
+    def ring(vertex, e, samples):
+        if e is None:
+            return vertex[:, None] * k + samples[None, :]
+        return vertex[:, None] * k + (shift[e][:, None] + sign[e][:, None] * samples) % k
+
+    prisms = np.stack(
+        [ring(tri[:, 0], None, s), ring(tri[:, 1], e_ab, s), ring(tri[:, 2], e_ac, s),
+         ring(tri[:, 0], None, s1), ring(tri[:, 1], e_ab, s1), ring(tri[:, 2], e_ac, s1)], -1
+    ).reshape(-1, 6)
+    tets = split_prisms(prisms)
+    scalars = {name: np.repeat(values, k) for name, values in mesh.scalars.items()}
+    scalars["theta"] = np.tile(theta, nv)
+    return Mesh4(verts.reshape(-1, 4), tets, scalars, normals.reshape(-1, 4), mesh.name)
+
+
+def _sphere2(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
+    """A unit 2-sphere: an octahedron with each face split 4^subdivisions times, projected."""
+    verts = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    faces = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4],
+                      [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    for _ in range(subdivisions):
+        e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), 1)
+        uniq, inv = np.unique(e, axis=0, return_inverse=True)
+        mids = len(verts) + inv.reshape(3, -1).T  # midpoint ids of edges 01, 12, 20
+        verts = np.concatenate([verts, 0.5 * (verts[uniq[:, 0]] + verts[uniq[:, 1]])])
+        a, b, c = faces.T
+        ab, bc, ca = mids.T
+        faces = np.concatenate([np.stack(f, 1) for f in
+                                ([a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca])])
+    return normalize(verts), faces
+
+
+def thicken_curve(mesh: Mesh4, radius: float, subdivisions: int = 1) -> Mesh4:
+    """A segment Mesh4 swept by a 2-sphere of `radius` in its normal 3-space: tetrahedra.
+
+    The sphere is an octahedron subdivided `subdivisions` times; frames are carried along the
+    curve, so a closed curve may show one crack at the tree's seam.
+    """
+    _check_input(mesh, 2, "thicken_curve", radius)
+    sv, sf = _sphere2(int(subdivisions))
+    ns = len(sv)
+    frames = normal_frames(mesh.vertices, mesh.cells)  # (N, 3, 4)
+    normals = np.einsum("sj,njk->nsk", sv, frames)
+    verts = mesh.vertices[:, None, :] + radius * normals
+    seg = mesh.cells[mesh.cells[:, 0] != mesh.cells[:, 1]]
+    a, b = seg[:, 0], seg[:, 1]
+    prisms = np.concatenate(
+        [a[:, None, None] * ns + sf[None], b[:, None, None] * ns + sf[None]], axis=2
+    ).reshape(-1, 6)
+    nv = len(mesh.vertices)
+    scalars = {name: np.repeat(values, ns) for name, values in mesh.scalars.items()}
+    return Mesh4(verts.reshape(-1, 4), split_prisms(prisms), scalars,
+                 normals.reshape(-1, 4), mesh.name) if nv else mesh
+
+
+def sphere3_mesh(resolution: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """A unit 3-sphere as tetrahedra: the tesseract's boundary cubes, Kuhn-split, projected.
+
+    `resolution` cubes per edge of each of the 8 boundary cubes (48 r^3 tetrahedra). The Kuhn
+    split along global axes makes neighbouring cubes' triangulations agree on shared squares.
+    """
+    r = int(resolution)
+    if r < 1:
+        raise GeometryError(f"3-sphere resolution must be >= 1, got {resolution}")
+    grid = np.stack(np.meshgrid(*[np.arange(r)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    perms = np.array([[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]])
+    steps = np.eye(3, dtype=np.int64)[perms]  # (6, 3, 3): axis order of each Kuhn tetrahedron
+    path = np.concatenate([np.zeros((6, 1, 3), np.int64), np.cumsum(steps, axis=1)], axis=1)
+    local = grid[:, None, None, :] + path[None]  # (r^3, 6, 4, 3)
+    points = []
+    for axis in range(4):
+        others = [i for i in range(4) if i != axis]
+        for side in (0, r):
+            p = np.zeros(local.shape[:-1] + (4,), dtype=np.int64)
+            p[..., others] = local
+            p[..., axis] = side
+            points.append(p.reshape(-1, 4))
+    lattice = np.concatenate(points)
+    uniq, inv = np.unique(lattice, axis=0, return_inverse=True)
+    verts = normalize(uniq.astype(float) / r * 2.0 - 1.0)
+    return verts, inv.reshape(-1, 4)
+
+
+def thicken_points(mesh: Mesh4, radius: float, resolution: int = 1) -> Mesh4:
+    """Each vertex of a Mesh4 becomes a small 3-sphere of `radius` (tetrahedra, exact normals)."""
+    if not isinstance(mesh, Mesh4):
+        raise GeometryError(f"thicken_points needs a Mesh4, got {type(mesh).__name__}")
+    _check_radius(radius)
+    sv, st = sphere3_mesh(resolution)
+    n, ns = len(mesh.vertices), len(sv)
+    verts = mesh.vertices[:, None, :] + radius * sv[None]
+    cells = (np.arange(n)[:, None, None] * ns + st[None]).reshape(-1, 4)
+    scalars = {name: np.repeat(values, ns) for name, values in mesh.scalars.items()}
+    return Mesh4(verts.reshape(-1, 4), cells, scalars, np.tile(sv, (n, 1)), mesh.name)
+
+
+def thicken(mesh: Mesh4, radius: float, **options) -> Mesh4:
+    """Any Mesh4 made a lightable 3-manifold: points, curves or surfaces thickened; tetrahedra
+    pass through unchanged. Options go to thicken_points / thicken_curve / thicken_surface."""
+    kind = mesh.kind
+    if kind == "tetrahedra":
+        return mesh
+    if kind == "triangles":
+        return thicken_surface(mesh, radius, **options)
+    if kind == "segments":
+        return thicken_curve(mesh, radius, **options)
+    return thicken_points(mesh, radius, **options)
+
+
+def _check_radius(radius: float) -> None:
+    if not (np.isfinite(radius) and radius > 0):
+        raise GeometryError(f"thickening radius must be a finite number > 0, got {radius!r}")
+
+
+def _check_input(mesh: Mesh4, cell_size: int, who: str, radius: float) -> None:
+    if not isinstance(mesh, Mesh4):
+        raise GeometryError(f"{who} needs a Mesh4, got {type(mesh).__name__}")
+    if mesh.cell_size != cell_size:
+        raise GeometryError(f"{who} needs {('', '', 'segments', 'triangles')[cell_size]}, "
+                            f"got {mesh.kind} in {mesh.name!r}")
+    _check_radius(radius)
