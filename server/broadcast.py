@@ -1,0 +1,612 @@
+"""The websocket server the screens connect to: one encoded frame, many clients, newest wins.
+
+`Broadcaster` speaks the display protocol (`protocol.display`, subprotocol ``hypercave.v1``,
+permessage-deflate off). The pipeline hands it frames that are already encoded, once, and it
+puts the same bytes in every client's one-frame slot: a newer frame replaces one not yet sent,
+so a slow or stalled client never delays the others and never makes memory grow. Each client
+has a writer task that drains its slot; the websocket's own write buffer is bounded by
+`write_limit`, beyond which the writer waits on the socket while the slot keeps being replaced.
+
+With `sync`, frames go to the displays in two phases: frame k is released to every display once
+each member of the barrier presented k-1; `swap` k follows once each member reported k ready
+(a `stats` for k, presented or not). A member that misses `sync_timeout_s` leaves the barrier
+(counted; it still gets every frame and swap) and rejoins once it reports the newest released
+frame ready within the timeout of its release, i.e. once it keeps up again.
+
+Incoming messages come in one at a time per connection: malformed ones get an `error` reply,
+one log line (rate-limited per client), and a count; the connection stays open. Control
+messages need the token (compared in constant time) or, without a configured token, a loopback
+peer; accepted ones wait in a queue the pipeline drains with `take_controls()`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import hmac
+import ipaddress
+import logging
+import time
+from collections import deque
+from collections.abc import Collection, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from protocol.display import (
+    MAX_CLIENT_MESSAGE_BYTES,
+    SERVER_TYPES,
+    SUBPROTOCOL,
+    Control,
+    DecodeStats,
+    DisplayProtocolError,
+    Error,
+    ErrorCode,
+    Hello,
+    Stats,
+    Swap,
+    Welcome,
+    decode,
+    encode,
+    error_for,
+    type_of,
+)
+
+log = logging.getLogger("hypercave.broadcast")
+
+#: websockets closes a connection whose message exceeds this (code 1009); anything between
+#: `max_incoming_bytes` and this gets an `error` and the connection stays open.
+HARD_INCOMING_LIMIT = 1 << 20
+
+
+class BroadcastError(RuntimeError):
+    """The display server cannot start or run (address in use, bad configuration)."""
+
+
+@dataclass
+class BroadcastConfig:
+    """How the display server listens and behaves."""
+
+    host: str = "127.0.0.1"
+    port: int = 8765
+    control_token: str | None = None
+    sync: bool = False
+    sync_timeout_s: float = 0.1
+    server_version: str = ""
+    tracker_rate_hz: float = 80.0
+    scene: str = ""
+    mode: str = "projection"
+    room: dict[str, Any] = field(default_factory=dict)
+    max_incoming_bytes: int = MAX_CLIENT_MESSAGE_BYTES
+    write_limit: int = 1 << 16
+    ping_interval_s: float | None = 20.0
+    close_timeout_s: float = 1.0
+    max_pending_controls: int = 256
+
+
+@dataclass
+class BroadcastCounters:
+    """What the server did since it started; read by the status line and the tests."""
+
+    connections: int = 0
+    disconnects: int = 0
+    frames_published: int = 0
+    frames_sent: int = 0
+    frames_replaced: int = 0  # a client's unsent frame replaced by a newer one (per client)
+    meshes_sent: int = 0
+    swaps_sent: int = 0
+    status_sent: int = 0
+    stats_received: int = 0
+    controls_accepted: int = 0
+    controls_refused: int = 0
+    controls_dropped: int = 0  # accepted but the queue was full: the oldest went
+    barrier_timeouts: int = 0
+    barrier_rejoins: int = 0
+    errors: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def malformed(self) -> int:
+        """Incoming messages answered with an error."""
+        return sum(self.errors.values())
+
+
+@dataclass(eq=False)
+class ClientState:
+    """One connection: who it is and what is waiting to be written to it."""
+
+    id: int
+    peer: str
+    loopback: bool
+    ws: Any
+    hello: Hello | None = None
+    authorized: bool = False
+    wants_frames: bool = False
+    wants_status: bool = False
+    replies: deque = field(default_factory=lambda: deque(maxlen=16))
+    meshes: dict[str, bytes] = field(default_factory=dict)
+    frame: bytes | None = None
+    frame_id: int = -1
+    swap: bytes | None = None
+    status: bytes | None = None
+    wake: asyncio.Event = field(default_factory=asyncio.Event)
+    in_barrier: bool = False
+    reported_id: int = -1  # newest frame this display reported (ready or presented)
+    presented_id: int = -1  # newest frame it reported presented
+    frames_sent: int = 0
+    frames_replaced: int = 0
+    errors: int = 0
+    logged_at: float = -1e9
+    log_suppressed: int = 0
+
+    @property
+    def role(self) -> str:
+        """The role from hello ('' before it)."""
+        return self.hello.role if self.hello else ""
+
+    def next_message(self) -> bytes | None:
+        """What to write next: replies, then meshes, then the frame, its swap, then status."""
+        if self.replies:
+            return self.replies.popleft()
+        if self.meshes:
+            key = next(iter(self.meshes))
+            return self.meshes.pop(key)
+        if self.frame is not None:
+            data, self.frame = self.frame, None
+            self.frames_sent += 1
+            return data
+        if self.swap is not None:
+            data, self.swap = self.swap, None
+            return data
+        if self.status is not None:
+            data, self.status = self.status, None
+            return data
+        return None
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host.split("%", 1)[0]).is_loopback
+    except ValueError:
+        return False
+
+
+def _percentile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    k = (len(ordered) - 1) * q
+    lo = int(k)
+    hi = min(lo + 1, len(ordered) - 1)
+    return ordered[lo] + (ordered[hi] - ordered[lo]) * (k - lo)
+
+
+class Broadcaster:
+    """The display websocket server; see the module docstring for its guarantees."""
+
+    def __init__(self, config: BroadcastConfig | None = None) -> None:
+        self.config = config or BroadcastConfig()
+        if not self.config.server_version:
+            from hypercave import __version__
+
+            self.config.server_version = __version__
+        self.counters = BroadcastCounters()
+        self.decode_stats = DecodeStats()
+        self._clients: dict[int, ClientState] = {}
+        self._next_id = 1
+        self._server: Any = None
+        self._meshes: dict[str, bytes] = {}  # object id -> current mesh message (late joiners)
+        self._last_frame: tuple[int, bytes] | None = None  # newest released frame
+        self._sensor_times: dict[int, float] = {}
+        self._sensor_order: deque[int] = deque()
+        self._latency: deque[float] = deque(maxlen=2048)
+        self._controls: deque[Control] = deque()
+        # --sync state
+        self._held: tuple[int, bytes] | None = None
+        self._held_meshes: dict[str, bytes] = {}
+        self._released_id = -1
+        self._released_at = 0.0
+        self._swapped_id = -1
+        self._last_swap: bytes | None = None
+        self._release_timer: asyncio.TimerHandle | None = None
+        self._swap_timer: asyncio.TimerHandle | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+
+    async def start(self) -> None:
+        """Bind and start accepting connections; BroadcastError if the address is unusable."""
+        from websockets.asyncio.server import serve
+
+        self._loop = asyncio.get_running_loop()
+        try:
+            self._server = await serve(
+                self._handle,
+                self.config.host,
+                self.config.port,
+                subprotocols=[SUBPROTOCOL],
+                compression=None,
+                max_size=HARD_INCOMING_LIMIT,
+                max_queue=64,
+                write_limit=self.config.write_limit,
+                ping_interval=self.config.ping_interval_s,
+                close_timeout=self.config.close_timeout_s,
+            )
+        except OSError as exc:
+            raise BroadcastError(
+                f"cannot listen on {self.config.host}:{self.config.port}: {exc.strerror or exc}"
+            ) from exc
+        log.info("display server listening on %s", self.url)
+
+    async def stop(self) -> None:
+        """Close every connection and stop listening."""
+        for timer in (self._release_timer, self._swap_timer):
+            if timer is not None:
+                timer.cancel()
+        if self._server is not None:
+            self._server.close()
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(self._server.wait_closed(), 5.0)
+            self._server = None
+
+    async def __aenter__(self) -> Broadcaster:
+        await self.start()
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.stop()
+
+    @property
+    def port(self) -> int:
+        """The bound port (the real one when configured with port 0)."""
+        if self._server is None:
+            return self.config.port
+        return int(next(iter(self._server.sockets)).getsockname()[1])
+
+    @property
+    def url(self) -> str:
+        """ws://host:port of this server."""
+        host = self.config.host
+        host = f"[{host}]" if ":" in host else host
+        return f"ws://{host}:{self.port}"
+
+    # ------------------------------------------------------------------ what the pipeline calls
+
+    def publish_frame(
+        self,
+        frame_id: int,
+        data: bytes,
+        meshes: Mapping[str, bytes] | None = None,
+        sensor_time: float | None = None,
+        retain: Collection[str] | None = None,
+    ) -> None:
+        """Hand one encoded frame (and the encoded meshes it introduces) to every client.
+
+        `meshes` maps object id -> an encoded `mesh` message that must reach a client before this
+        frame; `retain`, when given, lists the objects still in the scene (others are forgotten
+        for clients that join later). Never blocks: it only fills slots.
+        """
+        self.counters.frames_published += 1
+        if sensor_time is not None:
+            self._sensor_times[frame_id] = sensor_time
+            self._sensor_order.append(frame_id)
+            while len(self._sensor_order) > 512:
+                self._sensor_times.pop(self._sensor_order.popleft(), None)
+        if retain is not None:
+            for key in [k for k in self._meshes if k not in retain]:
+                del self._meshes[key]
+        if meshes:
+            self._meshes.update(meshes)
+        if not self.config.sync:
+            self._deliver(frame_id, data, meshes or {})
+            return
+        if self._held is not None:
+            self.counters.frames_replaced += 1
+        self._held = (frame_id, data)
+        if meshes:
+            self._held_meshes.update(meshes)
+        self._try_release()
+
+    def publish_status(self, data: bytes) -> None:
+        """Hand one encoded `status` message to every monitor (newest replaces unsent)."""
+        for client in self._clients.values():
+            if client.wants_status:
+                client.status = data
+                client.wake.set()
+
+    def take_controls(self) -> list[Control]:
+        """The control messages accepted since the last call, oldest first."""
+        out = list(self._controls)
+        self._controls.clear()
+        return out
+
+    def clients(self, role: str | None = None) -> int:
+        """Connected clients that said hello (of `role`, when given)."""
+        return sum(
+            1 for c in self._clients.values() if c.hello and (role is None or c.role == role)
+        )
+
+    def client_states(self) -> list[ClientState]:
+        """A snapshot of the connections (for tests and the status line)."""
+        return list(self._clients.values())
+
+    def latency_ms(self) -> tuple[float, float] | None:
+        """End-to-end latency p50 and p99 over the last 2048 presented frames, or None."""
+        if not self._latency:
+            return None
+        values = list(self._latency)
+        return _percentile(values, 0.5), _percentile(values, 0.99)
+
+    def reset_latency(self) -> None:
+        """Forget the latency samples (a benchmark's warm-up)."""
+        self._latency.clear()
+
+    def update_welcome(self, **fields: Any) -> None:
+        """Change what later `welcome`s say (scene, mode, room, tracker_rate_hz)."""
+        for key, value in fields.items():
+            if not hasattr(self.config, key):
+                raise BroadcastError(f"no welcome field {key!r}")
+            setattr(self.config, key, value)
+
+    # ------------------------------------------------------------------ delivery
+
+    def _deliver(self, frame_id: int, data: bytes, meshes: Mapping[str, bytes]) -> None:
+        self._last_frame = (frame_id, data)
+        for client in self._clients.values():
+            if not client.wants_frames:
+                continue
+            if meshes:
+                client.meshes.update(meshes)
+            if client.frame is not None:
+                client.frames_replaced += 1
+                self.counters.frames_replaced += 1
+            client.frame = data
+            client.frame_id = frame_id
+            client.wake.set()
+
+    def _members(self) -> list[ClientState]:
+        return [c for c in self._clients.values() if c.in_barrier and c.wants_frames]
+
+    def _try_release(self) -> None:
+        """--sync: release the held frame if every member presented the previous one."""
+        if self._held is None:
+            return
+        if self._released_id >= 0 and self._swapped_id < self._released_id:
+            return  # the previous frame's swap is still pending
+        waiting = [c for c in self._members() if c.presented_id < self._released_id]
+        if waiting:
+            if self._release_timer is None and self._loop is not None:
+                self._release_timer = self._loop.call_later(
+                    self.config.sync_timeout_s, self._release_timeout
+                )
+            return
+        self._release()
+
+    def _release_timeout(self) -> None:
+        self._release_timer = None
+        for c in self._members():
+            if c.presented_id < self._released_id:
+                self._leave_barrier(c, "present")
+        self._try_release()
+
+    def _release(self) -> None:
+        if self._release_timer is not None:
+            self._release_timer.cancel()
+            self._release_timer = None
+        frame_id, data = self._held  # type: ignore[misc]
+        meshes, self._held, self._held_meshes = self._held_meshes, None, {}
+        self._released_id = frame_id
+        self._released_at = time.monotonic()
+        self._deliver(frame_id, data, meshes)
+        self._try_swap()
+
+    def _try_swap(self) -> None:
+        if self._swapped_id >= self._released_id:
+            return
+        waiting = [c for c in self._members() if c.reported_id < self._released_id]
+        if waiting:
+            if self._swap_timer is None and self._loop is not None:
+                self._swap_timer = self._loop.call_later(
+                    self.config.sync_timeout_s, self._swap_timeout
+                )
+            return
+        self._send_swap()
+
+    def _swap_timeout(self) -> None:
+        self._swap_timer = None
+        for c in self._members():
+            if c.reported_id < self._released_id:
+                self._leave_barrier(c, "ready")
+        self._try_swap()
+
+    def _send_swap(self) -> None:
+        if self._swap_timer is not None:
+            self._swap_timer.cancel()
+            self._swap_timer = None
+        self._swapped_id = self._released_id
+        data = encode(Swap(frame_id=self._released_id, members=len(self._members())))
+        self._last_swap = data
+        for client in self._clients.values():
+            if client.wants_frames and client.role == "display":
+                client.swap = data
+                client.wake.set()
+        self.counters.swaps_sent += 1
+        self._try_release()
+
+    def _leave_barrier(self, client: ClientState, phase: str) -> None:
+        client.in_barrier = False
+        self.counters.barrier_timeouts += 1
+        log.warning(
+            "client %d (%s) missed the %s barrier for frame %d; it leaves the barrier",
+            client.id, client.peer, phase, self._released_id,
+        )
+
+    # ------------------------------------------------------------------ connections
+
+    async def _handle(self, ws: Any) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        peer_host = str(ws.remote_address[0]) if ws.remote_address else ""
+        client = ClientState(
+            id=self._next_id, peer=f"{peer_host}:{ws.remote_address[1] if peer_host else ''}",
+            loopback=_is_loopback(peer_host), ws=ws,
+        )
+        self._next_id += 1
+        self._clients[client.id] = client
+        self.counters.connections += 1
+        writer = asyncio.create_task(self._write_loop(client))
+        try:
+            async for data in ws:
+                self._on_message(client, data)
+        except ConnectionClosed:
+            pass
+        finally:
+            self._clients.pop(client.id, None)
+            self.counters.disconnects += 1
+            writer.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await writer
+            if self.config.sync:
+                # A leaving member must not hold the others up.
+                self._try_swap()
+                self._try_release()
+            log.info("client %d (%s, %s) disconnected", client.id, client.role, client.peer)
+
+    async def _write_loop(self, client: ClientState) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        try:
+            while True:
+                await client.wake.wait()
+                client.wake.clear()
+                while (data := client.next_message()) is not None:
+                    await client.ws.send(data)
+        except ConnectionClosed:
+            pass
+
+    def _reply(self, client: ClientState, data: bytes) -> None:
+        client.replies.append(data)
+        client.wake.set()
+
+    def _reject(self, client: ClientState, exc: DisplayProtocolError, ref: str | None) -> None:
+        """Answer a message with `error`, count it, and log one line (rate-limited)."""
+        self.counters.errors[exc.code] = self.counters.errors.get(exc.code, 0) + 1
+        client.errors += 1
+        self._reply(client, error_for(exc, ref))
+        now = time.monotonic()
+        if client.errors <= 5 or now - client.logged_at >= 1.0:
+            extra = f" ({client.log_suppressed} more since)" if client.log_suppressed else ""
+            log.warning("client %d (%s): %s%s", client.id, client.peer, exc, extra)
+            client.logged_at = now
+            client.log_suppressed = 0
+        else:
+            client.log_suppressed += 1
+
+    def _on_message(self, client: ClientState, data: Any) -> None:
+        try:
+            if isinstance(data, str):
+                raise DisplayProtocolError(ErrorCode.NOT_BINARY, "text frames are not accepted")
+            message = decode(data, self.decode_stats, self.config.max_incoming_bytes)
+        except DisplayProtocolError as exc:
+            ref = type_of(data) if isinstance(data, bytes) else None
+            self._reject(client, exc, ref)
+            return
+        if message is None:
+            return  # an unknown type: counted by decode_stats, ignored
+        try:
+            self._dispatch(client, message)
+        except DisplayProtocolError as exc:
+            self._reject(client, exc, getattr(message, "TYPE", None))
+
+    def _dispatch(self, client: ClientState, message: Any) -> None:
+        kind = message.TYPE
+        if kind in SERVER_TYPES and kind != "error":
+            raise DisplayProtocolError(ErrorCode.UNEXPECTED, f"{kind} is a server message")
+        if isinstance(message, Hello):
+            self._on_hello(client, message)
+            return
+        if client.hello is None:
+            raise DisplayProtocolError(ErrorCode.UNEXPECTED, f"send hello before {kind}")
+        if isinstance(message, Stats):
+            self._on_stats(client, message)
+        elif isinstance(message, Control):
+            self._on_control(client, message)
+        elif isinstance(message, Error):
+            log.info("client %d reports error %s: %s", client.id, message.code, message.message)
+
+    def _token_ok(self, token: str | None) -> bool:
+        expected = self.config.control_token
+        if not expected:
+            return False
+        # Constant time, so the comparison leaks nothing about how much of a guess was right.
+        return token is not None and hmac.compare_digest(token.encode(), expected.encode())
+
+    def _control_allowed(self, client: ClientState, token: str | None) -> bool:
+        if self.config.control_token:
+            return self._token_ok(token)
+        return client.loopback
+
+    def _on_hello(self, client: ClientState, hello: Hello) -> None:
+        if client.hello is not None:
+            raise DisplayProtocolError(ErrorCode.UNEXPECTED, "hello was already sent")
+        client.hello = hello
+        client.authorized = self._control_allowed(client, hello.token)
+        caps = set(hello.capabilities)
+        client.wants_frames = hello.role == "display" or "frames" in caps
+        client.wants_status = hello.role == "monitor" or "status" in caps
+        cfg = self.config
+        self._reply(client, encode(Welcome(
+            server_version=cfg.server_version, client_id=client.id, role=hello.role,
+            tracker_rate_hz=cfg.tracker_rate_hz, frame_rate_hz=cfg.tracker_rate_hz,
+            sync=cfg.sync, control_allowed=client.authorized, scene=cfg.scene, mode=cfg.mode,
+            room=cfg.room,
+        )))
+        if client.wants_frames:
+            client.meshes.update(self._meshes)
+            if self._last_frame is not None:
+                client.frame_id, client.frame = self._last_frame
+            if cfg.sync and hello.role == "display":
+                # A new screen joins the barrier at once, with the frame the others show and
+                # its swap, so it can present and report like them.
+                client.in_barrier = True
+                if self._last_frame is not None and self._swapped_id == self._last_frame[0]:
+                    client.swap = self._last_swap
+        log.info("client %d (%s) hello: %s role=%s wall=%s eye=%s", client.id, client.peer,
+                 hello.client, hello.role, hello.wall, hello.eye)
+
+    def _on_stats(self, client: ClientState, stats: Stats) -> None:
+        self.counters.stats_received += 1
+        client.reported_id = max(client.reported_id, stats.frame_id)
+        if stats.presented:
+            client.presented_id = max(client.presented_id, stats.frame_id)
+            if stats.latency_ms is not None:
+                self._latency.append(stats.latency_ms)
+            else:
+                sensor_time = self._sensor_times.get(stats.frame_id)
+                if sensor_time is not None:
+                    self._latency.append((time.time() - sensor_time) * 1000.0)
+        if not self.config.sync or client.role != "display":
+            return
+        if not client.in_barrier and self._keeps_up(stats):
+            client.in_barrier = True
+            self.counters.barrier_rejoins += 1
+        self._try_swap()
+        self._try_release()
+
+    def _keeps_up(self, stats: Stats) -> bool:
+        """Whether a display outside the barrier may rejoin on this report: it reported the
+        newest released frame ready within the timeout of its release (or presented it before
+        its swap went out). A screen presenting only when the swap came proves nothing."""
+        if stats.frame_id < self._released_id:
+            return False
+        if not stats.presented:
+            return time.monotonic() - self._released_at <= self.config.sync_timeout_s
+        return self._released_id > self._swapped_id
+
+    def _on_control(self, client: ClientState, control: Control) -> None:
+        if not (client.authorized or self._control_allowed(client, control.token)):
+            self.counters.controls_refused += 1
+            why = ("a valid control token is required" if self.config.control_token
+                   else "control is accepted only from loopback when no token is set")
+            raise DisplayProtocolError(ErrorCode.UNAUTHORIZED, why)
+        self.counters.controls_accepted += 1
+        if len(self._controls) >= self.config.max_pending_controls:
+            self._controls.popleft()
+            self.counters.controls_dropped += 1
+        self._controls.append(control)
