@@ -1,0 +1,250 @@
+"""Scripted motion of the head and both hands, in the room frame (metres, +y up, -z forward).
+
+One implementation serves the TCP chassis simulator (which encodes the poses into records) and
+the in-process simulated source of server/tracking (which yields them as Samples directly).
+Sensor 0 is the head, 1 the left hand, 2 the right hand; further sensors ride on the body.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from protocol.motionstar.frames import quat_multiply, quat_normalise
+
+HEAD_HEIGHT_M = 1.70
+#: The walk goes this far out: beyond pi*R for R = 0.95 m (a 3 m CAVE walk to the antipode),
+#: with 20 % margin: 1.2 * pi * 0.95 = 3.58 m.
+WALK_OUT_M = 3.6
+WALK_LOOP_RADIUS_M = 1.0
+_OUT_S, _BACK_S, _LOOP_S = 4.0, 4.0, 8.0
+WALK_PERIOD_S = _OUT_S + _BACK_S + _LOOP_S
+
+
+class ScriptError(ValueError):
+    """A motion script that cannot be built (unknown name, unreadable CSV)."""
+
+
+@dataclass(frozen=True)
+class Poses:
+    """Every sensor's pose at one instant: positions (n, 3), quaternions (n, 4) w-first, buttons."""
+
+    positions_m: np.ndarray
+    quaternions_wxyz: np.ndarray
+    buttons: np.ndarray  # (n,) int
+
+
+def axis_angle_quat(axis: np.ndarray, angle: np.ndarray | float) -> np.ndarray:
+    """Quaternion (w, x, y, z) of a rotation by `angle` radians about the unit `axis`."""
+    a = np.asarray(angle, dtype=np.float64) / 2.0
+    axis = np.asarray(axis, dtype=np.float64)
+    return np.concatenate([np.cos(a)[..., None], np.sin(a)[..., None] * axis], axis=-1)
+
+
+def _yaw_pitch_roll(yaw: float, pitch: float = 0.0, roll: float = 0.0) -> np.ndarray:
+    q = axis_angle_quat(np.array([0.0, 1.0, 0.0]), yaw)
+    q = quat_multiply(q, axis_angle_quat(np.array([1.0, 0.0, 0.0]), pitch))
+    return quat_multiply(q, axis_angle_quat(np.array([0.0, 0.0, -1.0]), roll))
+
+
+class MotionScript:
+    """A deterministic function of time: `poses(t)` for `sensors` sensors."""
+
+    name = "script"
+
+    def __init__(self, sensors: int = 3) -> None:
+        if sensors < 1:
+            raise ScriptError("a motion script needs at least one sensor")
+        self.sensors = sensors
+
+    def body(self, t: float) -> tuple[np.ndarray, float, float]:
+        """Head position (3,), body yaw and head look-around yaw at time t (radians)."""
+        raise NotImplementedError
+
+    def hands(self, t: float) -> tuple[float, float, int]:
+        """Hand spread (m), forearm turn (rad) and the button bits of the right hand."""
+        spread = 0.25 + 0.15 * math.sin(2 * math.pi * t / 3.0)
+        turn = math.radians(60.0) * math.sin(2 * math.pi * t / 4.0)
+        button = 1 if math.sin(2 * math.pi * t / 6.0) > 0.5 else 0
+        return spread, turn, button
+
+    def poses(self, t: float) -> Poses:
+        """Every sensor's room-frame pose at time t seconds."""
+        head, body_yaw, look = self.body(t)
+        spread, turn, button = self.hands(t)
+        n = self.sensors
+        pos = np.empty((n, 3))
+        quat = np.empty((n, 4))
+        buttons = np.zeros(n, dtype=np.int64)
+        c, s = math.cos(body_yaw), math.sin(body_yaw)
+
+        def body_to_room(v: tuple[float, float, float]) -> np.ndarray:
+            x, y, z = v  # body frame: x right, y up, -z forward; yaw about +y
+            return head + np.array([c * x + s * z, y, -s * x + c * z])
+
+        pos[0] = head
+        quat[0] = _yaw_pitch_roll(body_yaw + look, math.radians(-8.0))
+        offsets = [(-spread, -0.45, -0.35), (spread, -0.45, -0.35)]
+        for k in range(1, n):
+            if k <= 2:
+                side = -1.0 if k == 1 else 1.0
+                pos[k] = body_to_room(offsets[k - 1])
+                quat[k] = _yaw_pitch_roll(body_yaw, 0.0, side * turn)
+                buttons[k] = button if k == 2 else 0
+            else:  # extra sensors: on the body below the head, spaced down the spine
+                pos[k] = body_to_room((0.0, -0.35 - 0.2 * (k - 3), 0.05))
+                quat[k] = _yaw_pitch_roll(body_yaw)
+        return Poses(pos, quat_normalise(quat), buttons)
+
+
+class Still(MotionScript):
+    """Standing at the room centre, facing the front wall, hands still."""
+
+    name = "still"
+
+    def body(self, t: float) -> tuple[np.ndarray, float, float]:
+        return np.array([0.0, HEAD_HEIGHT_M, 0.0]), 0.0, 0.0
+
+    def hands(self, t: float) -> tuple[float, float, int]:
+        return 0.25, 0.0, 0
+
+
+def _ease(u: float) -> float:
+    """0 -> 1 with zero speed at both ends, so the walk never jerks."""
+    return (1.0 - math.cos(math.pi * min(1.0, max(0.0, u)))) / 2.0
+
+
+class Walk(MotionScript):
+    """Out along -z for WALK_OUT_M (beyond the antipode) and back, then a closed loop of
+    radius WALK_LOOP_RADIUS_M through the start; hands move apart and together and turn."""
+
+    name = "walk"
+
+    def body(self, t: float) -> tuple[np.ndarray, float, float]:
+        u = t % WALK_PERIOD_S
+        look = math.radians(15.0) * math.sin(2 * math.pi * t / 5.0)
+        if u < _OUT_S:
+            d = WALK_OUT_M * _ease(u / _OUT_S)
+            return np.array([0.0, HEAD_HEIGHT_M, -d]), 0.0, look
+        if u < _OUT_S + _BACK_S:
+            d = WALK_OUT_M * (1.0 - _ease((u - _OUT_S) / _BACK_S))
+            return np.array([0.0, HEAD_HEIGHT_M, -d]), 0.0, look
+        theta = 2.0 * math.pi * _ease((u - _OUT_S - _BACK_S) / _LOOP_S)
+        r = WALK_LOOP_RADIUS_M
+        # Circle centred at (r, 0) through the origin, walked counter-clockwise seen from above,
+        # facing along the path (starting toward -z).
+        x, z = r - r * math.cos(theta), -r * math.sin(theta)
+        return np.array([x, HEAD_HEIGHT_M, z]), -theta, look
+
+
+class Orbit(MotionScript):
+    """Circling the room centre at 1.2 m, always facing the centre."""
+
+    name = "orbit"
+    radius_m = 1.2
+    period_s = 20.0
+
+    def body(self, t: float) -> tuple[np.ndarray, float, float]:
+        a = 2 * math.pi * t / self.period_s
+        pos = np.array([self.radius_m * math.sin(a), HEAD_HEIGHT_M, self.radius_m * math.cos(a)])
+        # Facing the centre: forward (-z body) must point along -pos, i.e. yaw = a.
+        return pos, a, 0.0
+
+
+class CsvPlayback(MotionScript):
+    """Recorded poses: rows `t,address,x,y,z,qw,qx,qy,qz[,buttons]`, looped, interpolated."""
+
+    name = "csv"
+
+    def __init__(self, path: str | Path, sensors: int | None = None) -> None:
+        rows: dict[int, list[list[float]]] = {}
+        try:
+            with open(path, newline="") as fh:
+                for lineno, row in enumerate(csv.reader(fh), 1):
+                    if not row or row[0].strip().startswith("#") or row[0].strip() == "t":
+                        continue
+                    if len(row) < 9:
+                        raise ScriptError(f"{path}:{lineno}: expected t,address,x,y,z,qw,qx,"
+                                          f"qy,qz[,buttons], got {len(row)} columns")
+                    vals = [float(v) for v in row[:9]] + [float(row[9]) if len(row) > 9 else 0]
+                    rows.setdefault(int(vals[1]), []).append(vals)
+        except OSError as exc:
+            raise ScriptError(f"cannot read motion CSV {path}: {exc.strerror}") from exc
+        except ValueError as exc:
+            raise ScriptError(f"{path}: {exc}") from exc
+        if not rows:
+            raise ScriptError(f"{path}: no poses in the file")
+        self._tracks = []
+        for addr in sorted(rows):
+            a = np.array(sorted(rows[addr], key=lambda r: r[0]))
+            self._tracks.append((a[:, 0], a[:, 2:5], quat_normalise(a[:, 5:9]), a[:, 9]))
+        starts = min(tr[0][0] for tr in self._tracks)
+        ends = max(tr[0][-1] for tr in self._tracks)
+        self._t0 = starts
+        self._duration = max(ends - starts, 1e-3)
+        super().__init__(len(self._tracks) if sensors is None else sensors)
+
+    def poses(self, t: float) -> Poses:
+        tt = self._t0 + (t % self._duration)
+        n = self.sensors
+        pos, quat = np.zeros((n, 3)), np.tile([1.0, 0, 0, 0], (n, 1))
+        buttons = np.zeros(n, dtype=np.int64)
+        for k, (ts, p, q, b) in enumerate(self._tracks[:n]):
+            j = int(np.clip(np.searchsorted(ts, tt) - 1, 0, len(ts) - 1))
+            j2 = min(j + 1, len(ts) - 1)
+            span = ts[j2] - ts[j]
+            u = 0.0 if span <= 0 else float(np.clip((tt - ts[j]) / span, 0, 1))
+            pos[k] = p[j] + u * (p[j2] - p[j])
+            q2 = q[j2] if float(q[j] @ q[j2]) >= 0 else -q[j2]
+            quat[k] = q[j] + u * (q2 - q[j])  # normalised lerp: fine between close samples
+            buttons[k] = int(b[j])
+        return Poses(pos, quat_normalise(quat), buttons)
+
+
+class Noisy(MotionScript):
+    """Another script plus Gaussian sensor noise of stated standard deviations, seeded."""
+
+    def __init__(self, inner: MotionScript, *, noise_m: float, noise_deg: float = 0.0,
+                 seed: int = 0) -> None:
+        super().__init__(inner.sensors)
+        self.inner, self.noise_m, self.noise_deg = inner, float(noise_m), float(noise_deg)
+        self.name = inner.name
+        self._rng = np.random.default_rng(seed)
+
+    def poses(self, t: float) -> Poses:
+        p = self.inner.poses(t)
+        n = self.sensors
+        pos = p.positions_m + self._rng.normal(0.0, self.noise_m, (n, 3)) if self.noise_m \
+            else p.positions_m
+        quat = p.quaternions_wxyz
+        if self.noise_deg:
+            axis = self._rng.normal(size=(n, 3))
+            axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+            angle = np.radians(self._rng.normal(0.0, self.noise_deg, n))
+            quat = quat_normalise(quat_multiply(quat, axis_angle_quat(axis, angle)))
+        return Poses(pos, quat, p.buttons)
+
+
+SCRIPTS: dict[str, Callable[..., MotionScript]] = {"still": Still, "walk": Walk, "orbit": Orbit}
+
+
+def make_script(name: str, *, sensors: int = 3, seed: int = 0, noise_m: float = 0.0,
+                noise_deg: float = 0.0) -> MotionScript:
+    """A script by name (`still`, `walk`, `orbit`, or a path to a CSV file), with noise."""
+    if name in SCRIPTS:
+        script = SCRIPTS[name](sensors)
+    elif name.endswith(".csv") or Path(name).is_file():
+        script = CsvPlayback(name, sensors)
+    else:
+        raise ScriptError(f"unknown motion script {name!r}: use one of "
+                          f"{', '.join(SCRIPTS)} or a path to a .csv file")
+    if noise_m or noise_deg:
+        if noise_m < 0 or noise_deg < 0:
+            raise ScriptError("noise standard deviations must be >= 0")
+        script = Noisy(script, noise_m=noise_m, noise_deg=noise_deg, seed=seed)
+    return script
