@@ -74,6 +74,22 @@ class _Simplicial:
         """'points', 'segments', 'triangles' or 'tetrahedra'."""
         return CELL_NAMES[self.cell_size]
 
+    @classmethod
+    def trusted(cls, vertices: np.ndarray, cells: np.ndarray, scalars: dict | None = None,
+                normals: np.ndarray | None = None, name: str = ""):
+        """A mesh from arrays the geometry core has just produced, without re-validating them.
+
+        For per-frame outputs (projection, slicing) whose validity follows from valid inputs;
+        arrays are taken as they are (float64 / int64, contiguous where already so).
+        """
+        self = object.__new__(cls)
+        object.__setattr__(self, "vertices", vertices)
+        object.__setattr__(self, "cells", cells)
+        object.__setattr__(self, "scalars", dict(scalars or {}))
+        object.__setattr__(self, "normals", normals)
+        object.__setattr__(self, "name", name)
+        return self
+
     def with_vertices(self, vertices: np.ndarray, normals: np.ndarray | None = None):
         """The same topology, scalars and name on new vertex positions (and normals)."""
         return type(self)(vertices, self.cells, self.scalars, normals, self.name)

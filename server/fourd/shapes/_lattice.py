@@ -1,0 +1,117 @@
+"""Lattice meshing shared by the builders: Kuhn tetrahedra of cube grids, the boundary of the
+4-cube subdivided n times per edge (its faces and edges), and periodic parameter grids.
+
+The Kuhn (Freudenthal) triangulation splits every cube along the main diagonal using global
+axis directions, so neighbouring cubes, and neighbouring cubic cells of the tesseract, agree
+on the diagonals of their shared squares: the result is conforming, with no gaps.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+_PERMUTATIONS = list(itertools.permutations(range(3)))
+
+
+def kuhn_offsets() -> np.ndarray:
+    """(6, 4, 3) integer corner offsets of the six Kuhn tetrahedra of the unit cube."""
+    out = np.zeros((6, 4, 3), dtype=np.int64)
+    for t, perm in enumerate(_PERMUTATIONS):
+        corner = np.zeros(3, dtype=np.int64)
+        for step, axis in enumerate(perm, start=1):
+            corner = corner.copy()
+            corner[axis] = 1
+            out[t, step] = corner
+    return out
+
+
+def grid_tets(nx: int, ny: int, nz: int) -> np.ndarray:
+    """(6 nx ny nz, 4, 3) lattice coordinates of the Kuhn tetrahedra of an nx x ny x nz grid."""
+    i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
+    base = np.stack([i.ravel(), j.ravel(), k.ravel()], axis=1)
+    return (base[:, None, None, :] + kuhn_offsets()[None]).reshape(-1, 4, 3)
+
+
+def grid_index(coords: np.ndarray, dims: tuple[int, int, int]) -> np.ndarray:
+    """Flat vertex index of lattice coordinates (..., 3) on a grid of `dims` vertices."""
+    return (coords[..., 0] * dims[1] + coords[..., 1]) * dims[2] + coords[..., 2]
+
+
+def tesseract_boundary(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The boundary of the 4-cube, n cubes per edge: lattice points (V, 4) in 0..n, tetrahedra,
+    the 24 squares as triangles and the 32 edges as segments, all indexing the same points."""
+    side = n + 1
+    local = grid_tets(n, n, n)  # (T, 4, 3)
+    pieces = []
+    for axis in range(4):
+        others = [a for a in range(4) if a != axis]
+        for value in (0, n):
+            lat = np.empty(local.shape[:2] + (4,), dtype=np.int64)
+            lat[..., others] = local
+            lat[..., axis] = value
+            pieces.append(lat)
+    tet_lat = np.concatenate(pieces)  # (8T, 4, 4)
+
+    tri_pieces = []
+    for a, b in itertools.combinations(range(4), 2):
+        free = [c for c in range(4) if c not in (a, b)]
+        i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        i, j = i.ravel(), j.ravel()
+        for va in (0, n):
+            for vb in (0, n):
+                quad = np.zeros((len(i), 4, 4), dtype=np.int64)
+                quad[..., a], quad[..., b] = va, vb
+                for q, (di, dj) in enumerate(((0, 0), (1, 0), (1, 1), (0, 1))):
+                    quad[:, q, free[0]] = i + di
+                    quad[:, q, free[1]] = j + dj
+                # split along the (0,0)-(1,1) diagonal, as the Kuhn tetrahedra do
+                tri_pieces.append(quad[:, [0, 1, 2]])
+                tri_pieces.append(quad[:, [0, 2, 3]])
+    tri_lat = np.concatenate(tri_pieces)
+
+    seg_pieces = []
+    steps = np.arange(n)
+    for free in range(4):
+        fixed = [c for c in range(4) if c != free]
+        for values in itertools.product((0, n), repeat=3):
+            seg = np.zeros((n, 2, 4), dtype=np.int64)
+            seg[..., fixed] = values
+            seg[:, 0, free], seg[:, 1, free] = steps, steps + 1
+            seg_pieces.append(seg)
+    seg_lat = np.concatenate(seg_pieces)
+
+    def flat(lat: np.ndarray) -> np.ndarray:
+        return ((lat[..., 0] * side + lat[..., 1]) * side + lat[..., 2]) * side + lat[..., 3]
+
+    ids, inverse = np.unique(flat(tet_lat).ravel(), return_inverse=True)
+    tets = inverse.reshape(-1, 4)
+    tris = np.searchsorted(ids, flat(tri_lat))
+    segs = np.searchsorted(ids, flat(seg_lat))
+    points = np.stack(np.unravel_index(ids, (side,) * 4), axis=1)
+    return points, tets, tris, segs
+
+
+def periodic_grid(nu: int, nv: int, wrap_u: bool, wrap_v: bool) -> np.ndarray:
+    """Triangles (2 nu nv, 3) of an nu x nv quad grid on vertices (nu + 1 - wrap_u) x
+    (nv + 1 - wrap_v), indexed u-major; wrapped directions reuse the first row."""
+    cu = nu if wrap_u else nu + 1
+    cv = nv if wrap_v else nv + 1
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    i, j = i.ravel(), j.ravel()
+    i1 = (i + 1) % cu
+    j1 = (j + 1) % cv
+    a, b, c, d = i * cv + j, i1 * cv + j, i1 * cv + j1, i * cv + j1
+    return np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+
+
+def weld(vertices: np.ndarray, cells: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Merge vertices closer than `tol` (by rounding to a tol grid) and drop collapsed cells."""
+    key = np.round(vertices / tol).astype(np.int64)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    out_cells = inverse[cells]
+    srt = np.sort(out_cells, axis=1)
+    keep = np.all(srt[:, 1:] != srt[:, :-1], axis=1)
+    return vertices[first], out_cells[keep]

@@ -1,0 +1,134 @@
+"""Object registry: name -> builder with typed parameters, and level-of-detail by error bound.
+
+`build(name, resolution=None, **params)` builds one object; `build_for_error(name, max_error)`
+the coarsest resolution whose stated geometric error (`Shape.error`, in object units) is at
+most `max_error`; `error_at(name, resolution)` that error without keeping the mesh (cached).
+`name` may also be `file:PATH` (Geomview 4OFF / nOFF, Stella 4OFF; see `readers`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+from server.fourd.mesh import GeometryError
+from server.fourd.shapes.base import Shape
+
+
+@dataclass(frozen=True)
+class ShapeSpec:
+    """One registered object: its builder, parameters with defaults, and resolution range."""
+
+    name: str
+    builder: Callable[..., Shape]
+    params: dict = field(default_factory=dict)
+    smooth: bool = True
+    min_resolution: int = 1
+    max_resolution: int = 64
+    order: float = 2.0  # error ~ resolution^-order, for the first guess of build_for_error
+    help: str = ""
+
+
+def _specs() -> dict[str, ShapeSpec]:
+    from server.fourd.shapes.hypersphere import build_3sphere
+    from server.fourd.shapes.superquadric import build_superquadric
+    from server.fourd.shapes.tesseract import build_tesseract
+
+    specs = [
+        ShapeSpec("tesseract", build_tesseract, {"size": 2.0}, smooth=False, max_resolution=64,
+                  help="[-1, 1]^4: 8 cubic cells as tetrahedra, 24 squares, 32 edges"),
+        ShapeSpec("3-sphere", build_3sphere, {"radius": 1.0}, min_resolution=1,
+                  help="S^3 of the given radius, 48 n^3 near-uniform tetrahedra"),
+        ShapeSpec("superquadric", build_superquadric, {"g": 4.0, "r": 1.0},
+                  help="|x|^g + |y|^g + |z|^g + |w|^g = r (g = 2: 3-sphere; large: tesseract)"),
+    ]
+    return {s.name: s for s in specs}
+
+
+SPECS: dict[str, ShapeSpec] = _specs()
+
+
+def names() -> list[str]:
+    """Registered object names (plus 'file:PATH' for mesh files)."""
+    return list(SPECS)
+
+
+def _spec(name: str) -> ShapeSpec:
+    try:
+        return SPECS[name]
+    except KeyError:
+        raise GeometryError(f"unknown object {name!r}; known: {', '.join(SPECS)}, file:PATH"
+                            ) from None
+
+
+def parse_params(name: str, params: dict) -> dict:
+    """Parameters checked against the object's own, strings converted to the default's type."""
+    if name.startswith("file:"):
+        return dict(params)
+    spec = _spec(name)
+    out = {}
+    for key, value in params.items():
+        if key not in spec.params:
+            known = ", ".join(spec.params) or "none"
+            raise GeometryError(f"object {name!r} has no parameter {key!r}; it takes: {known}")
+        default = spec.params[key]
+        if isinstance(value, str) and not isinstance(default, str):
+            try:
+                value = type(default)(value) if default is not None else value
+            except ValueError as exc:
+                raise GeometryError(f"parameter {key}={value!r} of {name!r} must be a "
+                                    f"{type(default).__name__}") from exc
+        out[key] = value
+    return out
+
+
+def build(name: str, resolution: int | None = None, **params: object) -> Shape:
+    """Build an object by name at a resolution (None: its default)."""
+    if name.startswith("file:"):
+        from server.fourd.readers import read_shape
+
+        return read_shape(name[len("file:"):])
+    spec = _spec(name)
+    return spec.builder(resolution, **parse_params(name, params))
+
+
+@lru_cache(maxsize=256)
+def _error_cached(name: str, resolution: int, frozen: tuple) -> float:
+    return build(name, resolution, **dict(frozen)).error
+
+
+def error_at(name: str, resolution: int, **params: object) -> float:
+    """The stated geometric error of `name` at `resolution` (cached per parameters)."""
+    frozen = tuple(sorted(parse_params(name, params).items()))
+    return _error_cached(name, int(resolution), frozen)
+
+
+def build_for_error(name: str, max_error: float, **params: object) -> Shape:
+    """The coarsest mesh whose stated error is <= max_error (GeometryError if out of reach)."""
+    if not (isinstance(max_error, (int, float)) and math.isfinite(max_error) and max_error > 0):
+        raise GeometryError(f"max_error must be a finite positive number, got {max_error!r}")
+    if name.startswith("file:"):
+        return build(name)
+    spec = _spec(name)
+    lo = spec.min_resolution
+    if not spec.smooth or error_at(name, lo, **params) <= max_error:
+        return build(name, lo, **params)
+    # first guess from error ~ n^-order, then bisect on the measured (monotone) error
+    e_lo = error_at(name, lo, **params)
+    guess = math.ceil(lo * (e_lo / max_error) ** (1.0 / spec.order))
+    hi = min(max(guess, lo + 1), spec.max_resolution)
+    while error_at(name, hi, **params) > max_error:
+        if hi == spec.max_resolution:
+            raise GeometryError(
+                f"{name}: error {error_at(name, hi, **params):.3g} at the finest resolution "
+                f"{hi} is still above {max_error:.3g}")
+        lo, hi = hi, min(spec.max_resolution, math.ceil(hi * 1.3) + 1)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if error_at(name, mid, **params) <= max_error:
+            hi = mid
+        else:
+            lo = mid
+    return build(name, hi, **params)

@@ -1,0 +1,363 @@
+"""Slicing a 4D mesh by the hyperplane n . x = e (Murata & Hashimoto section 4.2).
+
+Tetrahedra give a welded, consistently oriented triangle mesh (closed where the 3-manifold is),
+triangles give segments, segments give points; output coordinates are in the frame (e1, e2, e3)
+of the hyperplane and per-vertex scalars are interpolated.
+
+Exactness on degenerate cases. A vertex exactly on the hyperplane (s = n . p - e == 0) is
+classified as if the hyperplane were moved an infinitesimal step toward the origin (ties go to
+the far side when e >= 0, to the near side when e < 0), which makes every sign pattern that of a
+generic position: the result is the limit of nearby generic slices, so it has no cracks.
+A cut point that falls on such a vertex is the vertex itself (t == 0 exactly) and is welded by
+vertex, not by edge; the triangles this collapses are dropped, and coplanar duplicates (a face
+lying in the hyperplane, reached from two cells) cancel by orientation. "Exactly on" means
+|s| within the rounding error of the dot product (64 ulp of |e| + max |p|), snapped to 0.
+Zero-volume input cells are dropped when the index is built (counted, logged once).
+
+Orientation. A tetrahedron (p0, p1, p2, p3) faces along cross4(p1-p0, p2-p0, p3-p0) (see
+`transforms.cross4`); its section triangles are wound so that their 3D normal points along the
+projection of that 4D normal onto the hyperplane, i.e. outward for an outward 3-manifold. The
+winding depends only on the sign pattern, so it comes from a table built once.
+
+Cost. `SliceIndex` sorts cells along a Morton curve and keeps 4D bounding boxes per block of
+cells; for any normal, a box's support interval [c . n - h . |n|, c . n + h . |n|] says whether
+the hyperplane can reach the block, so blocks out of reach are skipped without visiting their
+cells. Welding uses the mesh's unique edge list (built once) and a scatter table, not a sort.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import weakref
+
+import numpy as np
+
+from server.fourd.mesh import GeometryError, Mesh3, Mesh4
+from server.fourd.transforms import check_orthonormal, cross4, frame_from_normal
+from server.fourd.view import View4
+
+log = logging.getLogger(__name__)
+
+LOCAL_EDGES = {k: list(itertools.combinations(range(k), 2)) for k in (2, 3, 4)}
+BLOCK = 128
+_SNAP = 64 * np.finfo(np.float64).eps
+
+
+def _edge_id(k: int, a: int, b: int) -> int:
+    return LOCAL_EDGES[k].index((min(a, b), max(a, b)))
+
+
+def _tet_table() -> tuple[np.ndarray, np.ndarray]:
+    """Per sign pattern (bit i: vertex i on the positive side): up to two triangles as local
+    edge ids, wound outward, and how many there are."""
+    table = np.full((16, 2, 3), -1, dtype=np.int64)
+    count = np.zeros(16, dtype=np.int64)
+    ref = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    for case in range(1, 15):
+        pos = [(case >> i) & 1 for i in range(4)]
+        s = np.where(pos, 1.0, -1.0)
+        p4 = np.column_stack([ref, s])
+        m = cross4(p4[1] - p4[0], p4[2] - p4[0], p4[3] - p4[0])[:3]
+        inside = [i for i in range(4) if pos[i]]
+        outside = [i for i in range(4) if not pos[i]]
+        if len(inside) in (1, 3):
+            lone = inside[0] if len(inside) == 1 else outside[0]
+            others = [i for i in range(4) if i != lone]
+            tris = [[(lone, o) for o in others]]
+        else:
+            (i, j), (k, l) = inside, outside
+            quad = [(i, k), (i, l), (j, l), (j, k)]
+            tris = [[quad[0], quad[1], quad[2]], [quad[0], quad[2], quad[3]]]
+        for t, tri in enumerate(tris):
+            pts = []
+            for a, b in tri:
+                u = s[a] / (s[a] - s[b])
+                pts.append(ref[a] + u * (ref[b] - ref[a]))
+            normal = np.cross(pts[1] - pts[0], pts[2] - pts[0])
+            if normal @ m < 0:
+                tri = [tri[0], tri[2], tri[1]]
+            table[case, t] = [_edge_id(4, a, b) for a, b in tri]
+        count[case] = len(tris)
+    return table, count
+
+
+def _tri_table() -> np.ndarray:
+    """Per sign pattern of a triangle: the two local edges its section segment joins."""
+    table = np.full((8, 2), -1, dtype=np.int64)
+    for case in range(1, 7):
+        pos = [(case >> i) & 1 for i in range(3)]
+        lone = next(i for i in range(3) if pos.count(pos[i]) == 1)
+        others = [i for i in range(3) if i != lone]
+        table[case] = [_edge_id(3, lone, o) for o in others]
+    return table
+
+
+TET_TABLE, TET_COUNT = _tet_table()
+TRI_TABLE = _tri_table()
+
+
+def _morton(points: np.ndarray, bits: int = 8) -> np.ndarray:
+    """Morton (Z-order) keys of (M, 4) points, so nearby cells get nearby positions."""
+    lo = points.min(axis=0)
+    span = np.maximum(points.max(axis=0) - lo, 1e-300)
+    q = np.minimum(((points - lo) / span * (1 << bits)).astype(np.int64), (1 << bits) - 1)
+    key = np.zeros(len(points), dtype=np.int64)
+    for bit in range(bits):
+        for axis in range(4):
+            key |= ((q[:, axis] >> bit) & 1) << (4 * bit + axis)
+    return key
+
+
+def _cell_measure_sq(p: np.ndarray) -> np.ndarray:
+    """Squared (k-1)-volume (up to a constant) of simplices p (M, k, 4), by the Gram determinant."""
+    e = p[:, 1:] - p[:, :1]
+    return np.linalg.det(np.einsum("mid,mjd->mij", e, e))
+
+
+class SliceIndex:
+    """Per-mesh slicing acceleration: cells in Morton order, per-block 4D boxes, unique edges.
+
+    Built once per mesh (`slice_index(mesh)` caches it); valid for every hyperplane.
+    """
+
+    def __init__(self, mesh: Mesh4, block: int = BLOCK) -> None:
+        self.mesh = mesh
+        k = mesh.cell_size
+        cells = mesh.cells
+        verts = mesh.vertices
+        self.dropped = 0
+        if k >= 2 and len(cells):
+            srt = np.sort(cells, axis=1)
+            ok = np.all(srt[:, 1:] != srt[:, :-1], axis=1)
+            p = verts[cells]
+            scale2 = max(float(np.ptp(verts, axis=0).max()) ** 2, 1e-300)
+            ok &= _cell_measure_sq(p) > (1e-13 * scale2) ** (k - 1)
+            self.dropped = int((~ok).sum())
+            if self.dropped:
+                log.warning("slicing %r: dropped %d zero-volume cells of %d",
+                            mesh.name, self.dropped, len(cells))
+                cells = cells[ok]
+        if len(cells):
+            order = np.argsort(_morton(verts[cells].mean(axis=1)), kind="stable")
+            cells = np.ascontiguousarray(cells[order])
+        self.cells = cells
+        self.block = block
+        m = len(cells)
+        nb = -(-m // block)
+        if m:
+            corners = verts[cells]
+            cmin, cmax = corners.min(axis=1), corners.max(axis=1)
+            pad = nb * block - m
+            if pad:
+                cmin = np.concatenate([cmin, np.repeat(cmin[-1:], pad, axis=0)])
+                cmax = np.concatenate([cmax, np.repeat(cmax[-1:], pad, axis=0)])
+            bmin = cmin.reshape(nb, block, 4).min(axis=1)
+            bmax = cmax.reshape(nb, block, 4).max(axis=1)
+        else:
+            bmin = bmax = np.zeros((0, 4))
+        self.block_center = (bmin + bmax) / 2
+        self.block_half = (bmax - bmin) / 2
+        self.scale = float(np.abs(verts).max()) if len(verts) else 1.0
+        if k >= 2 and m:
+            pairs = np.array(LOCAL_EDGES[k])
+            a = cells[:, pairs[:, 0]]
+            b = cells[:, pairs[:, 1]]
+            lo, hi = np.minimum(a, b), np.maximum(a, b)
+            keys = lo * len(verts) + hi
+            uniq, inverse = np.unique(keys.ravel(), return_inverse=True)
+            self.edges = np.stack([uniq // len(verts), uniq % len(verts)], axis=1)
+            self.cell_edges = inverse.reshape(m, len(pairs))
+        else:
+            self.edges = np.zeros((0, 2), dtype=np.int64)
+            self.cell_edges = np.zeros((m, 0), dtype=np.int64)
+
+    def candidate_cells(self, normal: np.ndarray, depth: float) -> np.ndarray | None:
+        """Cell rows whose block the hyperplane can reach (None: every block)."""
+        if not len(self.cells):
+            return np.zeros(0, dtype=np.int64)
+        mid = self.block_center @ normal
+        reach = self.block_half @ np.abs(normal)
+        tol = 1e-9 * (abs(depth) + self.scale)
+        hit = np.flatnonzero(np.abs(mid - depth) <= reach + tol)
+        if len(hit) == len(mid):
+            return None
+        rows = (hit[:, None] * self.block + np.arange(self.block)).ravel()
+        return rows[rows < len(self.cells)] if len(hit) and hit[-1] == len(mid) - 1 else rows
+
+
+_INDEXES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def slice_index(mesh: Mesh4) -> SliceIndex:
+    """The (cached) SliceIndex of a mesh."""
+    index = _INDEXES.get(mesh)
+    if index is None:
+        index = SliceIndex(mesh)
+        _INDEXES[mesh] = index
+    return index
+
+
+def hyperplane_from_equation(a: float, b: float, c: float, d: float, e: float
+                             ) -> tuple[np.ndarray, float]:
+    """a x + b y + c z + d w = e  ->  (unit normal, signed depth along it)."""
+    n = np.array([a, b, c, d], dtype=np.float64)
+    length = float(np.linalg.norm(n))
+    if not np.isfinite(length) or length < 1e-12 or not np.isfinite(e):
+        raise GeometryError(f"hyperplane {a} x + {b} y + {c} z + {d} w = {e} is degenerate")
+    return n / length, float(e) / length
+
+
+def slice_mesh(mesh: Mesh4, view: View4, *, index: SliceIndex | None = None) -> Mesh3:
+    """Slice by the hyperplane of `view` (normal n = frame[3], depth view.slice_depth), in the
+    view's frame (e1, e2, e3)."""
+    frame = check_orthonormal(view.frame)
+    return _slice(mesh, frame, float(view.slice_depth), index)
+
+
+def slice_hyperplane(mesh: Mesh4, normal: np.ndarray, depth: float,
+                     frame: np.ndarray | None = None, *, index: SliceIndex | None = None
+                     ) -> Mesh3:
+    """Slice by n . x = depth (n normalised first); output in `frame` (default
+    frame_from_normal(n): x, y, z for n = w)."""
+    n = np.asarray(normal, dtype=np.float64)
+    if frame is None:
+        f = frame_from_normal(n)
+    else:
+        f = check_orthonormal(frame)
+        length = float(np.linalg.norm(n))
+        if length < 1e-12 or abs(f[3] @ (n / length) - 1) > 1e-9:
+            raise GeometryError("frame[3] must be the (normalised) slicing normal")
+    if not np.isfinite(depth):
+        raise GeometryError(f"slice depth must be finite, got {depth}")
+    return _slice(mesh, f, float(depth), index)
+
+
+def _empty(mesh: Mesh4, k_out: int) -> Mesh3:
+    return Mesh3(np.zeros((0, 3)), np.zeros((0, k_out), dtype=np.int64),
+                 {name: np.zeros(0) for name in mesh.scalars}, name=f"{mesh.name} slice")
+
+
+def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | None) -> Mesh3:
+    k = mesh.cell_size
+    normal = frame[3]
+    verts = mesh.vertices
+    if k == 1:
+        s = verts @ normal - depth
+        s[np.abs(s) <= _SNAP * (abs(depth) + float(np.abs(verts).max(initial=0)))] = 0.0
+        keep = np.flatnonzero(s[mesh.cells[:, 0]] == 0)
+        ids = np.unique(mesh.cells[keep, 0])
+        return Mesh3(verts[ids] @ frame[:3].T, np.arange(len(ids)).reshape(-1, 1),
+                     {n: v[ids] for n, v in mesh.scalars.items()}, name=f"{mesh.name} slice")
+    index = index or slice_index(mesh)
+    if index.mesh is not mesh:
+        raise GeometryError("the slice index was built for another mesh")
+    rows = index.candidate_cells(normal, depth)
+    s = verts @ normal - depth
+    # |s| below the rounding error of the dot product means "on the hyperplane": snapping it
+    # to 0 welds the cut at the vertex instead of leaving a cut point an ulp away from it
+    s[np.abs(s) <= _SNAP * (abs(depth) + index.scale)] = 0.0
+    cells = index.cells if rows is None else index.cells[rows]
+    cell_edges = index.cell_edges if rows is None else index.cell_edges[rows]
+    sc = s[cells]
+    pos = sc >= 0 if depth >= 0 else sc > 0
+    code = pos[:, 0].astype(np.int64)
+    for i in range(1, k):
+        code |= pos[:, i].astype(np.int64) << i
+    full = (1 << k) - 1
+    mixed = np.flatnonzero((code != 0) & (code != full))
+    if not len(mixed):
+        return _empty(mesh, k - 1)
+    code = code[mixed]
+    ce = cell_edges[mixed]
+    if k == 4:
+        first = TET_TABLE[code, 0]
+        second_rows = np.flatnonzero(TET_COUNT[code] == 2)
+        le = np.concatenate([first, TET_TABLE[code[second_rows], 1]])
+        owner = np.concatenate([np.arange(len(code)), second_rows])
+    elif k == 3:
+        le = TRI_TABLE[code]
+        owner = np.arange(len(code))
+    else:
+        le = np.zeros((len(code), 1), dtype=np.int64)
+        owner = np.arange(len(code))
+    ge = ce[owner[:, None], le]  # global edge of each output corner
+    n_vert = len(verts)
+    key = ge + n_vert
+    touching = bool((sc[mixed] == 0).any())
+    if touching:
+        ea, eb = index.edges[ge, 0], index.edges[ge, 1]
+        za, zb = s[ea] == 0, s[eb] == 0
+        key[za] = ea[za]
+        key[zb] = eb[zb]
+    flat = key.ravel()
+    slots = np.empty(n_vert + len(index.edges), dtype=np.int64)
+    order = np.arange(len(flat))
+    slots[flat] = order
+    rep = slots[flat]
+    is_first = rep == order
+    new_id = np.cumsum(is_first) - 1
+    out_cells = new_id[rep].reshape(key.shape)
+    ukeys = flat[is_first]
+
+    on_edge = ukeys >= n_vert
+    a = np.where(on_edge, 0, ukeys)
+    b = a.copy()
+    t = np.zeros(len(ukeys))
+    e_ids = ukeys[on_edge] - n_vert
+    ea_u, eb_u = index.edges[e_ids, 0], index.edges[e_ids, 1]
+    a[on_edge], b[on_edge] = ea_u, eb_u
+    sa, sb = s[ea_u], s[eb_u]
+    t[on_edge] = sa / (sa - sb)
+    p4 = verts[a] + t[:, None] * (verts[b] - verts[a])
+    out_v = p4 @ frame[:3].T
+    scalars = {name: v[a] + t * (v[b] - v[a]) for name, v in mesh.scalars.items()}
+    normals = None
+    if mesh.normals is not None and k == 4:
+        n4 = mesh.normals[a] + t[:, None] * (mesh.normals[b] - mesh.normals[a])
+        n3 = n4 @ frame[:3].T
+        length = np.linalg.norm(n3, axis=1, keepdims=True)
+        normals = n3 / np.where(length > 0, length, 1.0)
+
+    if k == 2:
+        out_cells = np.arange(len(ukeys)).reshape(-1, 1)
+    else:
+        if np.linalg.det(frame) < 0 and k == 4:
+            out_cells = out_cells[:, [0, 2, 1]]
+        if touching:
+            out_cells = _drop_degenerate(out_cells, ukeys, n_vert)
+            used = np.zeros(len(ukeys), dtype=bool)
+            used[out_cells.ravel()] = True
+            if not used.all():
+                remap = np.cumsum(used) - 1
+                out_cells = remap[out_cells]
+                out_v = out_v[used]
+                scalars = {name: v[used] for name, v in scalars.items()}
+                normals = None if normals is None else normals[used]
+    return Mesh3(out_v, out_cells, scalars, normals, name=f"{mesh.name} slice")
+
+
+def _drop_degenerate(cells: np.ndarray, ukeys: np.ndarray, n_vert: int) -> np.ndarray:
+    """Remove cells with a repeated vertex and cancel coplanar duplicates."""
+    srt = np.sort(cells, axis=1)
+    cells = cells[np.all(srt[:, 1:] != srt[:, :-1], axis=1)]
+    # duplicates can only be made of on-hyperplane vertices (a face lying in the hyperplane)
+    flat_face = np.all(ukeys[cells] < n_vert, axis=1)
+    if flat_face.sum() < 2:
+        return cells
+    dup = cells[flat_face]
+    rest = cells[~flat_face]
+    srt = np.sort(dup, axis=1)
+    _, first, inverse = np.unique(srt, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    if cells.shape[1] == 2:
+        return np.concatenate([rest, dup[first]])
+    # +1 for windings that are an even permutation of the sorted order, -1 for odd ones
+    rolled = np.all(dup == srt, axis=1) | np.all(dup == srt[:, [1, 2, 0]], axis=1) | \
+        np.all(dup == srt[:, [2, 0, 1]], axis=1)
+    net = np.bincount(inverse, weights=np.where(rolled, 1.0, -1.0))
+    keep_groups = np.flatnonzero(net != 0)
+    kept = srt[first[keep_groups]]
+    odd = net[keep_groups] < 0
+    kept[odd] = kept[odd][:, [0, 2, 1]]
+    return np.concatenate([rest, kept])
