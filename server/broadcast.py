@@ -7,11 +7,13 @@ so a slow or stalled client never delays the others and never makes memory grow.
 has a writer task that drains its slot; the websocket's own write buffer is bounded by
 `write_limit`, beyond which the writer waits on the socket while the slot keeps being replaced.
 
-With `sync`, frames go to the displays in two phases: frame k is released to every display once
-each member of the barrier presented k-1; `swap` k follows once each member reported k ready
-(a `stats` for k, presented or not). A member that misses `sync_timeout_s` leaves the barrier
-(counted; it still gets every frame and swap) and rejoins once it reports the newest released
-frame ready within the timeout of its release, i.e. once it keeps up again.
+With `sync`, frame k is released to every display at once when each member of the barrier
+presented k-1, and `swap` k follows: at once for screens that only report presented frames
+(they present on swap, so frame and swap travel together), or once every two-phase member
+(a screen that also sends `stats` with presented=false when k is rendered and ready) reported
+k ready. A member that misses `sync_timeout_s` leaves the barrier (counted; it still gets every
+frame and swap) and rejoins once it reports the newest released frame within the timeout of its
+release, i.e. once it keeps up again.
 
 Incoming messages come in one at a time per connection: malformed ones get an `error` reply,
 one log line (rate-limited per client), and a count; the connection stays open. Control
@@ -131,6 +133,7 @@ class ClientState:
     in_barrier: bool = False
     reported_id: int = -1  # newest frame this display reported (ready or presented)
     presented_id: int = -1  # newest frame it reported presented
+    two_phase: bool = False  # it sends ready reports (presented=false) before presenting
     frames_sent: int = 0
     frames_replaced: int = 0
     errors: int = 0
@@ -399,7 +402,8 @@ class Broadcaster:
     def _try_swap(self) -> None:
         if self._swapped_id >= self._released_id:
             return
-        waiting = [c for c in self._members() if c.reported_id < self._released_id]
+        waiting = [c for c in self._members()
+                   if c.two_phase and c.reported_id < self._released_id]
         if waiting:
             if self._swap_timer is None and self._loop is not None:
                 self._swap_timer = self._loop.call_later(
@@ -411,7 +415,7 @@ class Broadcaster:
     def _swap_timeout(self) -> None:
         self._swap_timer = None
         for c in self._members():
-            if c.reported_id < self._released_id:
+            if c.two_phase and c.reported_id < self._released_id:
                 self._leave_barrier(c, "ready")
         self._try_swap()
 
@@ -573,6 +577,8 @@ class Broadcaster:
     def _on_stats(self, client: ClientState, stats: Stats) -> None:
         self.counters.stats_received += 1
         client.reported_id = max(client.reported_id, stats.frame_id)
+        if not stats.presented:
+            client.two_phase = True
         if stats.presented:
             client.presented_id = max(client.presented_id, stats.frame_id)
             if stats.latency_ms is not None:
@@ -583,21 +589,22 @@ class Broadcaster:
                     self._latency.append((time.time() - sensor_time) * 1000.0)
         if not self.config.sync or client.role != "display":
             return
-        if not client.in_barrier and self._keeps_up(stats):
+        if not client.in_barrier and self._keeps_up(client, stats):
             client.in_barrier = True
             self.counters.barrier_rejoins += 1
         self._try_swap()
         self._try_release()
 
-    def _keeps_up(self, stats: Stats) -> bool:
+    def _keeps_up(self, client: ClientState, stats: Stats) -> bool:
         """Whether a display outside the barrier may rejoin on this report: it reported the
-        newest released frame ready within the timeout of its release (or presented it before
-        its swap went out). A screen presenting only when the swap came proves nothing."""
+        newest released frame within the timeout of its release. A two-phase screen must do so
+        with a ready report: its presenting when the swap came proves nothing."""
         if stats.frame_id < self._released_id:
             return False
-        if not stats.presented:
-            return time.monotonic() - self._released_at <= self.config.sync_timeout_s
-        return self._released_id > self._swapped_id
+        on_time = time.monotonic() - self._released_at <= self.config.sync_timeout_s
+        if stats.presented and client.two_phase:
+            return on_time and self._released_id > self._swapped_id
+        return on_time
 
     def _on_control(self, client: ClientState, control: Control) -> None:
         if not (client.authorized or self._control_allowed(client, control.token)):

@@ -295,3 +295,47 @@ async def test_sync_barrier_releases_together_and_drops_a_late_screen():
         assert all(c.in_barrier for c in b.client_states())
         for s in screens:
             await s.close()
+
+
+class PresentOnSwap(DisplayProbe):
+    """A one-phase synchronised screen (as client/ does it): holds a frame until its swap,
+    then takes `delay` to present and reports it presented."""
+
+    def __init__(self, url: str, name: str, delay: float) -> None:
+        super().__init__(url, name)
+        self.delay = delay
+        self.presented: list[tuple[int, float]] = []
+        self.arrived: dict[int, float] = {}
+
+    async def _apply(self, message, received, decoded):
+        if isinstance(message, Frame):
+            self.arrived[message.frame_id] = received
+        elif message.TYPE == "swap" and message.frame_id in self.arrived:
+            asyncio.get_running_loop().call_later(self.delay, self._present, message.frame_id)
+        await super()._apply(message, received, decoded)
+
+    def _present(self, frame_id: int) -> None:
+        self.presented.append((frame_id, time.time()))
+        asyncio.ensure_future(self.ws.send(encode(Stats(frame_id=frame_id, presented=True))))
+
+
+async def test_sync_holds_the_next_frame_until_every_screen_presented():
+    config = BroadcastConfig(port=0, sync=True, sync_timeout_s=0.1, ping_interval_s=None)
+    async with Broadcaster(config) as b:
+        fast = PresentOnSwap(b.url, "fast", 0.0)
+        slow = PresentOnSwap(b.url, "slow", 0.03)  # 30 ms to present: under the timeout
+        for s in (fast, slow):
+            await s.connect()
+        await publish_at_rate(b, 80, 30)  # 1 s at 80 Hz
+        await asyncio.sleep(0.1)
+        assert b.counters.barrier_timeouts == 0
+        # The barrier paces everyone to the slow screen: ~1 / 30 ms, not 80 Hz.
+        assert 15 <= len(fast.presented) <= 40
+        assert fast.state.frame_ids == slow.state.frame_ids
+        slow_presented = dict(slow.presented)
+        ids = fast.state.frame_ids
+        for prev, nxt in zip(ids, ids[1:], strict=False):
+            # frame `nxt` reached the fast screen only after the slow one presented `prev`
+            assert fast.arrived[nxt] >= slow_presented[prev] - 0.002
+        for s in (fast, slow):
+            await s.close()
