@@ -77,7 +77,7 @@ class Viewer:
         self.dropped = 0
         self._held = None  # a frame waiting for its swap (--sync servers)
         self._pending: tuple[int, float, float] | None = None  # frame id, arrival, decode ms
-        self._last_status = (False, "ok")
+        self._last_status: tuple | None = None  # so the first update draws the status
 
     def start(self) -> Viewer:
         """Start the connection thread."""
@@ -169,7 +169,7 @@ class Viewer:
 
 def run_headless(settings: ViewerSettings, frames: int = 0, screenshot: str | None = None,
                  timeout_s: float | None = None, status_every_s: float = 1.0,
-                 out=sys.stdout) -> int:
+                 out=None) -> int:
     """Render server frames offscreen until `frames` were presented (0: until interrupted).
 
     Returns 0 when the frames were presented, 1 when `timeout_s` passed first. The screenshot
@@ -177,6 +177,8 @@ def run_headless(settings: ViewerSettings, frames: int = 0, screenshot: str | No
     """
     from client.headless import Offscreen, create_headless_context
     from client.stereo import resolve_mode
+
+    out = out or sys.stdout
 
     ctx = create_headless_context()
     mode, message = resolve_mode(settings.stereo, settings.stereo_fallback, False)

@@ -112,7 +112,7 @@ class _GpuObject:
 
     def __init__(self, ctx: moderngl.Context, prog: moderngl.Program, obj: DrawObject) -> None:
         n = len(obj.positions)
-        self.revision = obj.revision
+        self.source = obj  # a new mesh (even of the same id and revision) gets new buffers
         self.ctx = ctx
         self.pos = ctx.buffer(obj.positions.tobytes(), dynamic=True)
         colors = obj.colors if obj.colors is not None else np.ones((n, 4), np.float32)
@@ -202,7 +202,7 @@ class Renderer:
         written = 0
         for oid in list(self._gpu):
             obj = scene.objects.get(oid)
-            if obj is None or obj.revision != self._gpu[oid].revision:
+            if obj is None or obj is not self._gpu[oid].source:
                 self._gpu.pop(oid).release()
         for oid, obj in scene.objects.items():
             gpu = self._gpu.get(oid)

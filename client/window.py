@@ -7,6 +7,7 @@ import ctypes
 import logging
 import sys
 import time
+import warnings
 
 from client.app import Viewer, ViewerSettings
 from client.controls import ControlState
@@ -37,13 +38,14 @@ def _key_name(glfw, key: int) -> str | None:
 
 def run_window(settings: ViewerSettings, fullscreen: bool = False, monitor: int = 0,
                frames: int = 0, screenshot: str | None = None,
-               timeout_s: float | None = None, out=sys.stdout) -> int:
+               timeout_s: float | None = None, out=None) -> int:
     """Open the window and draw until it is closed (or `frames` were presented)."""
     import glfw
     import moderngl
 
     from client.stereo import resolve_mode
 
+    out = out or sys.stdout
     if not glfw.init():
         raise ClientError("cannot open a window: glfw could not initialise (no display? "
                           "set DISPLAY, or use --headless)")
@@ -74,7 +76,9 @@ def run_window(settings: ViewerSettings, fullscreen: bool = False, monitor: int 
             width, height = vm.size.width, vm.size.height
         title = f"hypercave view: {settings.wall.name}"
         hints(want_quad)
-        window = glfw.create_window(width, height, title, mon, None)
+        with warnings.catch_warnings():  # a missing stereo visual is reported below, once
+            warnings.simplefilter("ignore")
+            window = glfw.create_window(width, height, title, mon, None)
         if not window and want_quad:
             log.info("no stereo visual; retrying without quad-buffer")
             hints(False)

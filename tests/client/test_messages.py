@@ -1,0 +1,82 @@
+"""Protocol messages into the client's scene: meshes, frames, merging, bad and stale updates."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from client.messages import SceneUpdater, choose_colouring, merge_frames, mesh_object
+from client.scene import ClientScene, tetrahedra_boundary, triangle_edges
+from protocol.display import Mesh, decode, encode
+from tests.client.displayserver import square_frame, square_mesh
+
+
+def roundtrip(msg):
+    return decode(encode(msg))
+
+
+def test_mesh_and_frame_through_the_wire():
+    scene = ClientScene()
+    up = SceneUpdater(scene)
+    up.mesh(roundtrip(square_mesh()))
+    obj = scene.objects["square"]
+    assert obj.triangles.shape == (2, 3) and obj.positions.dtype == np.float32
+    np.testing.assert_allclose(obj.colors, 1.0)  # uint8 255 -> 1.0
+    up.frame(roundtrip(square_frame(7, x=0.25, tracking="lost")))
+    assert scene.frame_id == 7 and scene.tracking == "lost"
+    np.testing.assert_allclose(obj.model()[:3, 3], [0.25, 1.5, -1.5])
+    np.testing.assert_allclose(scene.eye("right", None), [0.032, 1.5, 1.0])
+    assert obj.positions_version == 0  # a transform-only update uploads nothing
+    up.frame(roundtrip(square_frame(8, positions=np.zeros((4, 3), np.float32))))
+    assert obj.positions_version == 1 and not obj.positions.any()
+
+
+def test_updates_for_unknown_or_wrong_revisions_are_counted_and_skipped():
+    scene = ClientScene()
+    up = SceneUpdater(scene)
+    up.frame(roundtrip(square_frame(1)))
+    assert up.stale_updates == 1 and not scene.objects
+    up.mesh(roundtrip(square_mesh(revision=2)))
+    up.frame(roundtrip(square_frame(2, revision=1)))
+    assert up.stale_updates == 2
+    # A right revision with a wrong vertex count is rejected, counted, and changes nothing.
+    up.frame(roundtrip(square_frame(3, revision=2, positions=np.zeros((5, 3), np.float32))))
+    assert up.bad_updates == 1 and scene.objects["square"].positions.any()
+
+
+def test_merge_keeps_positions_of_a_skipped_frame():
+    older = square_frame(1, positions=np.full((4, 3), 2.0, np.float32))
+    newer = square_frame(2, x=1.0)
+    merged = merge_frames(older, newer)
+    assert merged.frame_id == 2
+    (u,) = merged.objects
+    np.testing.assert_allclose(u.positions, 2.0)
+    np.testing.assert_allclose(np.asarray(u.transform)[0, 3], 1.0)
+
+
+def test_cells_of_every_kind():
+    pos = np.random.default_rng(1).normal(size=(5, 3)).astype(np.float32)
+    tets = np.array([[0, 1, 2, 3], [1, 2, 3, 4]])
+    obj = mesh_object(Mesh(object_id="t", revision=1, cells=tets, positions=pos,
+                           scalars={"intensity": np.linspace(0, 1, 5), "w": np.arange(5.0)}))
+    # Two tets sharing a face: 8 faces, the shared one is interior.
+    assert len(obj.triangles) == 6
+    assert {tuple(sorted(f)) for f in obj.triangles.tolist()} == {
+        (0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 4), (1, 3, 4), (2, 3, 4)}
+    np.testing.assert_allclose(obj.intensity, np.linspace(0, 1, 5))
+    assert "intensity" not in obj.scalars
+    c = choose_colouring("w_depth", obj, legend=True)
+    assert (c.mode, c.scalar, c.lo, c.hi, c.legend) == ("scalar", "w", 0.0, 4.0, True)
+    assert choose_colouring("lighting", obj, True).mode == "vertex"
+    assert choose_colouring("flat", obj, True).mode == "flat"
+    segs = mesh_object(Mesh(object_id="s", revision=1, cells=np.array([[0, 1], [1, 2]]),
+                            positions=pos))
+    assert segs.segments.shape == (2, 2) and len(segs.triangles) == 0
+    pts = mesh_object(Mesh(object_id="p", revision=1, cells=np.arange(5).reshape(5, 1),
+                           positions=pos))
+    assert pts.points.tolist() == [0, 1, 2, 3, 4]
+
+
+def test_edges_and_boundary_helpers():
+    edges = triangle_edges(np.array([[0, 1, 2], [0, 2, 3]]))
+    assert edges.tolist() == [[0, 1], [0, 2], [0, 3], [1, 2], [2, 3]]
+    assert len(tetrahedra_boundary(np.array([[0, 1, 2, 3]]))) == 4
