@@ -123,7 +123,7 @@ class LightingParams:
         if np.linalg.norm(d3) < 1e-12:
             # Light straight along the 4D view axis: it lights the 3D image head-on.
             d3 = np.array([0.0, 0.0, 1.0])
-        return replace(self, light_dir=tuple(d3))
+        return replace(self, light_dir=tuple(d3 / np.linalg.norm(d3)))
 
 
 def shade(
