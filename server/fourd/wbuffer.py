@@ -290,7 +290,7 @@ def isosurface(
     one = n_in == 1
     tri_edges.append(np.stack([o[one][:, [0, 1]], o[one][:, [0, 2]], o[one][:, [0, 3]]], 1))
     three = n_in == 3
-    tri_edges.append(np.stack([o[three][:, [3, 0]], o[three][:, [3, 1]], o[three][:, [3, 2]]], 1))
+    tri_edges.append(np.stack([o[three][:, [0, 3]], o[three][:, [1, 3]], o[three][:, [2, 3]]], 1))
     two = n_in == 2
     q = o[two]
     ac, ad, bd, bc = q[:, [0, 2]], q[:, [0, 3]], q[:, [1, 3]], q[:, [1, 2]]
