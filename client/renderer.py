@@ -25,45 +25,45 @@ MESH_VS = """
 #version 330
 uniform mat4 mvp;
 uniform float point_size;
+uniform int colour_mode;      // 0 lit vertex colour, 1 hue map of the scalar, 2 flat (unlit)
 in vec3 in_pos;
 in vec4 in_color;
 in float in_intensity;
 in float in_scalar;
-out vec4 v_color;
-out float v_intensity;
+out vec4 v_color;             // lit colour; for the hue map, the light in rgb
 out float v_scalar;
 void main() {
     gl_Position = mvp * vec4(in_pos, 1.0);
     gl_PointSize = point_size;
-    v_color = in_color;
-    v_intensity = in_intensity;
+    float light = colour_mode == 2 ? 1.0 : in_intensity;
+    v_color = colour_mode == 1 ? vec4(vec3(light), in_color.a)
+                               : vec4(in_color.rgb * light, in_color.a);
     v_scalar = in_scalar;
 }
 """
 
 # The colour map is applied per fragment to the interpolated scalar, so a triangle spanning
-# several hues shows them all rather than a blend of its corners' colours.
+# several hues shows them all rather than a blend of its corners' colours. Lighting is folded
+# into one interpolated colour: fewer varyings cost less on a software rasteriser.
 MESH_FS = """
 #version 330
-uniform int colour_mode;      // 0 lit vertex colour, 1 hue map of the scalar, 2 flat (unlit)
+uniform int colour_mode;
 uniform vec2 scalar_range;
 uniform float opacity;
 uniform vec4 flat_colour;     // used when flat_mode == 1 (grid)
 uniform int flat_mode;
 in vec4 v_color;
-in float v_intensity;
 in float v_scalar;
 out vec4 f_color;
 %(hue)s
 void main() {
-    vec4 base = v_color;
+    vec4 c = v_color;
     if (colour_mode == 1) {
         float span = scalar_range.y - scalar_range.x;
         float t = span > 0.0 ? (v_scalar - scalar_range.x) / span : 0.5;
-        base = vec4(hue_map(t), v_color.a);
+        c.rgb *= hue_map(t);
     }
-    float light = colour_mode == 2 ? 1.0 : v_intensity;
-    f_color = vec4(base.rgb * light, base.a * opacity);
+    f_color = vec4(c.rgb, c.a * opacity);
     if (flat_mode == 1) { f_color = flat_colour; }
 }
 """.replace("%(hue)s", GLSL_HUE)
