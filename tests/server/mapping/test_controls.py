@@ -1,0 +1,166 @@
+"""Optional controls (keyboard and mouse via the screens): commands that compose with the view."""
+
+import math
+
+import numpy as np
+import pytest
+
+from protocol.display import Control as DisplayControl
+from server.mapping import Control, ControlError, Mapper, controls_from_display, plane_rotation
+from server.mapping.controls import AXES, OBJECTS, PLANES
+from tests.server.mapping.paths import Walker, line
+
+
+def test_plane_rotation_turns_the_first_axis_toward_the_second():
+    for plane in PLANES:
+        m = plane_rotation(plane, 0.3)
+        a, b = AXES.index(plane[0]), AXES.index(plane[1])
+        e = np.eye(4)
+        assert np.allclose(m @ e[a], math.cos(0.3) * e[a] + math.sin(0.3) * e[b])
+        assert np.allclose(m @ m.T, np.eye(4)) and np.linalg.det(m) == pytest.approx(1.0)
+        others = [k for k in range(4) if k not in (a, b)]
+        for k in others:
+            assert np.array_equal(m[:, k], np.eye(4)[k])
+
+
+@pytest.mark.parametrize(("fields", "words"), [
+    ({"kind": "spin"}, "kind"),
+    ({"kind": "rotate", "plane": "xx", "amount": 1.0}, "plane"),
+    ({"kind": "translate", "axis": "v", "amount": 1.0}, "axis"),
+    ({"kind": "scale", "amount": 0.0}, "factor"),
+    ({"kind": "rotate", "plane": "xy", "amount": math.nan}, "finite"),
+    ({"kind": "mode", "value": "sideways"}, "mode"),
+    ({"kind": "freeze", "value": "maybe"}, "freeze"),
+    ({"kind": "object", "value": ""}, "object"),
+])
+def test_invalid_controls_name_what_is_wrong(fields, words):
+    with pytest.raises(ControlError, match=words):
+        Control(**fields)
+
+
+def test_messages_round_trip_and_bad_types_are_refused():
+    controls = [Control("rotate", plane="zw", amount=0.1), Control("translate", axis="w",
+                amount=-0.5), Control("scale", amount=1.1), Control("set_scale", amount=2.0),
+                Control("mode", value="slice"), Control("draw", value="wireframe"),
+                Control("object", value="3-sphere"), Control("freeze", value="toggle"),
+                Control("lighting", value="specular"), Control("reset")]
+    for c in controls:
+        assert Control.from_message(c.to_message()) == c
+    assert Control.from_message({"kind": "reset", "extra": 1}) == Control("reset")
+    with pytest.raises(ControlError, match="amount"):
+        Control.from_message({"kind": "scale", "amount": "2"})
+    with pytest.raises(ControlError, match="kind"):
+        Control.from_message({"plane": "xy"})
+    with pytest.raises(ControlError, match="map"):
+        Control.from_message(["rotate"])
+    assert Control("draw", value="solid").value == "polygon"
+
+
+def test_rotations_compose_in_the_scene_frame():
+    mapper = Mapper()
+    mapper.apply(Control("rotate", plane="xw", amount=0.2))
+    mapper.apply(Control("rotate", plane="xw", amount=0.3))
+    out = mapper.output()
+    assert np.allclose(out.object_rotation, plane_rotation("xw", 0.5), atol=1e-15)
+    mapper.apply(Control("rotate", plane="yz", amount=0.4))
+    expected = plane_rotation("yz", 0.4) @ plane_rotation("xw", 0.5)
+    assert np.allclose(mapper.output().object_rotation, expected, atol=1e-15)
+    for _ in range(10_000):  # a key held for a long time: still a rotation
+        mapper.apply(Control("rotate", plane="zw", amount=0.0123))
+    rot = mapper.output().object_rotation
+    assert np.allclose(rot @ rot.T, np.eye(4), atol=1e-14)
+
+
+def test_translation_scale_and_affine():
+    mapper = Mapper()
+    for axis, amount in (("x", 0.1), ("w", -0.4), ("x", 0.2)):
+        mapper.apply(Control("translate", axis=axis, amount=amount))
+    mapper.apply(Control("rotate", plane="xy", amount=math.pi / 2))
+    out = mapper.output()
+    assert np.allclose(out.object_translation, (0.3, 0, 0, -0.4))
+    # the point (1, 0, 0, 0) of the object: turned to y about the object's origin, then moved
+    assert np.allclose(out.object_affine @ (1, 0, 0, 0, 1), (0.3, 1, 0, -0.4, 1), atol=1e-15)
+    mapper.apply(Control("scale", amount=2.0))
+    mapper.apply(Control("scale", amount=1.5))
+    assert mapper.output().view.scale == pytest.approx(3.0)
+    mapper.apply(Control("set_scale", amount=0.5))
+    assert mapper.output().view.scale == pytest.approx(0.5)
+    mapper.apply(Control("reset"))
+    out = mapper.output()
+    assert np.array_equal(out.object_rotation, np.eye(4)) and out.view.scale == 1.0
+    assert not out.object_rotation.flags.writeable
+
+
+def test_controls_compose_with_the_tracked_view():
+    mapper = Mapper()
+    walker = Walker(mapper)
+    walker.path(line((0, 0, 0), (0.5, 0, 0.2), 30))
+    tracked = walker.out.view.frame.copy()
+    mapper.apply(Control("rotate", plane="xw", amount=0.7))
+    mapper.apply(Control("scale", amount=2.0))
+    out = mapper.output()
+    assert np.array_equal(out.view.frame, tracked)  # the 4D view is the body's
+    assert out.view.scale == pytest.approx(2.0)
+    out = walker.step((0.6, 0, 0.2), left=(-0.4, 1.2, -0.3), right=(0.4, 1.2, -0.3))
+    assert np.allclose(out.object_rotation, plane_rotation("xw", 0.7))  # the object's is kept
+    assert out.view.scale == pytest.approx(2.0)  # hands set the eye distance, scale is the keys'
+    assert not np.array_equal(out.view.frame, tracked)
+
+
+def test_mode_draw_object_and_freeze_switches():
+    mapper = Mapper()
+    mapper.apply(Control("mode", value="toggle"))
+    assert mapper.output().view.mode == "slice"
+    mapper.apply(Control("mode", value="projection"))
+    assert mapper.output().view.mode == "projection"
+    mapper.apply(Control("draw", value="toggle"))
+    assert mapper.output().draw_mode == "wireframe"
+    mapper.apply(Control("object", value="next"))
+    assert mapper.output().object_name == OBJECTS[1]
+    mapper.apply(Control("object", value="previous"))
+    mapper.apply(Control("object", value="previous"))
+    assert mapper.output().object_name == OBJECTS[-1]  # wraps round
+    mapper.apply(Control("object", value="file:my.off"))
+    assert mapper.output().object_name == "file:my.off"
+    mapper.apply(Control("freeze", value="on"))
+    walker = Walker(mapper)
+    assert np.array_equal(walker.step((0.5, 0, 0)).view.frame, np.eye(4))
+    mapper.apply(Control("freeze", value="off"))
+    assert not walker.step((0.5, 0, 0)).frozen
+
+
+def test_display_protocol_control_messages():
+    msg = DisplayControl(rotation6=np.array([0, 0.1, 0, 0, 0, -0.2]), translation=np.array(
+        [0, 0, 0.05, 0]), scale=1.21, mode="slice", draw_mode="solid", object="next",
+        lighting="shadows")
+    controls = controls_from_display(msg)
+    assert Control("rotate", plane="xz", amount=0.1) in controls
+    assert Control("rotate", plane="zw", amount=-0.2) in controls
+    assert Control("translate", axis="z", amount=0.05) in controls
+    assert Control("set_scale", amount=1.21) in controls
+    assert {c.kind for c in controls} == {"rotate", "translate", "set_scale", "mode", "draw",
+                                          "object", "lighting"}
+    mapper = Mapper()
+    for c in controls:
+        mapper.apply(c)
+    out = mapper.output()
+    assert (out.view.mode, out.draw_mode, out.object_name, out.lighting) == (
+        "slice", "polygon", OBJECTS[1], "shadows")
+    assert controls_from_display({"scale": 2.0}) == [Control("set_scale", amount=2.0)]
+    assert controls_from_display(DisplayControl()) == []
+    with pytest.raises(ControlError, match="rotation6"):
+        controls_from_display({"rotation6": [0.1, 0.2]})
+
+
+def test_change_flags_separate_4d_changes_from_3d_only_ones():
+    mapper = Mapper()
+    walker = Walker(mapper)
+    walker.step()
+    same = walker.step()
+    assert not same.geometry_changed and not same.view3_changed
+    turned = walker.step(left=(-0.25, 1.2, -0.2), right=(0.25, 1.2, -0.4))  # hand line turns
+    assert turned.view3_changed and not turned.geometry_changed
+    mapper.apply(Control("rotate", plane="xw", amount=0.1))
+    assert mapper.output().geometry_changed
+    moved = walker.step((0.01, 0, 0), left=(-0.25, 1.2, -0.2), right=(0.25, 1.2, -0.4))
+    assert moved.geometry_changed and not moved.view3_changed
