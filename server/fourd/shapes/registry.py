@@ -32,9 +32,15 @@ class ShapeSpec:
 
 
 def _specs() -> dict[str, ShapeSpec]:
+    from server.fourd.shapes.complex_graph import build_complex
+    from server.fourd.shapes.flat_torus import build_flat_torus
+    from server.fourd.shapes.gaussian import DEFAULT_FIELD, build_gaussian
     from server.fourd.shapes.hypersphere import build_3sphere
+    from server.fourd.shapes.knotted_sphere import build_knotted_sphere
+    from server.fourd.shapes.steiner import build_steiner
     from server.fourd.shapes.superquadric import build_superquadric
     from server.fourd.shapes.tesseract import build_tesseract
+    from server.fourd.shapes.timeseries import build_timeseries
 
     specs = [
         ShapeSpec("tesseract", build_tesseract, {"size": 2.0}, smooth=False, max_resolution=64,
@@ -43,6 +49,19 @@ def _specs() -> dict[str, ShapeSpec]:
                   help="S^3 of the given radius, 48 n^3 near-uniform tetrahedra"),
         ShapeSpec("superquadric", build_superquadric, {"g": 4.0, "r": 1.0},
                   help="|x|^g + |y|^g + |z|^g + |w|^g = r (g = 2: 3-sphere; large: tesseract)"),
+        ShapeSpec("gaussian", build_gaussian, {"f": DEFAULT_FIELD, "extent": 2.0},
+                  max_resolution=128, help="graph w = f(x, y, z) over [-extent, extent]^3"),
+        ShapeSpec("complex", build_complex, {"f": "1/z", "cut": 4.0, "extent": 2.0},
+                  min_resolution=2, max_resolution=2048,
+                  help="graph (z, w) = f(x + iy), cut where |f| > cut"),
+        ShapeSpec("timeseries", build_timeseries, {"frames": 24, "duration": 2.0, "files": ""},
+                  smooth=False, help="3D time series, time as w: walking figure or OBJ files"),
+        ShapeSpec("steiner", build_steiner, {"scale": 1.0}, min_resolution=4,
+                  max_resolution=1024, help="Steiner surface (projective plane in 4D)"),
+        ShapeSpec("flat-torus", build_flat_torus, {"r1": 1.0, "r2": 1.0}, min_resolution=3,
+                  max_resolution=2048, help="flat torus (r1 cos u, r1 sin u, r2 cos v, r2 sin v)"),
+        ShapeSpec("knotted-sphere", build_knotted_sphere, {"scale": 1.0}, min_resolution=4,
+                  max_resolution=1024, help="spun trefoil: a knotted 2-sphere in 4D"),
     ]
     return {s.name: s for s in specs}
 

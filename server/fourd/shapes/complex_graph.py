@@ -1,0 +1,98 @@
+"""The graph (z, w) = f(x + i y) of a complex function (Murata & Hashimoto Fig. 9), by default
+1/z: a surface in 4D, cut where |f| exceeds a bound so that a pole never yields inf or NaN."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from server.fourd.mesh import GeometryError, Mesh4
+from server.fourd.projection import CLIP_TABLES, LOCAL_EDGES
+from server.fourd.shapes._lattice import periodic_grid
+from server.fourd.shapes.base import Shape, parse_resolution, positive
+from server.fourd.shapes.expressions import compile_expression
+
+
+def _modulus(fn, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    value = np.asarray(fn(x + 1j * y), dtype=np.complex128)
+    mod = np.abs(value)
+    mod = np.where(np.isfinite(mod), mod, np.inf)
+    return value, mod
+
+
+def build_complex(resolution: int | None = None, f: str = "1/z", cut: float = 4.0,
+                  extent: float = 2.0) -> Shape:
+    """The graph of f over [-extent, extent]^2 (n x n squares, 2 triangles each), kept where
+    |f| <= cut. Triangles crossing |f| = cut are clipped there (the crossing found on the true
+    |f| by bisection along each edge). Scalars: 'x' (Murata colours by it), 'u', 'v', 'modulus'.
+    Error estimate: largest distance between the graph and the mesh at edge midpoints and
+    centroids of the kept triangles."""
+    n = parse_resolution(resolution, default=64, minimum=2, maximum=2048)
+    bound = positive("cut", cut)
+    half = positive("extent", extent)
+    fn = compile_expression(f, ("z",))
+    axis = np.linspace(-half, half, n + 1)
+    xx, yy = np.meshgrid(axis, axis, indexing="ij")
+    x, y = xx.ravel(), yy.ravel()
+    _, mod = _modulus(fn, x, y)
+    tris = periodic_grid(n, n, wrap_u=False, wrap_v=False)
+    inside = mod[tris] <= bound
+    count = inside.sum(axis=1)
+    keep = tris[count == 3]
+    crossing = np.flatnonzero((count > 0) & (count < 3))
+    px, py = [x], [y]
+    cells = [keep]
+    if len(crossing):
+        cc = tris[crossing]
+        pairs = np.array(LOCAL_EDGES[3])
+        a, b = cc[:, pairs[:, 0]], cc[:, pairs[:, 1]]
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        key = lo * len(x) + hi
+        code = (inside[crossing] * np.array([1, 2, 4])).sum(axis=1)
+        out_cells, used = [], []
+        for case, table in CLIP_TABLES[3].items():
+            rows = np.flatnonzero(code == case)
+            if len(rows):
+                ids = np.concatenate([cc[rows], -1 - key[rows]], axis=1)
+                out = ids[:, table].reshape(-1, 3)
+                out_cells.append(out)
+                used.append(-1 - out[out < 0])
+        out = np.concatenate(out_cells)
+        keys = np.unique(np.concatenate(used))
+        ea, eb = keys // len(x), keys % len(x)
+        # the end inside the bound, and the end beyond it, then bisect on the true |f|
+        ins_a = mod[ea] <= bound
+        pin, pout = np.where(ins_a, ea, eb), np.where(ins_a, eb, ea)
+        t_in, t_out = np.zeros(len(keys)), np.ones(len(keys))
+        for _ in range(48):
+            t = (t_in + t_out) / 2
+            _, m = _modulus(fn, x[pin] + t * (x[pout] - x[pin]), y[pin] + t * (y[pout] - y[pin]))
+            ok = m <= bound
+            t_in, t_out = np.where(ok, t, t_in), np.where(ok, t_out, t)
+        neg = out < 0
+        out[neg] = len(x) + np.searchsorted(keys, -1 - out[neg])
+        px.append(x[pin] + t_in * (x[pout] - x[pin]))
+        py.append(y[pin] + t_in * (y[pout] - y[pin]))
+        cells.append(out)
+    x, y = np.concatenate(px), np.concatenate(py)
+    value, mod = _modulus(fn, x, y)
+    cells = np.concatenate(cells)
+    used = np.unique(cells)
+    if not len(used):
+        raise GeometryError(f"|{f}| exceeds the cut {bound} everywhere on the domain")
+    remap = np.full(len(x), -1)
+    remap[used] = np.arange(len(used))
+    x, y, value, mod, cells = x[used], y[used], value[used], mod[used], remap[cells]
+    if not np.all(np.isfinite(value)) or mod.max() > bound * (1 + 1e-6):
+        raise GeometryError(f"{f} is not finite on the kept part of the domain")
+    vertices = np.stack([x, y, value.real, value.imag], axis=1)
+    corners = vertices[cells]
+    error = 0.0
+    for wts in ((0.5, 0.5, 0), (0, 0.5, 0.5), (0.5, 0, 0.5), (1 / 3, 1 / 3, 1 / 3)):
+        p = np.einsum("k,tkd->td", np.array(wts), corners)
+        exact, _ = _modulus(fn, p[:, 0], p[:, 1])
+        gap = np.hypot(exact.real - p[:, 2], exact.imag - p[:, 3])
+        error = max(error, float(np.nanmax(np.where(np.isfinite(gap), gap, 0.0))))
+    scalars = {"x": x.copy(), "u": x.copy(), "v": y.copy(), "modulus": mod}
+    mesh = Mesh4(vertices, cells, scalars, name=f"complex {f}")
+    return Shape("complex", {"surface": mesh}, error, n,
+                 {"f": f, "cut": bound, "extent": half}, error_kind="estimate")

@@ -1,0 +1,31 @@
+"""The Steiner surface (Hanson & Heng, after Hilbert and Cohn-Vossen): an embedding of the real
+projective plane in 4D, (u, v) in [0, pi) x [0, pi)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from server.fourd.shapes.base import Shape, parse_resolution, positive
+from server.fourd.shapes.parametric import parametric_surface
+
+
+def steiner_point(u: np.ndarray, v: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """x = cos^2u cos^2v - sin^2u cos^2v, y = sin u cos u cos^2v, z = cos u sin v cos v,
+    w = sin u sin v cos v."""
+    cu, su, cv, sv = np.cos(u), np.sin(u), np.cos(v), np.sin(v)
+    return scale * np.stack([cu**2 * cv**2 - su**2 * cv**2, su * cu * cv**2, cu * sv * cv,
+                             su * sv * cv], axis=-1)
+
+
+def build_steiner(resolution: int | None = None, scale: float = 1.0) -> Shape:
+    """The Steiner surface as a closed triangle mesh (2 n^2 triangles before welding), with
+    parameter scalars 'u' and 'v'. (u, v) ~ (u + pi, pi - v) and the circle v = pi/2 is one
+    point, so the mesh is welded there: closed and non-orientable."""
+    n = parse_resolution(resolution, default=48, minimum=4, maximum=1024)
+    n += n % 2  # an even v count puts a grid row on the pole v = pi/2
+    s = positive("scale", scale)
+    mesh, error = parametric_surface(lambda u, v: steiner_point(u, v, s), n, n,
+                                     (0.0, math.pi), (0.0, math.pi), "steiner")
+    return Shape("steiner", {"surface": mesh}, error, n, {"scale": s}, error_kind="estimate")
