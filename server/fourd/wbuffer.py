@@ -326,8 +326,30 @@ def isosurface(
     return Mesh3(pts, faces, scalars, name="isosurface")
 
 
-def wbuffer_isosurface(image: WBufferImage) -> Mesh3:
-    """The boundary of the occupied view volume as triangles carrying the voxel intensities."""
-    occ = np.pad(image.occupied.astype(float), 1)
-    vals = np.pad(image.intensity.astype(float), 1)
-    return isosurface(occ, 0.5, image.lo - image.voxel, image.voxel, vals)
+def _blur(field: np.ndarray, passes: int) -> np.ndarray:
+    """`passes` rounds of the [1, 2, 1] / 4 filter along each axis (zero outside)."""
+    f = field
+    for _ in range(passes):
+        for axis in range(3):
+            p = np.pad(f, [(1, 1) if a == axis else (0, 0) for a in range(3)])
+            lo = np.take(p, range(0, f.shape[axis]), axis=axis)
+            hi = np.take(p, range(2, f.shape[axis] + 2), axis=axis)
+            f = 0.25 * lo + 0.5 * f + 0.25 * hi
+    return f
+
+
+def wbuffer_isosurface(image: WBufferImage, smooth: int = 1) -> Mesh3:
+    """The boundary of the occupied view volume as triangles carrying the voxel intensities.
+
+    `smooth` rounds of a [1, 2, 1] filter on the occupancy first take the voxel staircase off
+    the surface (0: the raw voxel boundary); intensities are averaged with the same filter over
+    occupied voxels only, so empty space never darkens them.
+    """
+    if smooth < 0:
+        raise GeometryError(f"isosurface smoothing must be >= 0 passes, got {smooth}")
+    pad = 1 + int(smooth)
+    occ = np.pad(image.occupied.astype(float), pad)
+    weighted = np.pad(np.where(image.occupied, image.intensity, 0.0).astype(float), pad)
+    occ_s, weighted_s = _blur(occ, smooth), _blur(weighted, smooth)
+    vals = np.where(occ_s > 1e-12, weighted_s / np.maximum(occ_s, 1e-12), 0.0)
+    return isosurface(occ_s, 0.5, image.lo - pad * image.voxel, image.voxel, vals)
