@@ -57,8 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="transmitter position in the room (default 0,0,0): poses beyond "
                              "full scale (144 in) from it are rejected")
     parser.add_argument("--filter", action="store_true", help="One-Euro filter the positions")
-    parser.add_argument("--min-cutoff", type=_positive, default=1.0, metavar="HZ")
-    parser.add_argument("--beta", type=_non_negative, default=0.5)
+    parser.add_argument("--min-cutoff", type=_positive, default=0.5, metavar="HZ",
+                        help="One-Euro cutoff at rest (0.5)")
+    parser.add_argument("--beta", type=_non_negative, default=32.0,
+                        help="One-Euro cutoff added per m/s of speed, in Hz (32)")
     parser.add_argument("--lead-ms", type=_non_negative, default=0.0,
                         help="constant-velocity prediction by this lead time")
     parser.add_argument("--hold", type=_non_negative, default=0.5, metavar="S",

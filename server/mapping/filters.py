@@ -17,19 +17,20 @@ Vec3 = tuple[float, float, float]
 RESTART_GAP_S = 0.25
 
 
-def _alpha(cutoff_hz: float, dt: float) -> float:
-    # exact smoothing factor of a first-order low-pass with time constant 1 / (2 pi fc)
-    tau = 1.0 / (2.0 * math.pi * cutoff_hz)
-    return 1.0 / (1.0 + tau / dt)
+_TWO_PI = 2.0 * math.pi
+# The smoothing factor of a first-order low-pass with time constant tau = 1 / (2 pi fc) over a
+# step dt is alpha = dt / (dt + tau) (the One-Euro paper's form).
 
 
 @dataclass(frozen=True)
 class OneEuroConfig:
     """Parameters of the One-Euro filter; `enabled` False passes positions through unchanged."""
 
+    # Defaults from bench_mapping's sweep at 80 Hz with 1 mm noise: 0.19 mm residual jitter
+    # still, 10 ms lag on a 0.94 m/s sway (beta in 1/m: positions are metres, not pixels).
     enabled: bool = False
-    min_cutoff_hz: float = 1.0
-    beta: float = 0.5  # 1/m: cutoff added per m/s of speed
+    min_cutoff_hz: float = 0.5
+    beta: float = 32.0  # 1/m: Hz of cutoff added per m/s of speed
     d_cutoff_hz: float = 1.0
 
     def __post_init__(self) -> None:
@@ -45,11 +46,12 @@ class PositionFilter:
     The velocity estimate (low-passed at d_cutoff) runs whenever filtering or prediction is on.
     """
 
-    __slots__ = ("config", "lead_s", "_t", "_x", "_v", "_raw")
+    __slots__ = ("config", "lead_s", "_t", "_x", "_v", "_raw", "_tau_d")
 
     def __init__(self, config: OneEuroConfig, lead_s: float = 0.0) -> None:
         self.config = config
         self.lead_s = float(lead_s)
+        self._tau_d = 1.0 / (_TWO_PI * config.d_cutoff_hz)
         self.reset()
 
     @property
@@ -80,16 +82,18 @@ class PositionFilter:
         self._t = t
         rx, ry, rz = self._raw
         self._raw = (x, y, z)
-        # velocity from the raw positions, low-passed at d_cutoff
-        ad = _alpha(cfg.d_cutoff_hz, dt)
+        # velocity from the raw positions, low-passed at d_cutoff (alpha = 1 / (1 + tau / dt))
+        ad = dt / (dt + self._tau_d)
         vx, vy, vz = self._v
-        vx += ad * ((x - rx) / dt - vx)
-        vy += ad * ((y - ry) / dt - vy)
-        vz += ad * ((z - rz) / dt - vz)
+        inv = 1.0 / dt
+        vx += ad * ((x - rx) * inv - vx)
+        vy += ad * ((y - ry) * inv - vy)
+        vz += ad * ((z - rz) * inv - vz)
         self._v = (vx, vy, vz)
         if cfg.enabled:
             speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-            a = _alpha(cfg.min_cutoff_hz + cfg.beta * speed, dt)
+            tau = 1.0 / (_TWO_PI * (cfg.min_cutoff_hz + cfg.beta * speed))
+            a = dt / (dt + tau)
             fx, fy, fz = self._x
             fx += a * (x - fx)
             fy += a * (y - fy)

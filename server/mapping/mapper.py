@@ -132,6 +132,9 @@ class Mapper:
         self._max_speed = cfg.max_speed_mps
         self._hold_s = cfg.hold_s
         self._filtering = cfg.filter.enabled or cfg.lead_s != 0.0
+        self._half_ipd = 0.5 * cfg.ipd_m
+        offset = tuple(float(v) for v in cfg.eye_offset_m)
+        self._eye_offset = offset if any(offset) else None
         self.reset()
 
     # ----------------------------------------------------------------- state
@@ -503,13 +506,20 @@ class Mapper:
             hq = (1.0, 0.0, 0.0, 0.0)
         else:
             hp, hq = head.pos, head.quat
-        ox, oy, oz = cfg.eye_offset_m
-        half = 0.5 * cfg.ipd_m
-        lx, ly, lz = _rotate(hq, (ox - half, oy, oz))
-        rx, ry, rz = _rotate(hq, (ox + half, oy, oz))
+        # eyes: the midpoint (offset in the sensor frame, turned into the room) -+ half the IPD
+        # along the sensor's x axis, the first column of the head's rotation
+        w, x, y, z = hq
+        half = self._half_ipd
+        ax = half * (1.0 - 2.0 * (y * y + z * z))
+        ay = half * 2.0 * (x * y + w * z)
+        az = half * 2.0 * (x * z - w * y)
+        cx, cy, cz = hp
+        if self._eye_offset is not None:
+            dx, dy, dz = _rotate(hq, self._eye_offset)
+            cx, cy, cz = cx + dx, cy + dy, cz + dz
         # one allocation for every per-sample array; the fields are views into it
-        buf = np.array([*frame_list, *rot, *hp, *hq, hp[0] + lx, hp[1] + ly, hp[2] + lz,
-                        hp[0] + rx, hp[1] + ry, hp[2] + rz])
+        buf = np.array([*frame_list, *rot, *hp, *hq, cx - ax, cy - ay, cz - az,
+                        cx + ax, cy + ay, cz + az])
         view = View4(
             frame=buf[0:16].reshape(4, 4),
             mode=self.mode,
