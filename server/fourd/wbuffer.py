@@ -187,31 +187,53 @@ def wbuffer_render(
     normals_t = np.ascontiguousarray(normals.T) if normals is not None else None
     base_vid = (lo_xy[:, 0] * res[1] + lo_xy[:, 1]) * res[2] + kz
     tol = -1e-10 * iw.max(axis=1)
-    nyf = ny.astype(float)
 
-    # Steps 5-7 in chunks of pairs whose candidate voxels fit the memory budget.
-    bounds_idx = np.searchsorted(np.cumsum(counts), np.arange(0, counts.sum(), max_candidates))
-    bounds_idx = np.unique(np.append(bounds_idx, len(counts)))
+    # Scan lines: each row a of a cut polygon's box is an x-line; on it the four weights are
+    # affine in b, so the inside span [b_lo, b_hi] follows from four inequalities.
+    nx = np.maximum(hi_xy[keep][:, 0] - lo_xy[:, 0] + 1, 0)
+    row_pair, row_a = _ragged(nx)
+    row_af = row_a.astype(float)
+    b_lo = np.zeros(len(row_pair))
+    b_hi = (ny[row_pair] - 1).astype(float)
+    row_ok = np.ones(len(row_pair), dtype=bool)
+    row_c = []
+    row_tol = tol[row_pair]
+    for i in range(4):
+        c_i = c0[i][row_pair] + row_af * cx[i][row_pair]
+        y_i = cy[i][row_pair]
+        row_c.append(c_i)
+        # c_i + b y_i >= tol: a lower bound on b where y_i > 0, an upper one where y_i < 0.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = (row_tol - c_i) / y_i
+        b_lo = np.where(y_i > 0, np.maximum(b_lo, bound), b_lo)
+        b_hi = np.where(y_i < 0, np.minimum(b_hi, bound), b_hi)
+        row_ok &= (y_i != 0) | (c_i >= row_tol)
+    b_lo = np.ceil(b_lo - 1e-9)
+    b_hi = np.floor(b_hi + 1e-9)
+    row_count = np.where(row_ok, np.maximum(b_hi - b_lo + 1, 0), 0).astype(np.int64)
+    live = row_count > 0
+    row_pair, row_a, b_lo, row_count = row_pair[live], row_a[live], b_lo[live], row_count[live]
+    row_c = [c_i[live] for c_i in row_c]
+    row_y = [np.ascontiguousarray(cy[i][row_pair]) for i in range(4)]
+    row_vid = base_vid[row_pair] + row_a * stride_x + b_lo.astype(np.int64) * stride_y
+    # Start each row's weights at its first inside voxel.
+    row_c = [row_c[i] + b_lo * row_y[i] for i in range(4)]
+
+    # Steps 5-7 in chunks of rows whose voxels fit the memory budget.
+    bounds_idx = np.searchsorted(np.cumsum(row_count),
+                                 np.arange(0, row_count.sum(), max_candidates))
+    bounds_idx = np.unique(np.append(bounds_idx, len(row_count)))
     for s, e in zip(bounds_idx[:-1], bounds_idx[1:], strict=True):
-        cnt = counts[s:e]
-        pair, loc = _ragged(cnt)
-        pair += s
-        locf = loc.astype(float)
-        ny_c = np.repeat(nyf[s:e], cnt)
-        a = np.floor((locf + 0.5) / ny_c)
-        b = locf - a * ny_c
-        tol_c = np.repeat(tol[s:e], cnt)
-        persp = []
-        inside = np.ones(len(loc), dtype=bool)
-        for i in range(4):
-            p_i = (np.repeat(c0[i, s:e], cnt) + a * np.repeat(cx[i, s:e], cnt)
-                   + b * np.repeat(cy[i, s:e], cnt))
-            inside &= p_i >= tol_c
-            persp.append(p_i)
-        persp = [p_i[inside] for p_i in persp]
-        pair = pair[inside]
-        vid = (np.repeat(base_vid[s:e], cnt)[inside] + a[inside].astype(np.int64) * stride_x
-               + b[inside].astype(np.int64) * stride_y)
+        cnt = row_count[s:e]
+        row, loc = _ragged(cnt)
+        row += s
+        bf = loc.astype(float)
+        persp = [np.repeat(row_c[i][s:e], cnt) + bf * np.repeat(row_y[i][s:e], cnt)
+                 for i in range(4)]
+        # Rounding at the span ends may leave a weight a hair below zero: clamp, never NaN.
+        persp = [np.maximum(p_i, 0.0) for p_i in persp]
+        vid = np.repeat(row_vid[s:e], cnt) + loc * stride_y
+        pair = row_pair[row]
         sum_p = persp[0] + persp[1] + persp[2] + persp[3]
         sample_w = 1.0 / sum_p
         # The w-buffer test: keep, per voxel, the sample nearest the eye so far.
