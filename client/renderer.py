@@ -44,29 +44,37 @@ void main() {
 
 # The colour map is applied per fragment to the interpolated scalar, so a triangle spanning
 # several hues shows them all rather than a blend of its corners' colours. Lighting is folded
-# into one interpolated colour: fewer varyings cost less on a software rasteriser.
+# into one interpolated colour, and each colouring gets its own compiled program: on a software
+# rasteriser every varying and every per-fragment branch costs time on each pixel.
 MESH_FS = """
 #version 330
-uniform int colour_mode;
+#define VARIANT_%(variant)s
 uniform vec2 scalar_range;
 uniform float opacity;
-uniform vec4 flat_colour;     // used when flat_mode == 1 (grid)
-uniform int flat_mode;
+uniform vec4 flat_colour;
 in vec4 v_color;
 in float v_scalar;
 out vec4 f_color;
 %(hue)s
 void main() {
-    vec4 c = v_color;
-    if (colour_mode == 1) {
-        float span = scalar_range.y - scalar_range.x;
-        float t = span > 0.0 ? (v_scalar - scalar_range.x) / span : 0.5;
-        c.rgb *= hue_map(t);
-    }
-    f_color = vec4(c.rgb, c.a * opacity);
-    if (flat_mode == 1) { f_color = flat_colour; }
+#if defined(VARIANT_GRID)
+    f_color = flat_colour;
+#elif defined(VARIANT_HUE)
+    float span = scalar_range.y - scalar_range.x;
+    float t = span > 0.0 ? (v_scalar - scalar_range.x) / span : 0.5;
+    f_color = vec4(v_color.rgb * hue_map(t), v_color.a * opacity);
+#else
+    f_color = vec4(v_color.rgb, v_color.a * opacity);
+#endif
 }
-""".replace("%(hue)s", GLSL_HUE)
+"""
+VARIANTS = ("LIT", "HUE", "GRID")
+
+
+def mesh_fragment_shader(variant: str) -> str:
+    """The fragment shader of one colouring variant (LIT, HUE or GRID)."""
+    return MESH_FS.replace("%(variant)s", variant).replace("%(hue)s", GLSL_HUE)
+
 
 OVERLAY_VS = """
 #version 330
@@ -110,7 +118,7 @@ class RenderOptions:
 class _GpuObject:
     """Buffers and vertex arrays of one object revision."""
 
-    def __init__(self, ctx: moderngl.Context, prog: moderngl.Program, obj: DrawObject) -> None:
+    def __init__(self, ctx: moderngl.Context, obj: DrawObject) -> None:
         n = len(obj.positions)
         self.source = obj  # a new mesh (even of the same id and revision) gets new buffers
         self.ctx = ctx
@@ -123,20 +131,36 @@ class _GpuObject:
         self.scalar_name = ""
         self.positions_version = obj.positions_version
         self.attributes_version = obj.attributes_version
-        content = [(self.pos, "3f", "in_pos"), (self.col, "4f", "in_color"),
-                   (self.inten, "1f", "in_intensity"), (self.scal, "1f", "in_scalar")]
-        self.vaos: dict[str, tuple[moderngl.VertexArray, int]] = {}
-        self.index_buffers: list[moderngl.Buffer] = []
+        self.index: dict[str, tuple[moderngl.Buffer | None, int]] = {}
         for kind, idx in (("triangles", obj.triangles), ("edges", obj.edges),
                           ("segments", obj.segments), ("points", obj.points)):
             if len(idx):
                 ibo = ctx.buffer(np.ascontiguousarray(idx, np.uint32).tobytes(),
                                  dynamic=kind == "triangles" and obj.transparent)
-                self.index_buffers.append(ibo)
-                self.vaos[kind] = (ctx.vertex_array(prog, content, index_buffer=ibo,
-                                                    index_element_size=4), idx.size)
+                self.index[kind] = (ibo, idx.size)
         # Points mode on a mesh without point cells draws every vertex.
-        self.vaos["all_points"] = (ctx.vertex_array(prog, content), n)
+        self.index["all_points"] = (None, n)
+        self.vaos: dict[tuple[str, str], moderngl.VertexArray] = {}
+
+    def has(self, kind: str) -> bool:
+        """Whether the object has cells of this kind."""
+        return kind in self.index
+
+    def vao(self, kind: str, prog: moderngl.Program, variant: str) -> moderngl.VertexArray:
+        """The vertex array of `kind` cells for one program (made on first use)."""
+        key = (kind, variant)
+        vao = self.vaos.get(key)
+        if vao is None:
+            # The compiler drops attributes a variant does not read; bind only what it keeps.
+            content = [(buf, fmt, name) for buf, fmt, name in (
+                (self.pos, "3f", "in_pos"), (self.col, "4f", "in_color"),
+                (self.inten, "1f", "in_intensity"), (self.scal, "1f", "in_scalar"))
+                if name in prog]
+            ibo, _ = self.index[kind]
+            vao = (self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
+                   if ibo is not None else self.ctx.vertex_array(prog, content))
+            self.vaos[key] = vao
+        return vao
 
     def sync(self, obj: DrawObject) -> int:
         """Write the buffers whose data changed since the last sync; return bytes written."""
@@ -161,9 +185,10 @@ class _GpuObject:
 
     def release(self) -> None:
         """Free the GL objects."""
-        for vao, _ in self.vaos.values():
+        for vao in self.vaos.values():
             vao.release()
-        for b in (self.pos, self.col, self.inten, self.scal, *self.index_buffers):
+        ibos = [ibo for ibo, _ in self.index.values() if ibo is not None]
+        for b in (self.pos, self.col, self.inten, self.scal, *ibos):
             b.release()
 
 
@@ -173,7 +198,8 @@ class Renderer:
     def __init__(self, ctx: moderngl.Context, options: RenderOptions | None = None) -> None:
         self.ctx = ctx
         self.options = options or RenderOptions()
-        self.prog = ctx.program(vertex_shader=MESH_VS, fragment_shader=MESH_FS)
+        self.progs = {v: ctx.program(vertex_shader=MESH_VS,
+                                     fragment_shader=mesh_fragment_shader(v)) for v in VARIANTS}
         self.overlay_prog = ctx.program(vertex_shader=OVERLAY_VS, fragment_shader=OVERLAY_FS)
         quad = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], np.float32)
         self._quad_buf = ctx.buffer(quad.tobytes())
@@ -182,6 +208,15 @@ class Renderer:
         self._textures: dict[tuple, tuple[moderngl.Texture, int, int]] = {}
         self._grid = self._make_grid()
         self.uploaded_bytes = 0
+        # Called after every framebuffer bind: quad-buffer stereo re-selects its back buffer,
+        # which binding the default framebuffer may reset.
+        self.after_bind = None
+
+    def _bind(self, fbo: moderngl.Framebuffer, viewport: tuple[int, int, int, int]) -> None:
+        fbo.use()
+        if self.after_bind is not None:
+            self.after_bind()
+        fbo.viewport = viewport
 
     def _make_grid(self) -> tuple[moderngl.VertexArray, moderngl.Buffer]:
         o = self.options
@@ -193,7 +228,7 @@ class Renderer:
                       np.stack([np.full_like(ticks, e), np.zeros_like(ticks), ticks], 1)])
         lines = np.concatenate([np.stack([a[0], a[1]], 1), np.stack([a[2], a[3]], 1)])
         buf = self.ctx.buffer(lines.reshape(-1, 3).astype(np.float32).tobytes())
-        vao = self.ctx.vertex_array(self.prog, [(buf, "3f", "in_pos")])
+        vao = self.ctx.vertex_array(self.progs["GRID"], [(buf, "3f", "in_pos")])
         return vao, buf
 
     # -- buffers ---------------------------------------------------------------------------
@@ -207,7 +242,7 @@ class Renderer:
         for oid, obj in scene.objects.items():
             gpu = self._gpu.get(oid)
             if gpu is None:
-                self._gpu[oid] = gpu = _GpuObject(self.ctx, self.prog, obj)
+                self._gpu[oid] = gpu = _GpuObject(self.ctx, obj)
                 written += obj.positions.nbytes
             written += gpu.sync(obj)
         self.uploaded_bytes += written
@@ -225,23 +260,17 @@ class Renderer:
         """Draw every object as seen from `eye` through `wall`, opaque first, then blended."""
         ctx = self.ctx
         o = self.options
-        fbo.use()
-        fbo.viewport = viewport
+        self._bind(fbo, viewport)
         proj, view = off_axis(wall, eye, o.near, o.far)
         pv = proj @ view
         ctx.enable(moderngl.DEPTH_TEST | moderngl.PROGRAM_POINT_SIZE)
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
         fbo.depth_mask = True
-        self.prog["point_size"].value = o.point_size
-        self.prog["flat_mode"].value = 0
         if o.floor_grid:
-            self.prog["flat_mode"].value = 1
-            self.prog["flat_colour"].value = o.grid_colour
-            self.prog["mvp"].write(pv.T.astype(np.float32).tobytes())
-            self.prog["opacity"].value = 1.0
-            self.prog["colour_mode"].value = 0
+            grid = self.progs["GRID"]
+            grid["flat_colour"].value = o.grid_colour
+            grid["mvp"].write(pv.T.astype(np.float32).tobytes())
             self._grid[0].render(moderngl.LINES)
-            self.prog["flat_mode"].value = 0
         opaque, blended = [], []
         for oid, obj in scene.objects.items():
             if obj.visible and oid in self._gpu:
@@ -266,27 +295,34 @@ class Renderer:
                      sort: bool = False) -> None:
         gpu = self._gpu[obj.object_id]
         model = obj.model()
-        self.prog["mvp"].write((pv @ model).T.astype(np.float32).tobytes())
-        scalar_ok = obj.colouring.mode == "scalar" and obj.colouring.scalar in obj.scalars
-        self.prog["colour_mode"].value = 1 if scalar_ok else (
-            2 if obj.colouring.mode == "flat" else 0)
-        self.prog["scalar_range"].value = (obj.colouring.lo, obj.colouring.hi)
-        self.prog["opacity"].value = obj.effective_opacity
+        hue = obj.colouring.mode == "scalar" and obj.colouring.scalar in obj.scalars
+        variant = "HUE" if hue else "LIT"
+        prog = self.progs[variant]
+        prog["mvp"].write((pv @ model).T.astype(np.float32).tobytes())
+        prog["colour_mode"].value = 1 if hue else (2 if obj.colouring.mode == "flat" else 0)
+        prog["opacity"].value = obj.effective_opacity
+        if "point_size" in prog:
+            prog["point_size"].value = self.options.point_size
+        if hue:
+            prog["scalar_range"].value = (obj.colouring.lo, obj.colouring.hi)
         mode = obj.draw_mode
-        vaos = gpu.vaos
+
+        def draw(kind: str, primitive: int) -> None:
+            gpu.vao(kind, prog, variant).render(primitive)
+
         if mode == "points":
-            vaos["all_points"][0].render(moderngl.POINTS)
+            draw("all_points", moderngl.POINTS)
             return
-        if mode == "wireframe" and "edges" in vaos:
-            vaos["edges"][0].render(moderngl.LINES)
-        elif "triangles" in vaos:
+        if mode == "wireframe" and gpu.has("edges"):
+            draw("edges", moderngl.LINES)
+        elif gpu.has("triangles"):
             if sort and len(obj.triangles) <= SORT_TRIANGLE_LIMIT:
-                gpu.index_buffers[0].write(self._sorted_triangles(obj, model, eye).tobytes())
-            vaos["triangles"][0].render(moderngl.TRIANGLES)
-        if mode != "wireframe" and "segments" in vaos:
-            vaos["segments"][0].render(moderngl.LINES)
-        if "points" in vaos:
-            vaos["points"][0].render(moderngl.POINTS)
+                gpu.index["triangles"][0].write(self._sorted_triangles(obj, model, eye).tobytes())
+            draw("triangles", moderngl.TRIANGLES)
+        if mode != "wireframe" and gpu.has("segments"):
+            draw("segments", moderngl.LINES)
+        if gpu.has("points"):
+            draw("points", moderngl.POINTS)
 
     @staticmethod
     def _sorted_triangles(obj: DrawObject, model: np.ndarray, eye: np.ndarray) -> np.ndarray:
@@ -323,8 +359,7 @@ class Renderer:
         else:
             x0, y0 = margin, vh - h - margin
         rect = (2 * x0 / vw - 1, 2 * y0 / vh - 1, 2 * (x0 + w) / vw - 1, 2 * (y0 + h) / vh - 1)
-        fbo.use()
-        fbo.viewport = viewport
+        self._bind(fbo, viewport)
         self.ctx.disable(moderngl.DEPTH_TEST)
         self.ctx.enable(moderngl.BLEND)
         self.ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
@@ -353,7 +388,7 @@ class Renderer:
             for obj in scene.objects.values():
                 c = obj.colouring
                 if c.legend and c.mode == "scalar" and c.scalar in obj.scalars:
-                    key = ("legend", c.scalar, round(c.lo, 6), round(c.hi, 6))
+                    key = ("legend", c.scalar, f"{c.lo:.3g}", f"{c.hi:.3g}")  # as labelled
                     self.draw_image(fbo, viewport, key,
                                     lambda c=c: legend_image(c.scalar, c.lo, c.hi), "top-right")
                     break

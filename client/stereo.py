@@ -80,19 +80,23 @@ def compose_frame(renderer: Renderer, scene: ClientScene, wall: Wall, mode: str,
                   set_draw_buffer: Callable[[str], None] | None = None) -> None:
     """Draw one complete frame of `scene` on `wall` in stereo `mode` into `fbo`."""
     width, height = size
+    full = (0, 0, width, height)
     fbo.use()
     fbo.color_mask = ALL
     fbo.depth_mask = True
     passes = eye_passes(mode, width, height)
     if mode != "quad-buffer":
-        renderer.clear(fbo)
+        renderer.clear(fbo, full)
     for p in passes:
         if p.draw_buffer is not None:
             if set_draw_buffer is None:
                 raise StereoUnavailable("quad-buffer needs a stereo window context")
-            set_draw_buffer(p.draw_buffer)
+            buffer = p.draw_buffer
+            renderer.after_bind = lambda buffer=buffer: set_draw_buffer(buffer)
+            fbo.use()
+            set_draw_buffer(buffer)
             fbo.color_mask = ALL
-            renderer.clear(fbo)
+            renderer.clear(fbo, full)
         if p.color_mask != ALL:
             # Only the depth is cleared between the two eyes: colour writes are masked, so
             # clearing colour too would wipe the other eye's channels.
@@ -111,4 +115,5 @@ def compose_frame(renderer: Renderer, scene: ClientScene, wall: Wall, mode: str,
         fbo.color_mask = ALL
         renderer.draw_overlays(scene, fbo, p.viewport, help_lines)
     if set_draw_buffer is not None and mode == "quad-buffer":
+        renderer.after_bind = None
         set_draw_buffer("back")

@@ -98,6 +98,7 @@ def run_window(settings: ViewerSettings, fullscreen: bool = False, monitor: int 
         mode, message = resolve_mode(settings.stereo, settings.stereo_fallback, quad_ok)
         if message:
             print(message, file=sys.stderr)
+        screen = ctx.screen  # the default framebuffer; every pass sets its own viewport
         viewer = Viewer(ctx, settings).start()
         viewer.mode = mode
         if mode == "quad-buffer":
@@ -160,7 +161,6 @@ def run_window(settings: ViewerSettings, fullscreen: bool = False, monitor: int 
                 if new or now - last_draw > 0.1 or viewer.show_help:
                     size = glfw.get_framebuffer_size(window)
                     if size[0] > 0 and size[1] > 0:
-                        screen = ctx.detect_framebuffer()
                         viewer.draw(screen, size)
                         if (screenshot and frames and viewer.has_pending_frame
                                 and viewer.presented + 1 >= frames):

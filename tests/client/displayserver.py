@@ -18,6 +18,7 @@ from protocol.display import (
     Mesh,
     ObjectUpdate,
     Stats,
+    Swap,
     ViewState,
     Welcome,
     decode,
@@ -55,8 +56,10 @@ class TinyDisplayServer:
     """Answers hello with welcome and the square's mesh, then streams frames at `rate_hz`."""
 
     def __init__(self, rate_hz: float = 60.0, x: float = 0.0, tracking: str = "ok",
-                 colour=(255, 255, 255)) -> None:
+                 colour=(255, 255, 255), sync: bool = False) -> None:
         self.rate_hz = rate_hz
+        self.sync = sync
+        self.swaps = True  # with sync: send a swap after each frame while this is True
         self.x = x
         self.tracking = tracking
         self.colour = colour
@@ -91,7 +94,8 @@ class TinyDisplayServer:
         hello = decode(await ws.recv(), self.decode_stats)
         self.hellos.append(hello)
         await ws.send(encode(Welcome(server_version="test", client_id=len(self.hellos),
-                                     role="display", scene="square")))
+                                     role="display", scene="square",
+                                     sync=self.sync)))
         for raw in self.extra_before_mesh:
             await ws.send(raw)
         await ws.send(encode(square_mesh(colour=self.colour)))
@@ -101,6 +105,8 @@ class TinyDisplayServer:
                 self.frames_sent += 1
                 await ws.send(encode(square_frame(self.frames_sent, self.x,
                                                   tracking=self.tracking)))
+                if self.sync and self.swaps:
+                    await ws.send(encode(Swap(frame_id=self.frames_sent, members=1)))
                 await asyncio.sleep(1.0 / self.rate_hz)
         except Exception:  # the client went away or the server is stopping
             pass

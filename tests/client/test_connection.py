@@ -144,3 +144,19 @@ async def test_waits_for_the_server_and_reconnects_after_a_restart(viewer):
         assert (right[..., 1] > 200).all() and (right[..., 0] < 30).all()
     finally:
         await second.stop()
+
+
+async def test_sync_server_frames_are_presented_on_their_swap(viewer):
+    server = TinyDisplayServer(rate_hz=100, sync=True)
+    server.swaps = False
+    await server.start()
+    try:
+        v, off = viewer(server.url)
+        await pump(v, off, lambda v: v.scene.server_info.get("sync") and server.frames_sent > 10)
+        assert v.presented == 0, "without a swap no frame may be presented"
+        server.swaps = True
+        img = await pump(v, off, lambda v: v.presented >= 3)
+        assert centre_lit(img)
+        assert v.scene.frame_id <= max(s.frame_id for s in server.stats) + 5
+    finally:
+        await server.stop()

@@ -195,3 +195,36 @@ def test_floor_grid_lines_lie_on_the_floor(gl):
     assert lit[int(far_row) - 1:int(far_row) + 3].any(axis=0).sum() > 100  # the far edge line
     # The x = 0 grid line (a floor line going away from the eye) projects to column 100.
     assert lit[int(far_row) + 2:199, 99:102].any(axis=1).all()
+
+
+def test_transparent_triangles_of_one_object_are_sorted(gl):
+    eye = (0, 1.5, 1.0)
+    near = quad("x", -1, 1, 0.5, 2.5, -0.5, colour=(0, 0, 1, 0.5))
+    far = quad("x", -1, 1, 0.5, 2.5, -1.0, colour=(0, 1, 0, 0.5))
+    # One object whose index buffer lists the near layer first.
+    both = DrawObject("both", 1, np.concatenate([near.positions, far.positions]),
+                      np.concatenate([near.triangles, far.triangles + 4]), np.zeros((0, 2)),
+                      np.zeros(0), colors=np.concatenate([near.colors, far.colors]))
+    img = render(gl, scene_of(both, eye=eye), size=(64, 64))
+    expected = 0.5 * (0.5 * np.array([0, 1, 0])) + 0.5 * np.array([0, 0, 1])
+    np.testing.assert_allclose(img[32, 32], 255 * expected, atol=3)
+
+
+def test_help_overlay_and_an_eye_behind_the_wall(gl):
+    from client.controls import HELP_LINES
+
+    scene = scene_of(quad("q", -1, 1, 0.5, 2.5, -1.5, colour=(0, 0, 0, 1)))
+    r = Renderer(gl, RenderOptions(background=BG, legend=False))
+    off = Offscreen(gl, (400, 240), samples=0)
+    try:
+        r.sync(scene)
+        compose_frame(r, scene, FRONT, "mono", off.fbo, off.size, None, HELP_LINES)
+        img = off.read().astype(int)
+        assert (img[10:60, 10:300].min(axis=2) > 200).sum() > 100, "help text at the top left"
+        scene.head_position = np.array([0.0, 1.5, -2.0])  # walked behind the front wall
+        compose_frame(r, scene, FRONT, "anaglyph", off.fbo, off.size, None)
+        img = off.read().astype(int)
+        assert (img[100:140].min(axis=2) > 200).sum() > 50, "the reason is shown, no crash"
+    finally:
+        off.release()
+        r.release()
