@@ -17,14 +17,16 @@ mesh       S -> C      object_id, revision, cells (M,k) uint16|uint32|int32|int6
                        positions (N,3) float, normals? (N,3), colors? (N,3|4), scalars {name: (N,)},
                        name
 frame      S -> C      frame_id (increasing), sensor_time, sent_time, tracking (ok|lost),
+                       tracker_sequence?,
                        head {position_m vec3, quaternion_wxyz vec4}, eyes {left|right: vec3},
                        view {mode, frame4 (rows e1 e2 e3 n), eye_4d, slice_depth, rotation3, scale},
                        objects [{object_id, revision, positions? (N,3), normals?, colors?,
                        scalars?, transform? mat4, draw_mode, coloring, visible}]
 stats      C -> S      frame_id (presented), presented, latency_ms?, decode_ms?, render_ms?, dropped
 swap       S -> C      frame_id (present it now), members
-control    C -> S      token?, mode?, object?, rotation6? (xy xz xw yz yw zw, rad), translation?
-                       vec4, scale?, draw_mode?, lighting?   (absent = unchanged)
+control    C -> S      token?, mode?, object? (a name, next or previous), rotation6? (increments,
+                       rad, in the xy xz xw yz yw zw planes), translation? vec4 increment,
+                       scale? (absolute), draw_mode?, lighting?   (absent = unchanged)
 status     S -> C      (to monitors, ~1 Hz) time, frame_id, tracking, tracker_rate_hz,
                        lost_packets, frames_per_s, clients, latency_p50_ms?, latency_p99_ms?, extra
 error      both        code, message, ref_type?

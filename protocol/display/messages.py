@@ -355,6 +355,7 @@ class Frame(Record):
     eyes: dict[str, np.ndarray] = field(default_factory=dict)  # "left"/"right" -> (3,) room
     objects: list[ObjectUpdate] = field(default_factory=list)
     tracking: str = "ok"
+    tracker_sequence: int | None = None  # the chassis packet's sequence number (diagnostics)
 
     FIELDS: ClassVar[dict[str, Kind]] = {
         "frame_id": _ID,
@@ -365,6 +366,7 @@ class Frame(Record):
         "eyes": MapOf(Matrix(3), 8),
         "objects": ListOf(Nested(ObjectUpdate), 256),
         "tracking": Str(16, TRACKING_STATES),
+        "tracker_sequence": Optional(Int(0, 0xFFFF)),
     }
 
 

@@ -1,0 +1,445 @@
+"""The scene: one 4D object seen through the mapping's output, as display-protocol updates.
+
+`Scene.update(MappingOutput)` returns a `SceneUpdate`: the `mesh` messages a screen needs before
+this frame (new topology) and one `ObjectUpdate` per part. It recomputes geometry only when the
+4D result can differ (view frame, mode, eye distance, slice depth, object, its 4D transform,
+lighting, level of detail); a change of rotation3 / scale alone is a new transform, no geometry.
+While the topology holds (a projection without near clipping keeps the input's cells) only
+positions (and per-vertex intensity / depth) travel; a slice has new topology whenever it moves.
+
+Parts. A shape's meshes ("solid" tetrahedra, "faces" triangles, "edges" segments) become objects
+with stable ids (the part names). Projection draws the faces and edges of a polytope, or the
+triangles of the tetrahedra when the shape has no faces part (a screen draws triangles, and the
+boundary of a closed 3-manifold's tetrahedra is empty); slicing cuts every part (tetrahedra to
+the section's triangles, triangles to its outline, edges to points).
+
+Level of detail. For smooth objects the scene takes the coarsest resolution whose stated error
+(the registry's bound, in object units) maps to less than `max_error_px` on the largest wall:
+px = error * magnification * scale * size_m * px_per_m, magnification R / (R - r) for a
+perspective projection from distance R of an object of radius r (1 for a slice). A coarser mesh
+is taken again only once it would be 4x finer than needed (hysteresis: no flicker), and never
+more than `max_cells` cells (then the error achieved is reported, above the bound).
+
+Light. 4D light (Hanson & Heng Eq. 3 + 6 via `server.fourd.lighting.shade`) needs tetrahedra:
+the base mesh's normals are computed once and rotated with the object; for slices the normal
+components ride along as interpolated scalars. Faces and edges are coloured by 4D depth.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from protocol.display import Mesh, ObjectUpdate
+from server.fourd.lighting import LightingParams, shade
+from server.fourd.mesh import GeometryError, Mesh3, Mesh4
+from server.fourd.normals import mesh_normals
+from server.fourd.projection import project
+from server.fourd.shapes import registry
+from server.fourd.shapes.base import Shape
+from server.fourd.slicing import SliceIndex, slice_mesh
+from server.fourd.view import View4
+
+#: The normal components that ride through slicing as scalars (then lit at the cut points).
+_NORMAL_SCALARS = ("_n0", "_n1", "_n2", "_n3")
+#: Hidden parts of a previous object keep being told "invisible" this many frames, so that a
+#: screen which skipped frames still hides them.
+_HIDE_FRAMES = 160
+
+
+class SceneError(GeometryError):
+    """The scene cannot show what was asked (unknown object, bad level-of-detail settings)."""
+
+
+@dataclass
+class SceneConfig:
+    """What the scene shows and how it trades detail for speed."""
+
+    object_name: str = "tesseract"
+    params: dict[str, Any] = field(default_factory=dict)
+    resolution: int | None = None  # fixed resolution; None: level of detail by on-screen error
+    max_error_px: float = 0.5
+    px_per_m: float = 1280 / 0.6  # pixels per metre of the largest wall (desk: 1280 px, 0.6 m)
+    size_m: float = 0.085  # room metres per object unit at scale 1
+    center_m: tuple[float, float, float] = (0.0, 1.17, -0.6)  # where the object's origin sits
+    max_cells: int = 120_000
+    positions_dtype: str = "float32"  # or "float16" (see bench_frame_bytes for its error)
+    light: LightingParams = field(default_factory=LightingParams)
+    hysteresis: float = 4.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.max_error_px) and self.max_error_px > 0):
+            raise SceneError(f"max_error_px must be > 0, got {self.max_error_px}")
+        if not (math.isfinite(self.px_per_m) and self.px_per_m > 0):
+            raise SceneError(f"px_per_m must be > 0, got {self.px_per_m}")
+        if not (math.isfinite(self.size_m) and self.size_m > 0):
+            raise SceneError(f"size_m must be > 0, got {self.size_m}")
+        if self.positions_dtype not in ("float16", "float32"):
+            raise SceneError(f"positions_dtype must be float16 or float32, got "
+                             f"{self.positions_dtype!r}")
+
+
+@dataclass
+class SceneStats:
+    """What the scene did: geometry recomputed, transform-only frames, topology sent, LOD."""
+
+    updates: int = 0
+    recomputed: int = 0
+    transform_only: int = 0
+    topology_sent: int = 0
+    errors: int = 0
+    last_compute_ms: float = 0.0
+    resolution: int = 0
+    error_px: float = 0.0  # the on-screen error of the mesh in use, at the last recompute
+    cells: int = 0
+
+
+@dataclass
+class SceneUpdate:
+    """One frame's worth of scene: new meshes first, then an update per object."""
+
+    meshes: dict[str, Mesh]
+    objects: list[ObjectUpdate]
+    recomputed: bool
+    compute_ms: float
+
+
+def _unique_faces(tets: np.ndarray) -> np.ndarray:
+    """Every triangle of a tetrahedral mesh once (shared faces kept once, oriented as first met)."""
+    faces = np.concatenate([tets[:, [0, 2, 1]], tets[:, [0, 1, 3]], tets[:, [0, 3, 2]],
+                            tets[:, [1, 2, 3]]])
+    _, first = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
+    return faces[np.sort(first)]
+
+
+@dataclass
+class _Part:
+    """A part of the shape as the scene keeps it: base mesh (with normal scalars), caches."""
+
+    name: str
+    base: Mesh4
+    normals: np.ndarray | None  # (N, 4) base normals, for tetrahedra
+    index: SliceIndex | None = None
+    faces: np.ndarray | None = None  # projection cells when the part is tetrahedra
+
+
+class Scene:
+    """Mapping outputs in, display-protocol updates out; see the module docstring."""
+
+    def __init__(self, config: SceneConfig | None = None) -> None:
+        self.config = config or SceneConfig()
+        self.stats = SceneStats()
+        self._shapes: dict[tuple[str, int | None], Shape] = {}
+        self._parts: dict[str, _Part] = {}
+        self._shape: Shape | None = None
+        self._name: str | None = None
+        self._revision: dict[str, int] = {}
+        self._cells: dict[str, np.ndarray] = {}  # the cells screens hold, per object id
+        self._hidden: dict[str, int] = {}  # object id -> frames left to send "invisible"
+        self._key: tuple | None = None
+        self._objects: list[ObjectUpdate] = []
+        self._geometry: dict[str, Mesh3] = {}
+        self._capped: dict[str, int] = {}  # finest resolution the cell budget allows
+
+    # ------------------------------------------------------------------ public
+
+    @property
+    def shape(self) -> Shape | None:
+        """The shape in use (after the first update)."""
+        return self._shape
+
+    @property
+    def geometry(self) -> dict[str, Mesh3]:
+        """The 3D meshes of the last recompute, per object id (object-local coordinates)."""
+        return dict(self._geometry)
+
+    def update(self, out: Any) -> SceneUpdate:
+        """The scene for one MappingOutput (view, object transform, drawing mode, lighting)."""
+        t0 = time.perf_counter()
+        self.stats.updates += 1
+        view: View4 = out.view
+        name = getattr(out, "object_name", None) or self.config.object_name
+        light = self._light_for(getattr(out, "lighting", "diffuse"))
+        rotation = np.asarray(out.object_rotation, dtype=np.float64)
+        translation = np.asarray(out.object_translation, dtype=np.float64)
+        self._select(name, view, translation)
+        key = (name, self.stats.resolution, view.mode, view.frame.tobytes(),
+               float(view.eye_distance), float(view.slice_depth), rotation.tobytes(),
+               translation.tobytes(), light, out.draw_mode)
+        meshes: dict[str, Mesh] = {}
+        recomputed = key != self._key
+        if recomputed:
+            self._geometry = self.compute(view, rotation, translation, light)
+            meshes = self._objects_for(view, out.draw_mode)
+            self._key = key
+            self.stats.recomputed += 1
+        else:
+            self.stats.transform_only += 1
+        transform = self.room_transform(view)
+        objects = [self._with_transform(o, transform, recomputed) for o in self._objects]
+        objects += self._hide_updates()
+        ms = (time.perf_counter() - t0) * 1000.0
+        if recomputed:
+            self.stats.last_compute_ms = ms
+        return SceneUpdate(meshes, objects, recomputed, ms)
+
+    def compute(self, view: View4, rotation: np.ndarray | None = None,
+                translation: np.ndarray | None = None, light: str = "4d") -> dict[str, Mesh3]:
+        """The 3D meshes (object-local image coordinates) of every shown part for this view.
+
+        Equal, up to rounding, to projecting or slicing the object moved by (rotation,
+        translation) with the geometry core directly.
+        """
+        rotation = np.eye(4) if rotation is None else rotation
+        translation = np.zeros(4) if translation is None else translation
+        out: dict[str, Mesh3] = {}
+        for part in self._shown_parts(view.mode):
+            if view.mode == "slice":
+                out[part.name] = self._slice_part(part, view, rotation, translation, light)
+            else:
+                out[part.name] = self._project_part(part, view, rotation, translation, light)
+        return out
+
+    def room_transform(self, view: View4) -> np.ndarray:
+        """Object-local image coordinates -> room metres: centre + size * scale * rotation3."""
+        m = np.eye(4)
+        m[:3, :3] = (self.config.size_m * float(view.scale)) * np.asarray(view.rotation3)
+        m[:3, 3] = self.config.center_m
+        return m
+
+    def required_error(self, view: View4, radius: float) -> float:
+        """The object-unit error that maps to max_error_px on the largest wall for this view."""
+        cfg = self.config
+        mag = 1.0
+        if view.mode == "projection":
+            eye = float(view.eye_distance)
+            # Points nearer the eye are magnified more; clipping caps the factor at 1 / 1 %.
+            mag = eye / max(eye - radius, 0.01 * eye)
+        return cfg.max_error_px / (mag * float(view.scale) * cfg.size_m * cfg.px_per_m)
+
+    def error_px(self, error: float, view: View4, radius: float) -> float:
+        """An object-unit error in pixels on the largest wall for this view."""
+        return error * self.config.max_error_px / self.required_error(view, radius)
+
+    # ------------------------------------------------------------------ level of detail
+
+    def _build(self, name: str, resolution: int | None) -> Shape:
+        key = (name, resolution)
+        shape = self._shapes.get(key)
+        if shape is None:
+            try:
+                shape = registry.build(name, resolution, **self.config.params) \
+                    if name == self.config.object_name else registry.build(name, resolution)
+            except GeometryError as exc:
+                raise SceneError(str(exc)) from exc
+            if len(self._shapes) >= 6:
+                self._shapes.pop(next(iter(self._shapes)))
+            self._shapes[key] = shape
+        return shape
+
+    def _select(self, name: str, view: View4, translation: np.ndarray) -> None:
+        """Pick the object's resolution for this view; rebuild the parts when it changes."""
+        cfg = self.config
+        shape = self._shape
+        if shape is None or name != self._name:
+            shape = self._build(name, cfg.resolution)
+        radius = self._radius(shape) + float(np.linalg.norm(translation))
+        spec = registry.SPECS.get(name)
+        if cfg.resolution is None and spec is not None and spec.smooth:
+            needed = self.required_error(view, radius)
+            capped = self._capped.get(name)
+            too_coarse = shape.error > needed and not (
+                capped is not None and shape.resolution >= capped)
+            too_fine = shape.error * cfg.hysteresis < needed and shape.resolution > 1
+            if too_coarse or too_fine or name != self._name:
+                shape = self._build(name, self._resolution_for(name, needed, spec))
+        if shape is not self._shape:
+            self._use(name, shape)
+        self.stats.resolution = shape.resolution
+        self.stats.error_px = self.error_px(shape.error, view, radius)
+
+    def _resolution_for(self, name: str, needed: float, spec: registry.ShapeSpec) -> int:
+        """The coarsest resolution with error <= needed, within the cell budget.
+
+        Cells and error are measured at the shape's default resolution and extrapolated (cells
+        ~ n^3 for a solid, error ~ n^-order), then the guess is checked against the registry's
+        stated error and moved a step at a time, so a change costs one or two builds.
+        """
+        ref = self._build(name, None)
+        n0 = max(ref.resolution, 1)
+        cells0 = max(len(ref.primary.cells), 1)
+        cap = int(n0 * (self.config.max_cells / cells0) ** (1.0 / 3.0))
+        cap = max(spec.min_resolution, min(spec.max_resolution, cap))
+        self._capped[name] = cap
+        if ref.error <= 0:
+            return spec.min_resolution
+        guess = math.ceil(n0 * (ref.error / needed) ** (1.0 / spec.order))
+        n = max(spec.min_resolution, min(cap, guess))
+        params = self.config.params if name == self.config.object_name else {}
+        try:
+            while n < cap and registry.error_at(name, n, **params) > needed:
+                n += 1
+            while n > spec.min_resolution and registry.error_at(name, n - 1, **params) <= needed:
+                n -= 1
+        except GeometryError as exc:
+            raise SceneError(str(exc)) from exc
+        return n
+
+    @staticmethod
+    def _radius(shape: Shape) -> float:
+        return max(float(np.sqrt((m.vertices ** 2).sum(axis=1).max(initial=0.0)))
+                   for m in shape.meshes.values())
+
+    def _use(self, name: str, shape: Shape) -> None:
+        parts = {}
+        for part_name, mesh in shape.meshes.items():
+            normals = None
+            base = mesh
+            if mesh.cell_size == 4:
+                try:
+                    normals = mesh_normals(mesh)
+                except GeometryError:
+                    normals = None
+                if normals is not None:
+                    scalars = dict(mesh.scalars)
+                    scalars.update({k: normals[:, i] for i, k in enumerate(_NORMAL_SCALARS)})
+                    base = Mesh4.trusted(mesh.vertices, mesh.cells, scalars, None, mesh.name)
+            parts[part_name] = _Part(part_name, base, normals)
+        self._parts = parts
+        self._shape = shape
+        self._name = name
+        self.stats.cells = sum(len(m.cells) for m in shape.meshes.values())
+        self._key = None
+
+    def _shown_parts(self, mode: str) -> list[_Part]:
+        parts = list(self._parts.values())
+        if mode == "projection" and "faces" in self._parts:
+            return [p for p in parts if p.base.cell_size != 4]
+        return parts
+
+    # ------------------------------------------------------------------ geometry
+
+    def _light_for(self, lighting: str) -> str:
+        value = (lighting or "").lower()
+        if value in ("off", "none", "flat"):
+            return "none"
+        if value == "3d":
+            return "3d"
+        return "4d"
+
+    def _params(self, light: str) -> LightingParams:
+        p = self.config.light
+        if light == "4d" and p.mode != "4d":
+            return LightingParams(mode="4d")
+        return p
+
+    def _project_part(self, part: _Part, view: View4, rotation: np.ndarray,
+                      translation: np.ndarray, light: str) -> Mesh3:
+        base = part.base
+        world = base.vertices @ rotation.T + translation
+        mesh4 = Mesh4.trusted(world, base.cells, {}, None, base.name)
+        projected = project(mesh4, view)
+        mesh3 = projected.mesh
+        scalars = {"depth": mesh3.scalars["depth4"]}
+        cells = mesh3.cells
+        if base.cell_size == 4:
+            if projected.topology_preserved:
+                if part.faces is None:
+                    part.faces = _unique_faces(base.cells)
+                cells = part.faces
+            else:
+                cells = _unique_faces(mesh3.cells)
+            if part.normals is not None and light == "4d" and projected.topology_preserved:
+                normals = part.normals @ rotation.T
+                scalars["intensity"] = shade(world, normals, view.eye_4d, self._params(light))
+        return Mesh3.trusted(mesh3.vertices, cells, scalars, None, mesh3.name)
+
+    def _slice_part(self, part: _Part, view: View4, rotation: np.ndarray,
+                    translation: np.ndarray, light: str) -> Mesh3:
+        # Slice the base mesh (whose index is built once) by the hyperplane moved into the
+        # object's own coordinates: n.(R x + t) = d  <=>  (R^T n).x = d - n.t.
+        frame = np.asarray(view.frame, dtype=np.float64)
+        local = View4(frame=frame @ rotation, mode="slice",
+                      slice_depth=float(view.slice_depth) - float(frame[3] @ translation))
+        if part.index is None and part.base.cell_size >= 2:
+            part.index = SliceIndex(part.base)
+        mesh3 = slice_mesh(part.base, local, index=part.index)
+        vertices = mesh3.vertices + frame[:3] @ translation
+        scalars = {}
+        if all(k in mesh3.scalars for k in _NORMAL_SCALARS) and light == "4d" and len(vertices):
+            n_local = np.stack([mesh3.scalars[k] for k in _NORMAL_SCALARS], axis=1)
+            n_world = n_local @ rotation.T
+            n_world /= np.maximum(np.linalg.norm(n_world, axis=1, keepdims=True), 1e-300)
+            # The cut points in 4D: frame rows e1, e2, e3 span the section, n at depth d.
+            p4 = vertices @ frame[:3] + float(view.slice_depth) * frame[3]
+            scalars["intensity"] = shade(p4, n_world, view.eye_4d, self._params(light))
+        return Mesh3.trusted(vertices, mesh3.cells, scalars, None, mesh3.name)
+
+    # ------------------------------------------------------------------ protocol objects
+
+    def _draw_mode(self, mesh: Mesh3, view: View4, draw_mode: str) -> str:
+        if draw_mode == "wireframe":
+            return "wireframe"
+        if mesh.cell_size == 2:
+            return "wireframe"
+        if mesh.cell_size == 1:
+            return "points"
+        return "transparent" if view.mode == "projection" else "solid"
+
+    def _objects_for(self, view: View4, draw_mode: str) -> dict[str, Mesh]:
+        dtype = np.float16 if self.config.positions_dtype == "float16" else np.float32
+        meshes: dict[str, Mesh] = {}
+        objects: list[ObjectUpdate] = []
+        for oid, mesh3 in self._geometry.items():
+            positions = mesh3.vertices.astype(dtype)
+            # Lit parts carry their intensity; the others their 4D depth, for the colour cue.
+            wanted = "intensity" if "intensity" in mesh3.scalars else "depth"
+            scalars = {k: v.astype(np.float32) for k, v in mesh3.scalars.items() if k == wanted}
+            held = self._cells.get(oid)
+            same = held is not None and (held is mesh3.cells or (
+                held.shape == mesh3.cells.shape and np.array_equal(held, mesh3.cells)))
+            revision = self._revision.get(oid, 0)
+            if not same:
+                revision += 1
+                self._revision[oid] = revision
+                self._cells[oid] = mesh3.cells
+                index_dtype = np.uint16 if len(positions) < 65536 else np.uint32
+                meshes[oid] = Mesh(object_id=oid, revision=revision,
+                                   cells=mesh3.cells.astype(index_dtype), positions=positions,
+                                   scalars=scalars, name=mesh3.name)
+                self.stats.topology_sent += 1
+            coloring = "lighting" if "intensity" in scalars else "w_depth"
+            objects.append(ObjectUpdate(
+                object_id=oid, revision=revision,
+                positions=None if not same else positions,
+                scalars={} if not same else scalars,
+                draw_mode=self._draw_mode(mesh3, view, draw_mode), coloring=coloring,
+            ))
+            self._hidden.pop(oid, None)
+        for oid in list(self._cells):
+            if oid not in self._geometry:
+                self._hidden[oid] = _HIDE_FRAMES
+                del self._cells[oid]
+        self._objects = objects
+        return meshes
+
+    def _with_transform(self, obj: ObjectUpdate, transform: np.ndarray,
+                        recomputed: bool) -> ObjectUpdate:
+        if recomputed:
+            return ObjectUpdate(obj.object_id, obj.revision, obj.positions, None, None,
+                                obj.scalars, transform, obj.draw_mode, obj.coloring, True)
+        return ObjectUpdate(obj.object_id, obj.revision, transform=transform,
+                            draw_mode=obj.draw_mode, coloring=obj.coloring)
+
+    def _hide_updates(self) -> list[ObjectUpdate]:
+        out = []
+        for oid in list(self._hidden):
+            out.append(ObjectUpdate(oid, self._revision.get(oid, 0), visible=False))
+            self._hidden[oid] -= 1
+            if self._hidden[oid] <= 0:
+                del self._hidden[oid]
+        return out
