@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 from server.fourd.view import Mode
 from server.mapping.controls import OBJECTS
@@ -105,3 +107,46 @@ class MappingConfig:
             problems.append(f"draw_mode must be polygon or wireframe, got {self.draw_mode!r}")
         if problems:
             raise ValueError("mapping configuration: " + "; ".join(problems))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> MappingConfig:
+        """A configuration from plain data (a parsed TOML / JSON table); absent keys default.
+
+        Nested tables: eye_distance, scale, slice_depth (DistanceMap fields) and filter
+        (OneEuroConfig fields). Unknown keys raise ValueError naming them.
+        """
+        if not isinstance(data, Mapping):
+            raise ValueError(f"mapping configuration must be a table, got {type(data).__name__}")
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ValueError(f"mapping configuration: unknown key(s) {', '.join(unknown)}; "
+                             f"known: {', '.join(known)}")
+        values: dict[str, Any] = {}
+        defaults = cls()
+        for key, value in data.items():
+            if key in ("eye_distance", "scale", "slice_depth", "filter"):
+                if not isinstance(value, Mapping):
+                    raise ValueError(f"mapping configuration: {key} must be a table")
+                base = getattr(defaults, key)
+                sub = {f.name for f in dataclasses.fields(base)}
+                bad = sorted(set(value) - sub)
+                if bad:
+                    raise ValueError(f"mapping configuration: {key}: unknown key(s) "
+                                     f"{', '.join(bad)}; known: {', '.join(sorted(sub))}")
+                try:
+                    values[key] = dataclasses.replace(base, **value)
+                except TypeError as exc:
+                    raise ValueError(f"mapping configuration: {key}: {exc}") from None
+            elif key in ("home_m", "transmitter_m", "eye_offset_m", "objects"):
+                values[key] = tuple(value)
+            else:
+                values[key] = value
+        try:
+            return cls(**values)
+        except TypeError as exc:  # a string where a number belongs, and the like
+            raise ValueError(f"mapping configuration: {exc}") from None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data that from_dict reads back to an equal configuration."""
+        return dataclasses.asdict(self)

@@ -188,16 +188,21 @@ class Mapper:
         self._sequence = int(sample.sequence)
         self.stats.samples += 1
         buttons = 0
-        seen = 0
+        seen = []
         for pose in sample.sensors:
             track = self._tracks.get(pose.address)
             if track is None:
+                # not a role sensor (a wand, a spare): only its buttons count
+                if type(pose.buttons) is int:
+                    buttons |= pose.buttons
                 continue
-            seen += 1
+            if track in seen:
+                continue  # a repeated address: the first record of a sample wins
+            seen.append(track)
             if self._accept(track, pose, t):
                 buttons |= track.buttons
-        if seen < 3:
-            self.stats.missing += 3 - seen
+        if len(seen) < 3:
+            self.stats.missing += 3 - len(seen)
         self._press(buttons)
         if not self.frozen:
             self._update_head(t)

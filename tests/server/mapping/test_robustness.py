@@ -204,3 +204,30 @@ def test_bad_configuration_says_what_is_wrong(options, words):
         MappingConfig(**options)
     with pytest.raises(ValueError, match="min_cutoff"):
         OneEuroConfig(min_cutoff_hz=0.0)
+
+
+def test_configuration_from_plain_data_round_trips_and_names_unknown_keys():
+    cfg = MappingConfig(radius_m=1.2, home_m=(0.1, 1.5, -0.2), filter=OneEuroConfig(enabled=True))
+    assert MappingConfig.from_dict(cfg.to_dict()) == cfg
+    got = MappingConfig.from_dict({"radius_m": 2.0, "home_m": [0, 1.7, 0],
+                                   "slice_depth": {"at_low": -1.0, "at_high": 1.0}})
+    assert got.radius_m == 2.0 and got.home_m == (0, 1.7, 0)
+    assert got.slice_depth(5.0) == 1.0 and got.slice_depth.neutral == 0.0
+    with pytest.raises(ValueError, match="unknown key.*radius"):
+        MappingConfig.from_dict({"radius": 2.0})
+    with pytest.raises(ValueError, match="filter: unknown key.*cutoff"):
+        MappingConfig.from_dict({"filter": {"cutoff": 2.0}})
+    with pytest.raises(ValueError, match="mapping configuration"):
+        MappingConfig.from_dict({"radius_m": "far"})
+
+
+def test_buttons_of_other_sensors_count_and_repeated_addresses_do_not():
+    mapper = Mapper()
+    wand = SensorPose(5, np.zeros(3), np.array([1.0, 0, 0, 0]), buttons=1)
+    base = sample(0.0)
+    out = mapper.update(Sample(0.0, 0.0, 0, 0, (*base.sensors, wand)))
+    assert out.view.mode == "slice"
+    twice = Sample(DT, DT, 1, 0, (pose(2, HOME), pose(2, (0.3, 1.6, 0.0))))
+    out = mapper.update(twice)
+    assert np.array_equal(out.head_position_m, HOME)  # the first record of the address wins
+    assert mapper.stats.missing == 2  # both hands absent from that sample
