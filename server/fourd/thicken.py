@@ -82,7 +82,7 @@ def _normal_projectors_from_mesh(vertices: np.ndarray, cells: np.ndarray):
     k = cells.shape[1]
     tangent = _accumulate(cells.reshape(-1), np.repeat(proj * weight[:, None, None], k, 0), n)
     total = _accumulate(cells.reshape(-1), np.repeat(weight, k), n)
-    vals, vecs = np.linalg.eigh(tangent)  # ascending: the first 4 - d span the normal space
+    _, vecs = np.linalg.eigh(tangent)  # ascending: the first 4 - d span the normal space
     basis = np.swapaxes(vecs[:, :, : 4 - d], 1, 2)
     valid = total > 0
     # Tangent spread over more than d dimensions (a cusp, a pinch) still gives a best fit.
@@ -305,10 +305,9 @@ def thicken_curve(mesh: Mesh4, radius: float, subdivisions: int = 1) -> Mesh4:
     prisms = np.concatenate(
         [a[:, None, None] * ns + sf[None], b[:, None, None] * ns + sf[None]], axis=2
     ).reshape(-1, 6)
-    nv = len(mesh.vertices)
     scalars = {name: np.repeat(values, ns) for name, values in mesh.scalars.items()}
     return Mesh4(verts.reshape(-1, 4), split_prisms(prisms), scalars,
-                 normals.reshape(-1, 4), mesh.name) if nv else mesh
+                 normals.reshape(-1, 4), mesh.name)
 
 
 def sphere3_mesh(resolution: int = 2) -> tuple[np.ndarray, np.ndarray]:
@@ -352,17 +351,29 @@ def thicken_points(mesh: Mesh4, radius: float, resolution: int = 1) -> Mesh4:
     return Mesh4(verts.reshape(-1, 4), cells, scalars, np.tile(sv, (n, 1)), mesh.name)
 
 
-def thicken(mesh: Mesh4, radius: float, **options) -> Mesh4:
-    """Any Mesh4 made a lightable 3-manifold: points, curves or surfaces thickened; tetrahedra
-    pass through unchanged. Options go to thicken_points / thicken_curve / thicken_surface."""
+def default_radius(mesh: Mesh4, fraction: float = 0.04) -> float:
+    """A thickening radius that suits the object: `fraction` of its bounding radius."""
+    v = mesh.vertices
+    if len(v) == 0:
+        return fraction
+    centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    size = float(np.linalg.norm(v - centre, axis=1).max())
+    return fraction * size if size > 0 else fraction
+
+
+def thicken(mesh: Mesh4, radius: float | None = None, **options) -> Mesh4:
+    """Any Mesh4 made a lightable 3-manifold: points, curves or surfaces thickened (radius
+    None: `default_radius`); tetrahedra pass through unchanged. Options go to thicken_points
+    (resolution), thicken_curve (subdivisions) or thicken_surface (segments, tangents)."""
     kind = mesh.kind
     if kind == "tetrahedra":
         return mesh
+    r = default_radius(mesh) if radius is None else radius
     if kind == "triangles":
-        return thicken_surface(mesh, radius, **options)
+        return thicken_surface(mesh, r, **options)
     if kind == "segments":
-        return thicken_curve(mesh, radius, **options)
-    return thicken_points(mesh, radius, **options)
+        return thicken_curve(mesh, r, **options)
+    return thicken_points(mesh, r, **options)
 
 
 def _check_radius(radius: float) -> None:

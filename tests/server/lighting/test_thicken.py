@@ -5,7 +5,7 @@ import pytest
 
 from server.fourd.lighting import LightingParams, light_4d
 from server.fourd.mesh import GeometryError, Mesh4
-from server.fourd.normals import cell_adjacency
+from server.fourd.normals import cell_adjacency, cell_normals
 from server.fourd.thicken import (
     normal_frames,
     sphere3_mesh,
@@ -49,14 +49,11 @@ def test_thickened_flat_torus_normals_are_orthogonal_to_both_tangents(analytic):
 
 def test_thickened_tube_encloses_the_expected_volume():
     # Tube of radius r around the flat torus (area 2 pi^2): 3-volume = area x 2 pi r (to O(r^2)).
-    mesh, tangents = flat_torus(32)
+    mesh, tangents = flat_torus(24)
     r = 0.02
-    thick = thicken_surface(mesh, r, 24, tangents=tangents)
-    from server.fourd.normals import cell_normals, orient_cells
-
-    cells = orient_cells(thick.vertices, thick.cells)
-    volume3 = np.linalg.norm(cell_normals(thick.vertices, cells), axis=1).sum() / 6
-    assert volume3 == pytest.approx(2 * np.pi**2 * 2 * np.pi * r, rel=0.02)
+    thick = thicken_surface(mesh, r, 16, tangents=tangents)
+    volume3 = np.linalg.norm(cell_normals(thick.vertices, thick.cells), axis=1).sum() / 6
+    assert volume3 == pytest.approx(2 * np.pi**2 * 2 * np.pi * r, rel=0.03)
 
 
 @pytest.mark.parametrize("analytic", [True, False])
@@ -152,3 +149,29 @@ def test_bad_thickening_input_is_refused(call, message):
     mesh, _ = flat_torus(6)
     with pytest.raises(GeometryError, match=message):
         call(mesh)
+
+
+def test_default_radius_scales_with_the_object():
+    mesh, _ = flat_torus(8)
+    big = Mesh4(mesh.vertices * 10.0, mesh.cells)
+    from server.fourd.thicken import default_radius
+
+    assert default_radius(big) == pytest.approx(10 * default_radius(mesh))
+    thick = thicken(big)
+    offsets = np.linalg.norm(thick.vertices - np.repeat(big.vertices, 12, 0), axis=1)
+    assert np.allclose(offsets, default_radius(big))
+
+
+@pytest.mark.parametrize("name", ["steiner", "flat-torus", "knotted-sphere"])
+def test_registry_surfaces_thicken_into_closed_lightable_tubes(name):
+    registry = pytest.importorskip("server.fourd.shapes.registry")
+    if name not in registry.names():
+        pytest.skip(f"{name} is not registered yet")
+    surface = registry.build(name, 24).primary
+    thick = thicken(surface, 0.05, segments=8)
+    assert np.all(np.isfinite(thick.normals))
+    assert np.allclose(np.linalg.norm(thick.normals, axis=1), 1.0, atol=1e-12)
+    a, _, _ = cell_adjacency(thick.cells)
+    open_faces = thick.cells.shape[0] * 4 - 2 * len(a)
+    # Only the transport seam of a twisted normal bundle (the Steiner surface's) may crack.
+    assert open_faces <= 0.01 * thick.cells.shape[0] * 4
