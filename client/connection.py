@@ -184,7 +184,10 @@ class Connection:
         try:
             msg = decode(data, self.stats)
         except DisplayProtocolError as exc:
-            log.warning("bad message from server ignored (%s): %s", exc.code, exc)
+            bad = self.stats.rejected
+            if bad <= 10 or bad % 100 == 0:  # one line each, but a flood cannot fill the log
+                log.warning("bad message from server ignored (%s, %d so far): %s", exc.code,
+                            bad, exc)
             return
         decode_ms = (time.perf_counter() - arrival) * 1e3
         with self._lock:

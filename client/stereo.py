@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from client.errors import StereoUnavailable
+from client.errors import StereoUnavailable, WallError
 from client.offaxis import Wall
 from client.renderer import Renderer
 from client.scene import ClientScene
@@ -103,13 +103,10 @@ def compose_frame(renderer: Renderer, scene: ClientScene, wall: Wall, mode: str,
             fbo.color_mask = (False, False, False, False)
             fbo.clear(depth=1.0, viewport=p.viewport)
         fbo.color_mask = p.color_mask
-        eye = np.asarray(scene.eye(p.eye, separation))
         try:
+            eye = np.asarray(scene.eye(p.eye, separation))
             renderer.draw_scene(scene, wall, eye, fbo, p.viewport)
-        except Exception as exc:  # a head behind the wall: show the message, keep running
-            from client.errors import WallError
-            if not isinstance(exc, WallError):
-                raise
+        except WallError as exc:  # a head behind the wall: show the reason, keep running
             fbo.color_mask = ALL
             renderer.draw_text(fbo, p.viewport, [str(exc)[:90]], "centre")
         fbo.color_mask = ALL

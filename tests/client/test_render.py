@@ -225,6 +225,11 @@ def test_help_overlay_and_an_eye_behind_the_wall(gl):
         compose_frame(r, scene, FRONT, "anaglyph", off.fbo, off.size, None)
         img = off.read().astype(int)
         assert (img[100:140].min(axis=2) > 200).sum() > 50, "the reason is shown, no crash"
+        scene.head_position = np.array([0.0, 1.5, 1.0])
+        scene.head_quaternion = np.zeros(4)  # a zero quaternion from a broken tracker
+        compose_frame(r, scene, FRONT, "left", off.fbo, off.size, 0.064)
+        img = off.read().astype(int)
+        assert (img[100:140].min(axis=2) > 200).sum() > 50
     finally:
         off.release()
         r.release()
