@@ -309,10 +309,7 @@ class Mapper:
             # held past hold_s: ease to home, unwinding the holonomy on the way
             self._head_live = False
             self.stats.losses += 1
-            self._head_anchor = self._p
-            self._head_t0 = t
-            radial = radial_frame(*self._p, cfg.radius_m)
-            self._head_unwind = (self.frame.as_array() @ radial.T)[:3, :3]
+            self._begin_head_neutral(t)
         if self._head_unwind is None:
             return  # already neutral (or never tracked)
         s = _smoothstep((t - self._head_t0) / cfg.ease_s) if cfg.ease_s > 0 else 1.0
@@ -329,6 +326,13 @@ class Mapper:
         target = radial_frame(*self._p, cfg.radius_m)
         target[:3] = _rotation_power(self._head_unwind, k) @ target[:3]
         self.frame.set_rows(target)
+
+    def _begin_head_neutral(self, t: float) -> None:
+        """Start easing from the current head state to home and the identity frame."""
+        self._head_anchor = self._p
+        self._head_t0 = t
+        radial = radial_frame(*self._p, self.config.radius_m)
+        self._head_unwind = (self.frame.as_array() @ radial.T)[:3, :3]
 
     def _move_head(self, p: tuple[float, float, float]) -> None:
         """Transport the frame along the straight room path from the current p to p."""
@@ -462,10 +466,17 @@ class Mapper:
             return
         self.frozen = frozen
         if not frozen:
-            # ease from the frozen view to wherever the sensors are now
-            self._head_anchor = self._p if self._head_live else self._head_anchor
-            self._hands_anchor = self._hands if self._hands_live else self._hands_anchor
-            self._head_t0 = self._hands_t0 = self._time
+            # Ease from the frozen view to wherever the sensors are now; a channel that was
+            # easing to neutral when frozen starts that ease again from where it stopped.
+            t = self._time
+            if self._head_live:
+                self._head_anchor = self._p
+                self._head_t0 = t
+            elif self._head_unwind is not None:
+                self._begin_head_neutral(t)
+            if self._hands_live or self._hands_anchor is not None:
+                self._hands_anchor = self._hands
+                self._hands_t0 = t
 
     # ---------------------------------------------------------------- output
     def output(self) -> MappingOutput:

@@ -231,3 +231,19 @@ def test_buttons_of_other_sensors_count_and_repeated_addresses_do_not():
     out = mapper.update(twice)
     assert np.array_equal(out.head_position_m, HOME)  # the first record of the address wins
     assert mapper.stats.missing == 2  # both hands absent from that sample
+
+
+def test_freezing_in_the_middle_of_an_ease_resumes_it_without_a_jump():
+    from server.mapping import Control
+    walker = walked_out(Mapper(MappingConfig(hold_s=0.2, ease_s=1.0)), to=(0.9, 0.0, 0.2))
+    walker.path(arc(0.92, 0.2, 1.0, 40))  # some holonomy to unwind
+    outs = walker.hold(0.7, None)  # lost: held 0.2 s, then half way to neutral
+    walker.mapper.apply(Control("freeze", value="on"))
+    frozen = walker.hold(0.5, None)
+    assert all(np.array_equal(o.view.frame, outs[-1].view.frame) for o in frozen)
+    walker.mapper.apply(Control("freeze", value="off"))
+    rest = walker.hold(1.2, None)
+    frames = [outs[-1].view.frame] + [o.view.frame for o in rest]
+    jumps = [np.linalg.norm(b - a) for a, b in zip(frames, frames[1:], strict=False)]
+    assert max(jumps) < 0.05
+    assert np.array_equal(frames[-1], np.eye(4))
