@@ -118,6 +118,14 @@ def _face_keys(cells: np.ndarray):
     return np.sort(faces, axis=2).reshape(m * k, k - 1), sign.reshape(-1)
 
 
+def _row_keys(rows: np.ndarray, n: int) -> np.ndarray:
+    """One int64 per row of small sorted non-negative ints < n (rows of up to 3 entries)."""
+    key = np.zeros(len(rows), dtype=np.int64)
+    for j in range(rows.shape[1]):
+        key = key * n + rows[:, j]
+    return key
+
+
 def cell_adjacency(cells: np.ndarray):
     """Pairs of cells sharing a face (manifold faces only) and whether one must flip to agree.
 
@@ -126,15 +134,25 @@ def cell_adjacency(cells: np.ndarray):
     """
     cells = np.asarray(cells, dtype=np.int64)
     m, k = cells.shape
-    keys, sign = _face_keys(cells)
+    faces, sign = _face_keys(cells)
     owner = np.repeat(np.arange(m), k)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    inverse = inverse.reshape(-1)
-    shared = counts[inverse] == 2
-    order = np.argsort(inverse[shared], kind="stable")
-    idx = np.nonzero(shared)[0][order]
-    first, second = idx[0::2], idx[1::2]
-    return owner[first], owner[second], sign[first] == sign[second]
+    n = int(cells.max()) + 1 if cells.size else 1
+    if k - 1 <= 3 and float(n) ** (k - 1) < 2.0**62:
+        key = _row_keys(faces, n)
+    else:  # too many vertices for one integer key: number the distinct faces first
+        key = np.unique(faces, axis=0, return_inverse=True)[1].reshape(-1)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    same_next = np.zeros(len(ks), dtype=bool)
+    same_next[:-1] = ks[:-1] == ks[1:]
+    # A manifold face appears exactly twice: equal to the next, unlike the one before and after.
+    before = np.ones(len(ks), dtype=bool)
+    before[1:] = ks[1:] != ks[:-1]
+    after = np.ones(len(ks), dtype=bool)
+    after[:-2] = ks[2:] != ks[:-2]
+    first = np.nonzero(same_next & before & after)[0]
+    i, j = order[first], order[first + 1]
+    return owner[i], owner[j], sign[i] == sign[j]
 
 
 def connected_labels(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -167,13 +185,16 @@ def bfs_tree(n: int, a: np.ndarray, b: np.ndarray, roots: np.ndarray):
     levels = []
     frontier = np.zeros(n, dtype=bool)
     frontier[roots] = True
+    slot = np.full(n, -1, dtype=np.int64)
     while True:
-        cand = frontier[src] & ~visited[dst]
-        if not cand.any():
+        cand = np.nonzero(frontier[src] & ~visited[dst])[0]
+        if len(cand) == 0:
             return levels
-        child, first = np.unique(dst[cand], return_index=True)
-        parent = src[cand][first]
-        levels.append((child, parent, eid[cand][first]))
+        # One parent per child: every candidate writes its id, one write survives per child.
+        slot[dst[cand]] = cand
+        chosen = cand[slot[dst[cand]] == cand]
+        child = dst[chosen]
+        levels.append((child, src[chosen], eid[chosen]))
         visited[child] = True
         frontier[:] = False
         frontier[child] = True
@@ -193,10 +214,11 @@ def orient_cells(vertices: np.ndarray, cells: np.ndarray, outward: bool = True) 
         return cells
     a, b, flip_rel = cell_adjacency(cells)
     labels = connected_labels(m, a, b)
-    roots = np.nonzero(labels == np.arange(m))[0]
     flip = np.zeros(m, dtype=bool)
-    for child, parent, edge in bfs_tree(m, a, b, roots):
-        flip[child] = flip[parent] ^ flip_rel[edge]
+    if flip_rel.any():  # already coherent (the usual case for built shapes): no search needed
+        roots = np.nonzero(labels == np.arange(m))[0]
+        for child, parent, edge in bfs_tree(m, a, b, roots):
+            flip[child] = flip[parent] ^ flip_rel[edge]
     if outward:
         n = cell_normals(v, cells) * np.where(flip, -1.0, 1.0)[:, None]
         centroid = v[cells].mean(axis=1)
