@@ -26,7 +26,7 @@ from typing import Literal
 import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
-from server.fourd.normals import mesh_normals, normalize
+from server.fourd.normals import mesh_normals
 from server.fourd.view import View4
 
 LightMode = Literal["4d", "3d", "none"]
@@ -126,6 +126,13 @@ class LightingParams:
         return replace(self, light_dir=tuple(d3 / np.linalg.norm(d3)))
 
 
+def _inverse_length(v: np.ndarray) -> np.ndarray:
+    """1 / |v| per row, 0 for zero rows (a point at the eye or at the light gets no term)."""
+    sq = np.einsum("ij,ij->i", v, v)
+    ok = sq > 0
+    return np.where(ok, 1.0 / np.sqrt(np.where(ok, sq, 1.0)), 0.0)
+
+
 def shade(
     points: np.ndarray,
     normals: np.ndarray,
@@ -151,17 +158,30 @@ def shade(
     eye = np.asarray(eye, dtype=float).reshape(-1)
     if eye.shape != (dim,) or not np.all(np.isfinite(eye)):
         raise LightingError(f"the camera must be a finite {dim}-vector, got {eye!r}")
+    # Dot products only, never the unit vectors themselves: with C = E / |E| (E = eye - x) and
+    # L = V / |V|, B . n = (n . C + n . L) / |C + L| and |C + L|^2 = 2 + 2 C . L.
+    e = eye - x
+    inv_e = _inverse_length(e)
+    n_c = np.einsum("ij,ij->i", n, e) * inv_e
     if params.light_pos is not None:
-        to_light = normalize(np.asarray(params.light_pos) - x)
+        v = np.asarray(params.light_pos) - x
+        inv_l = _inverse_length(v)
+        n_l = np.einsum("ij,ij->i", n, v) * inv_l
+        c_l = np.einsum("ij,ij->i", e, v) * (inv_e * inv_l)
     else:
-        to_light = np.broadcast_to(normalize(np.asarray(params.light_dir)), x.shape)
-    to_eye = normalize(eye - x)
+        lhat = np.asarray(params.light_dir) / np.linalg.norm(params.light_dir)
+        n_l = n @ lhat
+        c_l = (e @ lhat) * inv_e
     if params.two_sided:
-        facing = np.einsum("ij,ij->i", n, to_eye)
-        n = n * np.where(facing < 0, -1.0, 1.0)[:, None]
-    diffuse = np.maximum(0.0, np.einsum("ij,ij->i", n, to_light))
-    half = normalize(to_eye + to_light)  # zero (no highlight) when camera and light oppose
-    specular = np.maximum(0.0, np.einsum("ij,ij->i", half, n)) ** params.shininess
+        # Normals facing away from the camera are turned toward it.
+        sign = np.where(n_c < 0, -1.0, 1.0)
+        n_c, n_l = n_c * sign, n_l * sign
+    diffuse = np.maximum(0.0, n_l)
+    # |C + L| = 0 (camera and light opposite) leaves no half vector: no highlight, not NaN.
+    half_sq = np.maximum(2.0 + 2.0 * c_l, 0.0)
+    ok = half_sq > 1e-24
+    b_n = np.where(ok, (n_c + n_l) / np.sqrt(np.where(ok, half_sq, 1.0)), 0.0)
+    specular = np.maximum(0.0, b_n) ** params.shininess
     if return_terms:
         return diffuse, specular
     return params.ambient + params.diffuse * diffuse + params.specular * specular
