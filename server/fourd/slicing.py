@@ -40,7 +40,7 @@ from server.fourd.view import View4
 log = logging.getLogger(__name__)
 
 LOCAL_EDGES = {k: list(itertools.combinations(range(k), 2)) for k in (2, 3, 4)}
-BLOCK = 128
+BLOCK = 64
 _SNAP = 64 * np.finfo(np.float64).eps
 
 
@@ -310,7 +310,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     sa, sb = s[ea_u], s[eb_u]
     t[on_edge] = sa / (sa - sb)
     p4 = verts[a] + t[:, None] * (verts[b] - verts[a])
-    out_v = p4 @ frame[:3].T
+    out_v = p4 @ np.ascontiguousarray(frame[:3].T)
     scalars = {name: v[a] + t * (v[b] - v[a]) for name, v in mesh.scalars.items()}
     normals = None
     if mesh.normals is not None and k == 4:

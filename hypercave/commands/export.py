@@ -1,0 +1,62 @@
+"""`hypercave export`: one projection or section of a 4D object written as OBJ or PLY."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "write one projection or section of a 4D object as OBJ or PLY"
+ORDER = 70
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the export options."""
+    parser.add_argument("--object", required=True, metavar="NAME",
+                        help="tesseract, 3-sphere, superquadric, gaussian, complex, timeseries, "
+                             "steiner, flat-torus, knotted-sphere, or file:PATH")
+    parser.add_argument("--param", action="append", default=[], metavar="K=V",
+                        help="object parameter, repeatable (e.g. --param f=1/z --param cut=4)")
+    parser.add_argument("--mode", choices=("project", "slice"), default="project")
+    parser.add_argument("--normal", metavar="A,B,C,D",
+                        help="slicing normal (normalised first), default 0,0,0,1")
+    parser.add_argument("--depth", type=float, default=0.0, metavar="E",
+                        help="signed distance of the slice along the unit normal (default 0)")
+    parser.add_argument("--eye", metavar="X,Y,Z,W", help="4D eye for projection, default 0,0,0,4")
+    parser.add_argument("--orthographic", action="store_true", help="orthographic projection")
+    parser.add_argument("--rotate", default="", metavar="PLANE=DEG,...",
+                        help="4D rotations applied first, in order, e.g. xw=30,yz=10")
+    detail = parser.add_mutually_exclusive_group()
+    detail.add_argument("--resolution", type=int, metavar="N", help="mesh resolution")
+    detail.add_argument("--max-error", type=float, metavar="E",
+                        help="coarsest mesh whose geometric error is at most E")
+    parser.add_argument("-o", "--output", required=True, metavar="FILE",
+                        help="out.obj or out.ply")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build, project or slice, write; 2 with a one-line message on bad input."""
+    import sys
+
+    from server.fourd.export import export_object, parse_vector, write_mesh_file
+    from server.fourd.mesh import GeometryError
+
+    try:
+        params = {}
+        for item in args.param:
+            key, sep, value = item.partition("=")
+            if not sep or not key:
+                raise GeometryError(f"--param {item!r} must look like K=V")
+            params[key.strip()] = value.strip()
+        parts = export_object(
+            args.object, params, args.mode,
+            normal=parse_vector(args.normal, "--normal") if args.normal else None,
+            depth=args.depth,
+            eye=parse_vector(args.eye, "--eye") if args.eye else None,
+            orthographic=args.orthographic, rotate=args.rotate,
+            resolution=args.resolution, max_error=args.max_error)
+        written = write_mesh_file(args.output, parts)
+    except (GeometryError, OSError) as exc:
+        print(f"hypercave export: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.output}: {len(written.vertices)} vertices, {len(written.triangles)} "
+          f"triangles, {len(written.lines)} lines, {len(written.points)} points")
+    return 0
