@@ -54,8 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hands", choices=("eye-distance", "scale"), default="eye-distance",
                         help="what the hand distance sets in projection mode")
     parser.add_argument("--transmitter", type=_triple, default=None, metavar="X,Y,Z",
-                        help="transmitter position in the room (default 0,0,0): poses beyond "
-                             "full scale (144 in) from it are rejected")
+                        help="transmitter position in the room (default: the tracker's, "
+                             "0,1.5,-1): poses beyond full scale (144 in) from it are rejected")
     parser.add_argument("--filter", action="store_true", help="One-Euro filter the positions")
     parser.add_argument("--min-cutoff", type=_positive, default=0.5, metavar="HZ",
                         help="One-Euro cutoff at rest (0.5)")

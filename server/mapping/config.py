@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from protocol.motionstar.frames import TrackerToRoom
 from server.fourd.view import Mode
 from server.mapping.controls import OBJECTS
 from server.mapping.filters import OneEuroConfig
@@ -15,6 +16,10 @@ from server.mapping.hands import DistanceMap
 
 # An extended-range transmitter's full scale: 144 inches.
 FULL_SCALE_M = 144 * 0.0254
+# Where the tracker's default tracker-to-room transform puts the transmitter: the same place,
+# so that out-of-range checks agree with the tracking client unless both are reconfigured.
+TRANSMITTER_M: tuple[float, float, float] = tuple(
+    float(v) for v in TrackerToRoom().translation_m)  # type: ignore[assignment]
 
 
 def _eye_distance_map() -> DistanceMap:
@@ -40,7 +45,9 @@ class MappingConfig:
     home_m: the room point that maps to (0, 0, 0, R); the floor centre at head height.
     head / left / right: FBB addresses of the three sensors.
     projection_hands: what the hand distance sets in projection mode.
-    transmitter_m, full_scale_m: a pose farther than full scale from the transmitter is rejected.
+    transmitter_m, full_scale_m: a pose farther than full scale from the transmitter is rejected
+      (the transmitter where the tracking client's default TrackerToRoom puts it; configure
+      both together).
     max_speed_mps: a pose implying a faster move from the last accepted one is rejected as a
       glitch, until `jump_accept_after` consecutive such poses agree it is a real relocation.
       None turns the gate off.
@@ -64,7 +71,7 @@ class MappingConfig:
     min_hand_separation_m: float = 0.03  # closer than this the hand line has no direction
     mode_button_mask: int = 0x01  # a press (rising edge) of these bits toggles the mode
     freeze_button_mask: int = 0x02  # a press toggles freeze
-    transmitter_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    transmitter_m: tuple[float, float, float] = TRANSMITTER_M
     full_scale_m: float = FULL_SCALE_M
     max_speed_mps: float | None = 20.0
     jump_accept_after: int = 3

@@ -17,6 +17,7 @@ from server.tracking.sample import Sample, SensorPose
 from tests.server.mapping.paths import DT, HOME, Walker, arc, at_home, line, pose, sample
 
 R = 3.0 / math.pi
+TX = MappingConfig().transmitter_m  # the tracking client's default transmitter position
 
 
 def walked_out(mapper=None, to=(0.5, 0.0, 0.3)):
@@ -31,7 +32,7 @@ def walked_out(mapper=None, to=(0.5, 0.0, 0.3)):
     ((0.0, 1.6, 0.0), (math.nan, 0, 0, 0), "rejected_nonfinite"),
     ((0.0, 1.6, 0.0), (0, 0, 0, 0), "rejected_quaternion"),
     ((0.0, 1.6, 0.0), (2, 0, 0, 0), "rejected_quaternion"),
-    ((0.0, 0.0, FULL_SCALE_M + 0.01), (1, 0, 0, 0), "rejected_range"),  # transmitter at 0
+    ((TX[0], TX[1], TX[2] - FULL_SCALE_M - 0.01), (1, 0, 0, 0), "rejected_range"),
 ])
 def test_bad_head_pose_is_rejected_counted_and_the_view_holds(head, quaternion, counter):
     walker = walked_out()
@@ -47,9 +48,11 @@ def test_bad_head_pose_is_rejected_counted_and_the_view_holds(head, quaternion, 
 
 def test_pose_just_inside_full_scale_is_accepted():
     mapper = Mapper(MappingConfig(max_speed_mps=None))
-    out = mapper.update(sample(0.0, head=(0.0, 0.0, FULL_SCALE_M - 0.01)))
+    inside = (TX[0], TX[1] + 0.6 * FULL_SCALE_M, TX[2] - 0.8 * FULL_SCALE_M + 0.01)
+    out = mapper.update(sample(0.0, head=inside))
     assert mapper.stats.rejected == 0
-    assert np.allclose(out.head_position_m, (0.0, 0.0, FULL_SCALE_M - 0.01))
+    assert np.allclose(out.head_position_m, inside)
+    assert TX == (0.0, 1.5, -1.0)
 
 
 def test_malformed_pose_arrays_are_rejected_not_raised():
