@@ -1,0 +1,79 @@
+"""`hypercave serve`: the tracking and geometry server the screens connect to."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+HELP = "the tracking and geometry server (tracker -> 4D view -> geometry -> screens)"
+ORDER = 50
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the serve options."""
+    parser.add_argument("--tracker", default=None, metavar="sim|tcp://HOST:PORT",
+                        help="tracker source: sim (in-process simulated, the default), "
+                        "sim:SCRIPT, or a MotionStar chassis at tcp://HOST:PORT")
+    parser.add_argument("--listen", default=None, metavar="HOST:PORT",
+                        help="where screens connect (default 127.0.0.1:8765; loopback unless "
+                        "told otherwise)")
+    parser.add_argument("--scene", default=None, metavar="NAME",
+                        help="object to show: tesseract, 3-sphere, superquadric or file:PATH")
+    parser.add_argument("--mode", choices=("projection", "slice"), default=None,
+                        help="projection (default) or slice")
+    parser.add_argument("--config", metavar="FILE",
+                        help="server configuration (TOML; hypercave view's files work too)")
+    parser.add_argument("--sync", action="store_true", default=None,
+                        help="swap barrier: screens present each frame together")
+    parser.add_argument("--control-token", metavar="TOKEN", default=None,
+                        help="token control messages must carry (without one, control is "
+                        "accepted only from loopback)")
+    parser.add_argument("--log-json", action="store_true",
+                        help="one JSON line of figures per second on stdout instead of the "
+                        "status line")
+
+
+def build_config(args: argparse.Namespace):  # noqa: ANN201 - ServerConfig, imported lazily
+    """The ServerConfig from the file (if any) and the options, options winning."""
+    from server.config import ServerConfig, load_config, parse_listen
+
+    cfg = load_config(args.config) if args.config else ServerConfig()
+    if args.tracker is not None:
+        cfg.tracker = args.tracker
+    if args.listen is not None:
+        parse_listen(args.listen)
+        cfg.listen = args.listen
+    if args.scene is not None:
+        cfg.object_name = args.scene
+    if args.mode is not None:
+        cfg.mode = args.mode
+    if args.sync:
+        cfg.sync = True
+    if args.control_token is not None:
+        cfg.control_token = args.control_token
+    cfg.log_json = bool(args.log_json)
+    return cfg
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the server until interrupted; 2 on a configuration the server cannot use."""
+    from server.app import run_server
+    from server.broadcast import BroadcastError
+    from server.config import ConfigError
+    from server.fourd.mesh import GeometryError
+
+    try:
+        cfg = build_config(args)
+        if not (cfg.tracker == "sim" or cfg.tracker.startswith(("sim:", "tcp://"))):
+            raise ConfigError(f"--tracker {cfg.tracker!r}: use sim, sim:SCRIPT or "
+                              "tcp://HOST:PORT")
+        from server.fourd.shapes import registry
+
+        if not cfg.object_name.startswith("file:") and cfg.object_name not in registry.SPECS:
+            raise ConfigError(f"--scene {cfg.object_name!r} unknown; known: "
+                              f"{', '.join(registry.names())}, file:PATH")
+        out = sys.stdout if cfg.log_json else sys.stderr
+        return run_server(cfg, status_out=out)
+    except (ConfigError, BroadcastError, GeometryError, ValueError) as exc:
+        print(f"hypercave serve: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,439 @@
+"""`ServerApp`: the whole server pipeline in one asyncio task group, startable in process.
+
+    tracker source --Sample--> [latest-value slot] --> mapping -> scene -> encode --> broadcast
+
+The tracker task only stores the newest sample and wakes the frame task; it never waits for
+geometry. The frame task takes the newest sample (samples that arrived while the previous frame
+was computing are superseded and counted, never queued) and runs mapping, scene and encoding in a
+worker thread, so the event loop keeps reading the tracker and writing to the screens meanwhile.
+Each frame is encoded once and handed to the broadcaster, which puts the same bytes in every
+client's one-frame slot.
+
+When the tracker goes quiet (disconnected, reconnecting, stalled) for `lost_after_s`, frames keep
+coming at `lost_frame_interval_s` with `tracking: lost` and the view held; the tracker client
+reconnects by itself, and a source whose iterator ends or fails is restarted after a second:
+nothing the tracker does makes the server exit.
+
+In process (what `hypercave demo` does)::
+
+    app = ServerApp(ServerConfig(tracker="sim", listen="127.0.0.1:0"))
+    await app.start()            # binds; app.url is ws://127.0.0.1:PORT
+    ...                          # connect viewers to app.url
+    await app.stop()
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import math
+import sys
+import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any, TextIO
+
+import numpy as np
+
+from protocol.display import Frame, Head, Status, ViewState, encode
+from server.broadcast import BroadcastConfig, Broadcaster
+from server.config import ServerConfig
+from server.fourd.mesh import GeometryError
+from server.scene import Scene, SceneConfig, SceneError
+
+log = logging.getLogger("hypercave.server")
+
+
+@dataclass
+class AppCounters:
+    """What the pipeline did since it started."""
+
+    samples: int = 0  # samples the tracker source yielded
+    processed: int = 0  # samples that became a frame
+    superseded: int = 0  # samples replaced by a newer one before a frame could use them
+    frames: int = 0  # frames published (tracked and lost)
+    lost_frames: int = 0  # frames published while the tracker was quiet
+    frame_errors: int = 0  # frames that could not be computed (logged, skipped)
+    control_errors: int = 0
+    source_restarts: int = 0
+    compute_ms: deque = field(default_factory=lambda: deque(maxlen=2048), repr=False)
+
+
+@dataclass
+class StatusFigures:
+    """One reading of the live figures (the status line, --log-json and the monitors')."""
+
+    time: float
+    tracker_rate_hz: float
+    lost_packets: int
+    tracker_connected: bool
+    frames_per_s: float
+    frame_id: int
+    clients: int
+    displays: int
+    latency_p50_ms: float | None
+    latency_p99_ms: float | None
+    compute_p50_ms: float | None
+    compute_p99_ms: float | None
+    superseded: int
+    frames_replaced: int
+    malformed: int
+    tracking: str
+    object_name: str
+    mode: str
+    resolution: int
+    error_px: float
+
+    def line(self) -> str:
+        """The one-line terminal form."""
+        def ms(v: float | None) -> str:
+            return "-" if v is None else f"{v:.2f}"
+
+        return (f"tracker {self.tracker_rate_hz:5.1f} Hz lost {self.lost_packets} | "
+                f"frames {self.frames_per_s:5.1f}/s #{self.frame_id} superseded "
+                f"{self.superseded} | clients {self.clients} | latency p50 "
+                f"{ms(self.latency_p50_ms)} p99 {ms(self.latency_p99_ms)} ms | compute p50 "
+                f"{ms(self.compute_p50_ms)} ms | {self.tracking} | {self.object_name} "
+                f"{self.mode} res {self.resolution} ({self.error_px:.2f} px)")
+
+    def as_dict(self) -> dict[str, Any]:
+        """The --log-json form."""
+        return dict(self.__dict__)
+
+
+def _percentiles(values: deque) -> tuple[float | None, float | None]:
+    if not values:
+        return None, None
+    a = np.fromiter(values, dtype=float)
+    return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+
+
+def mapping_config(config: ServerConfig) -> Any:
+    """The MappingConfig this server configuration asks for."""
+    from server.mapping import MappingConfig
+
+    return MappingConfig(object_name=config.object_name, mode=config.mode, **config.mapping)
+
+
+def scene_config(config: ServerConfig) -> SceneConfig:
+    """The SceneConfig this server configuration asks for (placement and LOD from the walls)."""
+    center, size = config.placement()
+    _, _, _, px_per_m = config.largest_wall()
+    return SceneConfig(
+        object_name=config.object_name, params=dict(config.params),
+        resolution=config.resolution, max_error_px=config.max_error_px, px_per_m=px_per_m,
+        size_m=size, center_m=center, max_cells=config.max_cells,
+        positions_dtype=config.positions_dtype,
+    )
+
+
+class ServerApp:
+    """Tracker -> mapping -> scene -> broadcast, as asyncio tasks; see the module docstring."""
+
+    def __init__(
+        self,
+        config: ServerConfig | None = None,
+        *,
+        source: Any = None,
+        status_out: TextIO | None = None,
+        lost_frame_interval_s: float = 0.1,
+    ) -> None:
+        from server.mapping import Mapper
+
+        self.config = config or ServerConfig()
+        cfg = self.config
+        host, port = cfg.listen_host_port()
+        self._source_given = source is not None
+        self.source = source if source is not None else self._open_source()
+        self.broadcaster = Broadcaster(BroadcastConfig(
+            host=host, port=port, control_token=cfg.control_token, sync=cfg.sync,
+            sync_timeout_s=cfg.sync_timeout_s, tracker_rate_hz=cfg.rate_hz,
+            scene=cfg.object_name, mode=cfg.mode, room=cfg.room(),
+        ))
+        self.mapper = Mapper(mapping_config(cfg))
+        self.scene = Scene(scene_config(cfg))
+        self.counters = AppCounters()
+        self.status_out = status_out
+        self.lost_frame_interval_s = lost_frame_interval_s
+        self.figures: StatusFigures | None = None
+        self._latest: Any = None
+        self._latest_count = 0
+        self._used_count = 0
+        self._wake = asyncio.Event()
+        self._executor = ThreadPoolExecutor(1, thread_name_prefix="hypercave-frame")
+        self._tasks: list[asyncio.Task] = []
+        self._next_frame_id = 0
+        self._last_out: Any = None
+        self._last_sample: Any = None
+        self._good_object = cfg.object_name
+        self._tracking = "lost"
+        self._frames_at: deque[float] = deque(maxlen=400)
+        self._error_logged = 0.0
+        self._started = False
+
+    def _open_source(self) -> Any:
+        from server.tracking import open_source
+
+        return open_source(self.config.tracker, rate_hz=self.config.rate_hz)
+
+    # ------------------------------------------------------------------ lifecycle
+
+    async def start(self) -> None:
+        """Bind the display server and start the tracker, frame and status tasks."""
+        await self.broadcaster.start()
+        self._started = True
+        self._tasks = [
+            asyncio.create_task(self._tracker_loop(), name="hypercave-tracker"),
+            asyncio.create_task(self._frame_loop(), name="hypercave-frames"),
+            asyncio.create_task(self._status_loop(), name="hypercave-status"),
+        ]
+        log.info("serving %s %s to %s from tracker %s", self.config.object_name,
+                 self.config.mode, self.url, self.config.tracker)
+
+    async def stop(self) -> None:
+        """Stop every task, close the tracker source and every connection."""
+        for task in self._tasks:
+            task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+        self._tasks = []
+        with contextlib.suppress(Exception):
+            await self.source.close()
+        await self.broadcaster.stop()
+        self._executor.shutdown(wait=True, cancel_futures=True)
+
+    async def __aenter__(self) -> ServerApp:
+        await self.start()
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.stop()
+
+    async def serve_forever(self) -> None:
+        """Run until cancelled (Ctrl-C); `hypercave serve` calls this."""
+        await self.start()
+        try:
+            await asyncio.Event().wait()
+        finally:
+            await self.stop()
+
+    @property
+    def url(self) -> str:
+        """ws://HOST:PORT where screens connect."""
+        return self.broadcaster.url
+
+    @property
+    def port(self) -> int:
+        """The bound port."""
+        return self.broadcaster.port
+
+    # ------------------------------------------------------------------ tracker
+
+    async def _tracker_loop(self) -> None:
+        while True:
+            try:
+                async for sample in self.source.samples():
+                    self.counters.samples += 1
+                    self._latest = sample
+                    self._latest_count += 1
+                    self._wake.set()
+                log.warning("tracker source ended; restarting it in 1 s")
+            except asyncio.CancelledError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - whatever the source does, we carry on
+                log.warning("tracker source failed (%s: %s); restarting it in 1 s",
+                            type(exc).__name__, exc)
+            self.counters.source_restarts += 1
+            await asyncio.sleep(1.0)
+
+    # ------------------------------------------------------------------ frames
+
+    async def _frame_loop(self) -> None:
+        loop = asyncio.get_running_loop()
+        wait = self.config.lost_after_s
+        while True:
+            try:
+                await asyncio.wait_for(self._wake.wait(), wait)
+            except TimeoutError:
+                # The tracker is quiet: say so, holding the view, at a low rate.
+                self._tracking = "lost"
+                wait = self.lost_frame_interval_s
+                if self._last_out is not None:
+                    await self._publish(loop, None)
+                continue
+            self._wake.clear()
+            wait = self.config.lost_after_s
+            sample = self._latest
+            count = self._latest_count
+            # Everything the tracker yielded since the last frame but this one is superseded.
+            self.counters.superseded += max(0, count - self._used_count - 1)
+            self._used_count = count
+            await self._publish(loop, sample)
+
+    async def _publish(self, loop: asyncio.AbstractEventLoop, sample: Any) -> None:
+        controls = self.broadcaster.take_controls()
+        try:
+            result = await loop.run_in_executor(self._executor, self._make_frame, sample,
+                                                controls)
+        except (GeometryError, ValueError) as exc:
+            self.counters.frame_errors += 1
+            now = time.monotonic()
+            if now - self._error_logged > 1.0:
+                log.warning("frame skipped: %s", exc)
+                self._error_logged = now
+            return
+        frame_id, data, meshes, sensor_time, retain = result
+        self.broadcaster.publish_frame(frame_id, data, meshes, sensor_time=sensor_time,
+                                       retain=retain)
+        self.counters.frames += 1
+        self._frames_at.append(time.monotonic())
+        if sample is None:
+            self.counters.lost_frames += 1
+        else:
+            self.counters.processed += 1
+
+    def _apply_controls(self, controls: list) -> None:
+        from server.mapping import ControlError, controls_from_display
+
+        for message in controls:
+            try:
+                for control in controls_from_display(message):
+                    self.mapper.apply(control)
+            except (ControlError, ValueError) as exc:
+                self.counters.control_errors += 1
+                log.warning("control ignored: %s", exc)
+
+    def _make_frame(self, sample: Any, controls: list) -> tuple:
+        """Mapping, scene and encoding for one sample (None: the tracker is lost); worker thread."""
+        t0 = time.perf_counter()
+        self._apply_controls(controls)
+        if sample is not None:
+            out = self.mapper.update(sample)
+            self._last_sample = sample
+            tracking = out.tracking
+        else:
+            out = self._last_out
+            if controls:
+                out = self.mapper.update(self._last_sample) if self._last_sample else out
+            tracking = "lost"
+        try:
+            update = self.scene.update(out)
+            self._good_object = out.object_name
+        except SceneError as exc:
+            if out.object_name == self._good_object:
+                raise
+            # An object the scene cannot build: say why once and go back to the last one.
+            from server.mapping import Control
+
+            log.warning("object %r cannot be shown (%s); keeping %r", out.object_name, exc,
+                        self._good_object)
+            self.mapper.apply(Control("object", value=self._good_object))
+            out = self.mapper.update(self._last_sample) if self._last_sample else out
+            update = self.scene.update(out)
+        self._last_out = out
+        self._tracking = tracking
+        frame_id = self._next_frame_id
+        self._next_frame_id += 1
+        base = self._last_sample
+        now_epoch = time.time()
+        if base is not None:
+            sensor_time = now_epoch - (time.monotonic() - float(base.receive_time))
+            sequence = int(base.sequence) & 0xFFFF
+        else:
+            sensor_time, sequence = now_epoch, None
+        view = out.view
+        frame = Frame(
+            frame_id=frame_id, sensor_time=sensor_time, sent_time=now_epoch,
+            head=Head(out.head_position_m, out.head_quaternion_wxyz),
+            view=ViewState(view.mode, view.frame, view.eye_4d, float(view.slice_depth),
+                           view.rotation3, float(view.scale)),
+            eyes={"left": out.eye_left_m, "right": out.eye_right_m},
+            objects=update.objects, tracking=tracking, tracker_sequence=sequence,
+        )
+        data = encode(frame)
+        meshes = {oid: encode(m) for oid, m in update.meshes.items()}
+        retain = set(self.scene.geometry)
+        self.counters.compute_ms.append((time.perf_counter() - t0) * 1000.0)
+        return frame_id, data, meshes, sensor_time, retain
+
+    # ------------------------------------------------------------------ status
+
+    def read_figures(self) -> StatusFigures:
+        """The live figures now."""
+        counters = getattr(self.source, "counters", None)
+        now = time.monotonic()
+        recent = [t for t in self._frames_at if now - t <= 2.0]
+        fps = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) >= 2 else 0.0
+        if recent and now - recent[-1] > 1.0:
+            fps = 0.0
+        latency = self.broadcaster.latency_ms()
+        c50, c99 = _percentiles(self.counters.compute_ms)
+        stats = self.scene.stats
+        return StatusFigures(
+            time=time.time(),
+            tracker_rate_hz=float(counters.rate_hz) if counters is not None else 0.0,
+            lost_packets=int(counters.lost) if counters is not None else 0,
+            tracker_connected=bool(counters.connected) if counters is not None else False,
+            frames_per_s=fps, frame_id=self._next_frame_id - 1,
+            clients=self.broadcaster.clients(), displays=self.broadcaster.clients("display"),
+            latency_p50_ms=None if latency is None else latency[0],
+            latency_p99_ms=None if latency is None else latency[1],
+            compute_p50_ms=c50, compute_p99_ms=c99, superseded=self.counters.superseded,
+            frames_replaced=self.broadcaster.counters.frames_replaced,
+            malformed=self.broadcaster.counters.malformed, tracking=self._tracking,
+            object_name=self._good_object,
+            mode=self._last_out.view.mode if self._last_out is not None else self.config.mode,
+            resolution=stats.resolution, error_px=stats.error_px,
+        )
+
+    async def _status_loop(self) -> None:
+        interval = self.config.status_interval_s
+        while True:
+            await asyncio.sleep(interval)
+            fig = self.read_figures()
+            self.figures = fig
+            extra = {k: v for k, v in fig.as_dict().items()
+                     if k in ("superseded", "frames_replaced", "malformed", "displays",
+                              "compute_p50_ms", "compute_p99_ms", "object_name", "mode",
+                              "resolution", "error_px", "tracker_connected")
+                     and v is not None and not (isinstance(v, float) and not math.isfinite(v))}
+            self.broadcaster.publish_status(encode(Status(
+                time=fig.time, frame_id=max(fig.frame_id, 0), tracking=fig.tracking,
+                tracker_rate_hz=fig.tracker_rate_hz, lost_packets=fig.lost_packets,
+                frames_per_s=fig.frames_per_s, clients=fig.clients,
+                latency_p50_ms=fig.latency_p50_ms, latency_p99_ms=fig.latency_p99_ms,
+                extra=extra,
+            )))
+            out = self.status_out
+            if out is None:
+                continue
+            if self.config.log_json:
+                out.write(json.dumps(fig.as_dict()) + "\n")
+            elif out.isatty():
+                out.write("\r\x1b[2K" + fig.line())
+            else:
+                out.write(fig.line() + "\n")
+            out.flush()
+
+
+def run_server(config: ServerConfig, status_out: TextIO | None = sys.stderr) -> int:
+    """Run the server until Ctrl-C (the body of `hypercave serve`); returns the exit status."""
+    app_holder: dict[str, ServerApp] = {}
+
+    async def main() -> None:
+        app = ServerApp(config, status_out=status_out)
+        app_holder["app"] = app
+        await app.serve_forever()
+
+    try:
+        asyncio.run(main())
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if status_out is not None and status_out.isatty():
+            status_out.write("\n")
+    return 0

@@ -1,0 +1,294 @@
+"""The server's configuration: defaults, a TOML file, the room's walls and what follows from them.
+
+A file may have `[server]`, `[scene]` and `[mapping]` tables and one `[walls.NAME]` table per
+screen; `hypercave view`'s files (deploy/desk.toml, deploy/cave-4wall.toml) are accepted as they
+are, so one file can describe an installation for both ends (`[client]` gives the walls' default
+pixel size, `[render]` is the client's and ignored here).
+
+    [server]
+    listen = "127.0.0.1:8765"
+    tracker = "sim"                 # or "tcp://192.168.0.10:6000"
+    sync = false
+    sync_timeout_s = 0.1
+    control_token = "change me"
+
+    [scene]
+    object = "tesseract"
+    mode = "projection"             # or "slice"
+    max_error_px = 0.5              # level of detail: on-screen error bound on the largest wall
+    max_cells = 120000
+    positions = "float32"           # or "float16"
+    size_m = 0.05                   # room metres per object unit (default: from the walls)
+    center_m = [0.0, 1.17, -0.6]    # where the object sits (default: from the walls)
+
+    [mapping]
+    radius_m = 0.955
+    home_m = [0.0, 1.6, 0.0]
+
+    [walls.desk]
+    lower_left = [-0.30, 1.00, -0.60]
+    lower_right = [0.30, 1.00, -0.60]
+    upper_left = [-0.30, 1.34, -0.60]
+    size = [1280, 720]              # pixels (default: [client] size, else 1280 x 720)
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+class ConfigError(ValueError):
+    """A configuration value the server cannot use; the message names the file and key."""
+
+
+#: The wall used when the configuration names none: the client's desk monitor (0.6 x 0.34 m).
+DESK_WALLS = {
+    "desk": {
+        "lower_left": [-0.30, 1.00, -0.60],
+        "lower_right": [0.30, 1.00, -0.60],
+        "upper_left": [-0.30, 1.34, -0.60],
+        "size": [1280, 720],
+    }
+}
+
+_SERVER_KEYS = {"listen", "tracker", "sync", "sync_timeout_s", "control_token", "rate_hz",
+                "status_interval_s", "lost_after_s"}
+_SCENE_KEYS = {"object", "mode", "params", "resolution", "max_error_px", "max_cells",
+               "positions", "size_m", "center_m"}
+_WALL_KEYS = {"lower_left", "lower_right", "upper_left", "size", "monitor", "fullscreen",
+              "stereo"}
+_MAPPING_SCALARS = {"radius_m", "hold_s", "ease_s", "max_speed_mps", "ipd_m", "lead_s",
+                    "head", "left", "right"}
+_MAPPING_VECTORS = {"home_m", "transmitter_m", "eye_offset_m"}
+
+
+@dataclass
+class ServerConfig:
+    """Everything `hypercave serve` and `ServerApp` need; the command line overrides a file."""
+
+    source: str = "<defaults>"
+    listen: str = "127.0.0.1:8765"
+    tracker: str = "sim"
+    rate_hz: float = 80.0
+    sync: bool = False
+    sync_timeout_s: float = 0.1
+    control_token: str | None = None
+    object_name: str = "tesseract"
+    mode: str = "projection"
+    params: dict[str, Any] = field(default_factory=dict)
+    resolution: int | None = None
+    max_error_px: float = 0.5
+    max_cells: int = 120_000
+    positions_dtype: str = "float32"
+    size_m: float | None = None
+    center_m: tuple[float, float, float] | None = None
+    walls: dict[str, dict[str, Any]] = field(default_factory=lambda: dict(DESK_WALLS))
+    mapping: dict[str, Any] = field(default_factory=dict)
+    status_interval_s: float = 1.0
+    lost_after_s: float = 0.25
+    log_json: bool = False
+
+    def listen_host_port(self) -> tuple[str, int]:
+        """(host, port) of `listen` ("HOST:PORT", "[v6]:PORT" or ":PORT" for loopback)."""
+        return parse_listen(self.listen)
+
+    def room(self) -> dict[str, Any]:
+        """The `welcome.room` map: walls (corners, pixels) and the object's placement."""
+        center, size = self.placement()
+        return {
+            "units": "m",
+            "walls": {name: {k: list(v) if isinstance(v, list | tuple) else v
+                             for k, v in w.items() if k in ("lower_left", "lower_right",
+                                                            "upper_left", "size")}
+                      for name, w in self.walls.items()},
+            "object_center_m": list(center),
+            "object_size_m": size,
+        }
+
+    def largest_wall(self) -> tuple[str, float, float, float]:
+        """(name, width m, height m, pixels per metre) of the wall with the largest area."""
+        best = None
+        for name, w in self.walls.items():
+            ll, lr, ul = (np.asarray(w[k], dtype=float) for k in ("lower_left", "lower_right",
+                                                                   "upper_left"))
+            width, height = float(np.linalg.norm(lr - ll)), float(np.linalg.norm(ul - ll))
+            px_w, px_h = w.get("size", (1280, 720))
+            ppm = max(px_w / width, px_h / height)
+            if best is None or width * height > best[1] * best[2]:
+                best = (name, width, height, ppm)
+        assert best is not None
+        return best
+
+    def placement(self) -> tuple[tuple[float, float, float], float]:
+        """The object's room centre and metres per object unit (given, or from the walls)."""
+        _, width, height, _ = self.largest_wall()
+        size = self.size_m if self.size_m is not None else 0.15 * min(width, height)
+        if self.center_m is not None:
+            return tuple(self.center_m), size  # type: ignore[return-value]
+        centres = []
+        for w in self.walls.values():
+            ll, lr, ul = (np.asarray(w[k], dtype=float) for k in ("lower_left", "lower_right",
+                                                                   "upper_left"))
+            centres.append((lr + ul) / 2.0)
+        if len(centres) == 1:
+            return tuple(float(v) for v in centres[0]), size  # type: ignore[return-value]
+        c = np.mean(centres, axis=0)
+        # Several walls around a room: the object floats in its middle at eye height.
+        return (float(c[0]), 1.5, float(c[2])), size
+
+
+def parse_listen(text: str) -> tuple[str, int]:
+    """"HOST:PORT" -> (host, port); ":PORT" or "PORT" binds loopback."""
+    text = text.strip()
+    if text.startswith("["):
+        host, _, port = text[1:].partition("]:")
+    elif text.count(":") == 1:
+        host, _, port = text.partition(":")
+    elif text.isdigit():
+        host, port = "", text
+    else:
+        raise ConfigError(f"listen address {text!r} must be HOST:PORT (e.g. 127.0.0.1:8765)")
+    try:
+        number = int(port)
+    except ValueError:
+        raise ConfigError(f"listen address {text!r}: port {port!r} is not a number") from None
+    if not 0 <= number <= 65535:
+        raise ConfigError(f"listen address {text!r}: port {number} out of range")
+    return host or "127.0.0.1", number
+
+
+def _vec3(value: Any, where: str) -> list[float]:
+    if (not isinstance(value, list) or len(value) != 3
+            or not all(isinstance(x, int | float) and not isinstance(x, bool)
+                       and math.isfinite(x) for x in value)):
+        raise ConfigError(f"{where} must be a list of 3 finite numbers, got {value!r}")
+    return [float(x) for x in value]
+
+
+def _number(value: Any, where: str, lo: float = -math.inf, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{where} must be a finite number, got {value!r}")
+    if positive and value <= 0 or value < lo:
+        raise ConfigError(f"{where} must be {'> 0' if positive else f'>= {lo}'}, got {value!r}")
+    return float(value)
+
+
+def _check_keys(table: dict, allowed: set[str], where: str) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}; "
+                          f"known: {', '.join(sorted(allowed))}")
+
+
+def _table(data: dict, name: str, src: str) -> dict:
+    table = data.get(name, {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"{src}: [{name}] must be a table")
+    return table
+
+
+def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerConfig:
+    """Read a TOML file over `base` (defaults); ConfigError names the file and the key."""
+    path = Path(path)
+    src = str(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"cannot read {src}: {exc.strerror or exc}") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{src} is not valid TOML: {exc}") from exc
+    cfg = base or ServerConfig()
+    cfg.source = src
+    server = _table(data, "server", src)
+    _check_keys(server, _SERVER_KEYS, f"{src} [server]")
+    if "listen" in server:
+        cfg.listen = str(server["listen"])
+        parse_listen(cfg.listen)
+    if "tracker" in server:
+        cfg.tracker = str(server["tracker"])
+    if "sync" in server:
+        if not isinstance(server["sync"], bool):
+            raise ConfigError(f"{src} [server] sync must be true or false")
+        cfg.sync = server["sync"]
+    if "sync_timeout_s" in server:
+        cfg.sync_timeout_s = _number(server["sync_timeout_s"], f"{src} [server] sync_timeout_s",
+                                     positive=True)
+    if "control_token" in server:
+        token = server["control_token"]
+        if not isinstance(token, str) or not token:
+            raise ConfigError(f"{src} [server] control_token must be a non-empty string")
+        cfg.control_token = token
+    for key in ("rate_hz", "status_interval_s", "lost_after_s"):
+        if key in server:
+            setattr(cfg, key, _number(server[key], f"{src} [server] {key}", positive=True))
+
+    scene = _table(data, "scene", src)
+    _check_keys(scene, _SCENE_KEYS, f"{src} [scene]")
+    if "object" in scene:
+        cfg.object_name = str(scene["object"])
+    if "mode" in scene:
+        if scene["mode"] not in ("projection", "slice"):
+            raise ConfigError(f"{src} [scene] mode must be projection or slice")
+        cfg.mode = scene["mode"]
+    if "params" in scene:
+        if not isinstance(scene["params"], dict):
+            raise ConfigError(f"{src} [scene] params must be a table")
+        cfg.params = dict(scene["params"])
+    if "resolution" in scene:
+        cfg.resolution = int(_number(scene["resolution"], f"{src} [scene] resolution", 1))
+    if "max_error_px" in scene:
+        cfg.max_error_px = _number(scene["max_error_px"], f"{src} [scene] max_error_px",
+                                   positive=True)
+    if "max_cells" in scene:
+        cfg.max_cells = int(_number(scene["max_cells"], f"{src} [scene] max_cells", 1))
+    if "positions" in scene:
+        if scene["positions"] not in ("float16", "float32"):
+            raise ConfigError(f"{src} [scene] positions must be float16 or float32")
+        cfg.positions_dtype = scene["positions"]
+    if "size_m" in scene:
+        cfg.size_m = _number(scene["size_m"], f"{src} [scene] size_m", positive=True)
+    if "center_m" in scene:
+        cfg.center_m = tuple(_vec3(scene["center_m"], f"{src} [scene] center_m"))
+
+    client = data.get("client", {})
+    default_size = client.get("size", [1280, 720]) if isinstance(client, dict) else [1280, 720]
+    walls = _table(data, "walls", src)
+    if walls:
+        cfg.walls = {}
+        for name, wall in walls.items():
+            where = f"{src} [walls.{name}]"
+            if not isinstance(wall, dict):
+                raise ConfigError(f"{where} must be a table")
+            _check_keys(wall, _WALL_KEYS, where)
+            try:
+                corners = {k: _vec3(wall[k], f"{where} {k}")
+                           for k in ("lower_left", "lower_right", "upper_left")}
+            except KeyError as exc:
+                raise ConfigError(f"{where} needs {exc.args[0]}") from None
+            size = wall.get("size", default_size)
+            if (not isinstance(size, list) or len(size) != 2
+                    or not all(isinstance(v, int) and v > 0 for v in size)):
+                raise ConfigError(f"{where} size must be [width, height] in pixels")
+            ll, lr, ul = (np.asarray(corners[k]) for k in ("lower_left", "lower_right",
+                                                           "upper_left"))
+            if min(np.linalg.norm(lr - ll), np.linalg.norm(ul - ll)) < 1e-6:
+                raise ConfigError(f"{where} has a zero-length edge")
+            cfg.walls[name] = {**corners, "size": list(size)}
+
+    mapping = _table(data, "mapping", src)
+    _check_keys(mapping, _MAPPING_SCALARS | _MAPPING_VECTORS, f"{src} [mapping]")
+    for key, value in mapping.items():
+        where = f"{src} [mapping] {key}"
+        if key in _MAPPING_VECTORS:
+            cfg.mapping[key] = tuple(_vec3(value, where))
+        elif key in ("head", "left", "right"):
+            cfg.mapping[key] = int(_number(value, where, 1))
+        else:
+            cfg.mapping[key] = _number(value, where, 0.0)
+    return cfg
