@@ -74,6 +74,9 @@ class PositionFilter:
     def update(self, t: float, x: float, y: float, z: float) -> Vec3:
         """Filter the position (x, y, z) measured at time t; return it, predicted by lead_s."""
         cfg = self.config
+        if self._t is not None and t == self._t and (x, y, z) == self._raw:
+            # the same sample again (a caller refreshing after a control): same answer
+            return self._predicted()
         if self._t is None or not (0.0 < t - self._t <= RESTART_GAP_S):
             # First sample, time going backwards or a long gap: start from the measurement.
             self._t, self._x, self._raw, self._v = t, (x, y, z), (x, y, z), (0.0, 0.0, 0.0)
@@ -105,3 +108,9 @@ class PositionFilter:
         if lead:
             return (fx + vx * lead, fy + vy * lead, fz + vz * lead)
         return (fx, fy, fz)
+
+    def _predicted(self) -> Vec3:
+        fx, fy, fz = self._x
+        vx, vy, vz = self._v
+        lead = self.lead_s
+        return (fx + vx * lead, fy + vy * lead, fz + vz * lead)

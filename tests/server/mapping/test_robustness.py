@@ -250,3 +250,15 @@ def test_freezing_in_the_middle_of_an_ease_resumes_it_without_a_jump():
     jumps = [np.linalg.norm(b - a) for a, b in zip(frames, frames[1:], strict=False)]
     assert max(jumps) < 0.05
     assert np.array_equal(frames[-1], np.eye(4))
+
+
+def test_feeding_the_same_sample_again_changes_nothing():
+    # the server re-runs the last sample after a control while the tracker is silent
+    mapper = Mapper(MappingConfig(filter=OneEuroConfig(enabled=True), lead_s=0.02))
+    walker = Walker(mapper)
+    walker.path(line((0, 0, 0), (0.3, 0, 0.1), 30))
+    last = sample(walker.t - DT, head=at_home((0.3, 0, 0.1)), seq=walker.seq - 1)
+    again = [mapper.update(last) for _ in range(3)]
+    assert all(np.array_equal(o.view.frame, walker.out.view.frame) for o in again)
+    assert all(np.array_equal(o.head_position_m, walker.out.head_position_m) for o in again)
+    assert not again[-1].geometry_changed and mapper.stats.rejected == 0
