@@ -185,9 +185,89 @@ def normal_frames(
     frames = own.copy()
     labels = connected_labels(n, edges[:, 0], edges[:, 1])
     roots = np.nonzero(labels == np.arange(n))[0]
-    for child, parent, _ in bfs_tree(n, edges[:, 0], edges[:, 1], roots):
+    depth = np.zeros(n, dtype=np.int64)
+    branch = np.arange(n)
+    in_tree = np.zeros(len(edges), dtype=bool)
+    is_root = labels == np.arange(n)
+    for child, parent, edge in bfs_tree(n, edges[:, 0], edges[:, 1], roots):
         frames[child] = _transport(frames[parent], pn[child], own[child])
+        depth[child] = depth[parent] + 1
+        branch[child] = np.where(is_root[parent], child, branch[parent])
+        in_tree[edge] = True
+    if d == 1:
+        frames = _spread_loop_holonomy(frames, pn, own, edges, labels, depth, branch, in_tree)
     return frames
+
+
+def _rotation_log(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis (unit) and angle of 3x3 rotations (batched); a is orthonormalised first."""
+    u, _, vt = np.linalg.svd(a)
+    r = u @ vt
+    angle = np.arccos(np.clip((np.einsum("nii->n", r) - 1.0) / 2.0, -1.0, 1.0))
+    axis = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], 1)
+    # Near pi the antisymmetric part vanishes: the axis is then the eigenvector for 1.
+    near_pi = np.linalg.norm(axis, axis=1) < 1e-6
+    if near_pi.any():
+        sym = r[near_pi] + np.swapaxes(r[near_pi], 1, 2)
+        _, vecs = np.linalg.eigh(sym)
+        axis[near_pi] = vecs[:, :, -1]
+    return normalize(axis, fallback=np.array([1.0, 0.0, 0.0])), angle
+
+
+def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotations (N, 3, 3) by angle about axis."""
+    k = np.zeros((len(axis), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    k = k - np.swapaxes(k, 1, 2)
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * k + (1 - c) * (k @ k)
+
+
+def _spread_loop_holonomy(frames, pn, own, edges, labels, depth, branch, in_tree):
+    """Closed curves: share the transport's mismatch at the seam evenly over the whole loop.
+
+    The breadth-first tree of a closed chain runs down two branches from the root that meet at
+    one seam edge; the frame carried across it differs from the other side by a rotation A
+    (the holonomy). Frames are turned by exp(-p/L log A) at loop position p, so every edge
+    carries the same small twist |log A| / L instead of one edge carrying all of it.
+    """
+    n = len(frames)
+    degree = np.bincount(edges.reshape(-1), minlength=n)
+    n_vert = np.bincount(labels, minlength=n)
+    n_edge = np.bincount(labels[edges[:, 0]], minlength=n)
+    bad = np.bincount(labels, weights=(degree != 2).astype(float), minlength=n)
+    seam = np.nonzero(~in_tree)[0]
+    comp = labels[edges[seam, 0]]
+    cycle = (n_vert[comp] == n_edge[comp]) & (bad[comp] == 0) & (n_vert[comp] >= 3)
+    seam, comp = seam[cycle], comp[cycle]
+    if len(seam) == 0:
+        return frames
+    i, j = edges[seam, 0], edges[seam, 1]
+    carried = _transport(frames[i], pn[j], own[j])
+    a = np.einsum("nrk,nsk->nrs", carried, frames[j])  # carried = A @ frames[j]
+    if (np.linalg.det(a) <= 0).any():
+        keep = np.linalg.det(a) > 0
+        i, j, a, comp = i[keep], j[keep], a[keep], comp[keep]
+    axis, angle = _rotation_log(a)
+    loop_axis = np.zeros((n, 3))
+    loop_angle = np.zeros(n)
+    length = np.ones(n)
+    side_i = np.full(n, -1)
+    loop_axis[comp], loop_angle[comp] = axis, angle
+    length[comp] = depth[i] + depth[j] + 1
+    side_i[comp] = branch[i]
+    member = np.isin(labels, comp)
+    v = np.nonzero(member)[0]
+    lab = labels[v]
+    on_i_side = branch[v] == side_i[lab]
+    pos = np.where(on_i_side, depth[v], length[lab] - depth[v])
+    # Positions run 0 at the root up the i-branch, across the seam, and back to L at the root.
+    turn = _rodrigues(loop_axis[lab], -loop_angle[lab] * pos / length[lab])
+    turn = np.where(on_i_side[:, None, None], turn, _rodrigues(
+        loop_axis[lab], loop_angle[lab] * (length[lab] - pos) / length[lab]))
+    out = frames.copy()
+    out[v] = np.einsum("nrs,nsk->nrk", turn, frames[v])
+    return out
 
 
 def _edge_maps(frames: np.ndarray, edges: np.ndarray, k: int):

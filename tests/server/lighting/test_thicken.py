@@ -175,3 +175,18 @@ def test_registry_surfaces_thicken_into_closed_lightable_tubes(name):
     open_faces = thick.cells.shape[0] * 4 - 2 * len(a)
     # Only the transport seam of a twisted normal bundle (the Steiner surface's) may crack.
     assert open_faces <= 0.01 * thick.cells.shape[0] * 4
+
+
+def test_closed_knotted_curve_tube_has_no_seam_twist():
+    # A trefoil with a w wobble: parallel transport around it does not close up (holonomy),
+    # which must be spread over the loop rather than twist one segment of the tube.
+    n = 160
+    t = 2 * np.pi * np.arange(n) / n
+    pts = np.stack([np.sin(t) + 2 * np.sin(2 * t), np.cos(t) - 2 * np.cos(2 * t),
+                    -np.sin(3 * t), 0.3 * np.cos(t)], 1)
+    curve = Mesh4(pts, np.stack([np.arange(n), (np.arange(n) + 1) % n], 1))
+    tube = thicken_curve(curve, 0.1, subdivisions=1)
+    normals = tube.normals.reshape(n, -1, 4)
+    step = np.einsum("isk,isk->is", normals, np.roll(normals, -1, axis=0))
+    assert np.degrees(np.arccos(np.clip(step.min(), -1, 1))) < 10.0
+    assert closed_manifold(tube.cells)
