@@ -30,8 +30,8 @@ from server.mapping.sphere import radial_frame, sphere_normal
 from server.mapping.transport import TransportedFrame
 from server.tracking.sample import Sample, SensorPose
 
-# A pose farther than this per second of gap from the last accepted one, beyond the speed gate,
-# is still allowed: receive-time jitter can make two packets arrive almost together.
+# Slack on top of the speed gate's max_speed * gap: receive-time jitter can bring two packets
+# almost together, so a gap can look much shorter than the motion it really covers.
 _JUMP_SLACK_M = 0.1
 
 
@@ -176,9 +176,11 @@ class Mapper:
         self._obj_cache: tuple[np.ndarray, ...] | None = None
 
     def _distance_neutral(self) -> float:
+        """The hand separation that means "no change" for what the hands set in this mode."""
         cfg = self.config
-        return {"slice": cfg.slice_depth.neutral_m}.get(
-            self.mode, getattr(cfg, cfg.projection_hands).neutral_m)
+        if self.mode == "slice":
+            return cfg.slice_depth.neutral_m
+        return (cfg.scale if cfg.projection_hands == "scale" else cfg.eye_distance).neutral_m
 
     # --------------------------------------------------------------- samples
     def update(self, sample: Sample) -> MappingOutput:
