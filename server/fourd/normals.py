@@ -11,6 +11,8 @@ treatment (the 3D comparison lighting uses it).
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
@@ -254,8 +256,15 @@ def vertex_normals(
     return normalize(acc)
 
 
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def mesh_normals(mesh: Mesh4 | Mesh3, orient: bool = True) -> np.ndarray:
-    """The mesh's own normals where it carries them, else averaged cell normals (see above)."""
+    """The mesh's own normals where it carries them, else averaged cell normals (see above).
+
+    Averaged normals are remembered per mesh object (meshes are immutable), so lighting the
+    same object every frame orients and averages its cells once.
+    """
     if mesh.normals is not None:
         return mesh.normals
     if mesh.cell_size != mesh.DIM:
@@ -264,7 +273,12 @@ def mesh_normals(mesh: Mesh4 | Mesh3, orient: bool = True) -> np.ndarray:
             f"{'tetrahedra' if mesh.DIM == 4 else 'triangles'} (thicken points, curves and "
             "surfaces first: server.fourd.thicken.thicken)"
         )
-    return vertex_normals(mesh.vertices, mesh.cells, orient=orient)
+    cached = _CACHE.get(mesh)
+    if cached is not None and cached[0] == orient:
+        return cached[1]
+    normals = vertex_normals(mesh.vertices, mesh.cells, orient=orient)
+    _CACHE[mesh] = (orient, normals)
+    return normals
 
 
 def with_normals(mesh: Mesh4 | Mesh3, orient: bool = True) -> Mesh4 | Mesh3:

@@ -126,3 +126,12 @@ def test_double_cover_has_both_sides():
     m = double_cover(Mesh4(verts, tets, normals=verts))
     assert len(m.vertices) == 2 * len(verts) and len(m.cells) == 2 * len(tets)
     assert np.allclose(m.normals[: len(verts)], -m.normals[len(verts):])
+
+
+def test_averaged_normals_are_computed_once_per_mesh():
+    verts, tets = sphere3_mesh(2)
+    mesh = Mesh4(verts, tets)
+    first = mesh_normals(mesh)
+    assert mesh_normals(mesh) is first
+    assert mesh_normals(Mesh4(verts, tets)) is not first
+    assert np.allclose(mesh_normals(Mesh4(verts, tets)), first)
