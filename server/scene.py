@@ -196,6 +196,8 @@ class Scene:
         """
         rotation = np.eye(4) if rotation is None else rotation
         translation = np.zeros(4) if translation is None else translation
+        if self._shape is None:
+            self._select(self.config.object_name, view, translation)
         out: dict[str, Mesh3] = {}
         for part in self._shown_parts(view.mode):
             if view.mode == "slice":

@@ -1,0 +1,204 @@
+"""The scene against direct calls of the geometry core, and what it sends when."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from server.fourd.lighting import LightingParams, light_mesh4
+from server.fourd.mesh import Mesh4
+from server.fourd.projection import project
+from server.fourd.shapes import registry
+from server.fourd.slicing import slice_mesh
+from server.fourd.transforms import rotation
+from server.fourd.view import View4
+from server.mapping.output import MappingOutput
+from server.scene import Scene, SceneConfig, SceneError
+
+
+def random_frame(seed: int) -> np.ndarray:
+    q, r = np.linalg.qr(np.random.default_rng(seed).normal(size=(4, 4)))
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[0] = -q[0]
+    return q
+
+
+def output(view: View4, *, name: str = "tesseract", rot: np.ndarray | None = None,
+           trans: np.ndarray | None = None, draw_mode: str = "polygon",
+           lighting: str = "diffuse") -> MappingOutput:
+    return MappingOutput(
+        view=view, sequence=0, time=0.0,
+        object_rotation=np.eye(4) if rot is None else rot,
+        object_translation=np.zeros(4) if trans is None else trans,
+        object_name=name, draw_mode=draw_mode, lighting=lighting, tracking="ok", frozen=False,
+        head_position_m=np.array([0.0, 1.6, 0.0]), head_quaternion_wxyz=np.array([1.0, 0, 0, 0]),
+        eye_left_m=np.array([-0.032, 1.6, 0.0]), eye_right_m=np.array([0.032, 1.6, 0.0]),
+        rejected=0, geometry_changed=True, view3_changed=True,
+    )
+
+
+def sorted_rows(a: np.ndarray) -> np.ndarray:
+    a = np.round(np.asarray(a, dtype=np.float64), 9)
+    return a[np.lexsort(a.T[::-1])]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_tesseract_projection_equals_the_core(seed):
+    scene = Scene(SceneConfig())
+    view = View4(frame=random_frame(seed), eye_distance=3.5)
+    geometry = scene.compute(view)
+    shape = registry.build("tesseract")
+    assert set(geometry) == {"faces", "edges"}  # a polytope shows its faces and edges
+    for part in ("faces", "edges"):
+        direct = project(shape.meshes[part], view).mesh
+        np.testing.assert_allclose(geometry[part].vertices, direct.vertices, atol=1e-12)
+        np.testing.assert_array_equal(geometry[part].cells, direct.cells)
+        np.testing.assert_allclose(geometry[part].scalars["depth"], direct.scalars["depth4"])
+
+
+def test_lit_projection_equals_the_core_with_an_object_transform():
+    shape = registry.build("3-sphere", 3)
+    scene = Scene(SceneConfig(object_name="3-sphere", resolution=3))
+    rot = rotation("xw", 0.7).matrix5()[:4, :4] @ rotation("yz", -0.3).matrix5()[:4, :4]
+    trans = np.array([0.1, -0.2, 0.05, 0.3])
+    view = View4(frame=random_frame(7), eye_distance=4.0)
+    scene.update(output(view, name="3-sphere", rot=rot, trans=trans))
+    mine = scene.geometry["solid"]
+    normals = shape.primary.normals  # the 3-sphere carries its exact normals: they turn along
+    moved = Mesh4(shape.primary.vertices @ rot.T + trans, shape.primary.cells,
+                  normals=None if normals is None else normals @ rot.T)
+    lit = light_mesh4(moved, view, LightingParams())
+    direct = project(lit, view).mesh
+    np.testing.assert_allclose(mine.vertices, direct.vertices, atol=1e-10)
+    np.testing.assert_allclose(mine.scalars["intensity"], direct.scalars["intensity"],
+                               atol=1e-9)
+    # Triangles: every face of the tetrahedra once (a screen draws triangles).
+    assert mine.cell_size == 3 and len(mine.cells) < 4 * len(shape.primary.cells)
+
+
+@pytest.mark.parametrize("depth", [0.0, 0.37, -0.6])
+def test_slice_equals_the_core_with_an_object_transform(depth):
+    shape = registry.build("3-sphere", 3)
+    rot = rotation("xy", 0.4).matrix5()[:4, :4] @ rotation("zw", 1.1).matrix5()[:4, :4]
+    trans = np.array([0.0, 0.1, -0.1, 0.2])
+    view = View4(frame=random_frame(3), mode="slice", slice_depth=depth)
+    scene = Scene(SceneConfig(object_name="3-sphere", resolution=3))
+    scene.update(output(view, name="3-sphere", rot=rot, trans=trans))
+    mine = scene.geometry["solid"]
+    moved = Mesh4(shape.primary.vertices @ rot.T + trans, shape.primary.cells)
+    direct = slice_mesh(moved, view)
+    assert len(mine.cells) == len(direct.cells) > 0
+    np.testing.assert_allclose(sorted_rows(mine.vertices), sorted_rows(direct.vertices),
+                               atol=1e-8)
+    tri_mine = sorted_rows(np.sort(np.round(mine.vertices[mine.cells], 8).reshape(-1, 9), 1))
+    tri_core = sorted_rows(np.sort(np.round(direct.vertices[direct.cells], 8).reshape(-1, 9), 1))
+    np.testing.assert_allclose(tri_mine, tri_core, atol=1e-7)
+    # A section of the unit 3-sphere at depth d is a 2-sphere of radius sqrt(1 - d'^2), where
+    # d' is the depth of the moved sphere's centre; its lit intensity is in [0, 2].
+    centre = view.frame[3] @ trans
+    radius = np.sqrt(1 - (depth - centre) ** 2)
+    r = np.linalg.norm(mine.vertices - view.frame[:3] @ trans, axis=1)
+    assert np.all(r <= radius + 1e-9) and np.all(r >= radius - shape.error - 1e-9)
+    assert np.all((mine.scalars["intensity"] >= 0) & (mine.scalars["intensity"] <= 2.0))
+
+
+def test_topology_once_then_positions_only():
+    scene = Scene(SceneConfig())
+    first = scene.update(output(View4(frame=random_frame(1))))
+    assert set(first.meshes) == {"faces", "edges"} and first.recomputed
+    mesh = first.meshes["faces"]
+    assert mesh.revision == 1 and mesh.cells.dtype == np.uint16
+    assert all(o.positions is None for o in first.objects)  # positions came with the mesh
+    second = scene.update(output(View4(frame=random_frame(2))))
+    assert second.meshes == {} and second.recomputed
+    faces = next(o for o in second.objects if o.object_id == "faces")
+    assert faces.revision == 1 and faces.positions.shape == (16, 3)
+    expected = project(registry.build("tesseract").meshes["faces"],
+                       View4(frame=random_frame(2))).mesh.vertices
+    np.testing.assert_allclose(faces.positions, expected.astype(np.float32))
+
+
+def test_a_3d_only_change_is_a_transform_and_no_geometry():
+    scene = Scene(SceneConfig(size_m=0.1, center_m=(0.0, 1.2, -0.5)))
+    frame = random_frame(5)
+    scene.update(output(View4(frame=frame)))
+    r3 = rotation("xy", 0.5).matrix5()[:3, :3]
+    turned = scene.update(output(View4(frame=frame, rotation3=r3, scale=2.0)))
+    assert not turned.recomputed and turned.meshes == {}
+    for obj in turned.objects:
+        assert obj.positions is None and not obj.scalars
+        expected = np.eye(4)
+        expected[:3, :3] = 0.1 * 2.0 * r3
+        expected[:3, 3] = (0.0, 1.2, -0.5)
+        np.testing.assert_allclose(obj.transform, expected)
+    assert scene.stats.transform_only == 1 and scene.stats.recomputed == 1
+
+
+def test_a_moving_slice_sends_new_topology():
+    scene = Scene(SceneConfig(object_name="3-sphere", resolution=3))
+    revisions = []
+    for depth in (0.0, 0.2, 0.4):
+        up = scene.update(output(View4(frame=random_frame(0), mode="slice", slice_depth=depth),
+                                 name="3-sphere"))
+        assert set(up.meshes) == {"solid"}
+        revisions.append(up.meshes["solid"].revision)
+    assert revisions == [1, 2, 3]
+
+
+def test_level_of_detail_is_the_coarsest_under_the_pixel_bound():
+    # 50 px per object unit: eye at 4, radius 1, so the magnification is 4/3.
+    cfg = SceneConfig(object_name="3-sphere", px_per_m=500.0, size_m=0.1, max_error_px=2.0)
+    scene = Scene(cfg)
+    view = View4(frame=np.eye(4), eye_distance=4.0)
+    scene.update(output(view, name="3-sphere"))
+    factor = (4.0 / 3.0) * 0.1 * 500.0
+    n = scene.stats.resolution
+    assert registry.error_at("3-sphere", n) * factor <= 2.0
+    assert registry.error_at("3-sphere", n - 1) * factor > 2.0
+    assert scene.stats.error_px == pytest.approx(registry.error_at("3-sphere", n) * factor)
+    # Twice as big on the screen: finer.
+    scene.update(output(View4(frame=np.eye(4), eye_distance=4.0, scale=2.0), name="3-sphere"))
+    finer = scene.stats.resolution
+    assert finer > n and registry.error_at("3-sphere", finer) * factor * 2 <= 2.0
+    # Back to scale 1: the finer mesh is within the hysteresis (not 4x too fine): it stays.
+    scene.update(output(view, name="3-sphere"))
+    assert scene.stats.resolution == finer
+
+
+def test_cell_budget_caps_the_level_of_detail():
+    cfg = SceneConfig(object_name="3-sphere", px_per_m=1e6, max_cells=3000)
+    scene = Scene(cfg)
+    scene.update(output(View4(), name="3-sphere"))
+    assert scene.stats.cells <= 3000
+    assert scene.stats.error_px > cfg.max_error_px  # reported honestly, above the bound
+
+
+def test_switching_object_hides_the_parts_that_went():
+    scene = Scene(SceneConfig(resolution=2))
+    scene.update(output(View4(), name="tesseract"))
+    up = scene.update(output(View4(), name="3-sphere"))
+    hidden = {o.object_id for o in up.objects if not o.visible}
+    assert hidden == {"faces", "edges"}
+    assert set(up.meshes) == {"solid"}
+
+
+def test_unknown_object_and_bad_settings_are_scene_errors():
+    with pytest.raises(SceneError):
+        Scene(SceneConfig(object_name="no-such")).update(output(View4(), name="no-such"))
+    with pytest.raises(SceneError):
+        SceneConfig(max_error_px=0)
+    with pytest.raises(SceneError):
+        SceneConfig(positions_dtype="float64")
+
+
+def test_float16_positions_stay_within_their_rounding():
+    view = View4(frame=random_frame(9))
+    a = Scene(SceneConfig(positions_dtype="float16"))
+    a.update(output(View4(frame=random_frame(8))))
+    up = a.update(output(view))
+    faces = next(o for o in up.objects if o.object_id == "faces")
+    assert faces.positions.dtype == np.float16
+    exact = a.geometry["faces"].vertices
+    # float16 keeps 11 significant bits: relative error at most 2^-11.
+    assert np.all(np.abs(faces.positions - exact) <= np.abs(exact) * 2.0**-11 + 1e-7)
