@@ -111,14 +111,23 @@ class LightingParams:
     def in_view3(self, view: View4) -> LightingParams:
         """The same light in the 3D image axes e1, e2, e3 (for the 3D comparison mode).
 
-        A 4D light is expressed in the view frame and its n component dropped: a direction
-        is renormalised, a position keeps its e1, e2, e3 coordinates. 3D lights pass through.
+        A 4D light is expressed in the view frame: a direction keeps its e1, e2, e3 part,
+        renormalised; a position is projected like the object (perspective from the 4D eye,
+        as in Eq. 2 onto the hyperplane through the origin), or keeps its e1, e2, e3
+        coordinates when it lies behind the eye or the view is a slice. 3D lights pass through.
         """
         if self.dim == 3:
             return self
-        frame = np.asarray(view.frame, dtype=float)[:3]
+        frame = np.asarray(view.frame, dtype=float)
         if self.light_pos is not None:
-            return replace(self, light_pos=tuple(frame @ np.asarray(self.light_pos)))
+            pos = frame @ np.asarray(self.light_pos)
+            depth = float(view.eye_distance) - pos[3]
+            if view.mode == "projection" and depth > 1e-9:
+                pos3 = pos[:3] * float(view.eye_distance) / depth
+            else:
+                pos3 = pos[:3]
+            return replace(self, light_pos=tuple(pos3))
+        frame = frame[:3]
         d3 = frame @ np.asarray(self.light_dir)
         if np.linalg.norm(d3) < 1e-12:
             # Light straight along the 4D view axis: it lights the 3D image head-on.

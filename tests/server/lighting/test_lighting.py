@@ -177,3 +177,11 @@ def test_cli_strings_and_dimension_mismatch():
         shade(np.zeros((1, 3)), np.ones((1, 3)), np.ones(3), LightingParams())
     with pytest.raises(LightingError, match="triangles"):
         light_3d(Mesh3(np.eye(3), [[0, 1]]), np.ones(3), LightingParams(light_dir=(1, 0, 0)))
+
+
+def test_point_light_is_carried_into_the_image_like_the_object():
+    p = LightingParams(mode="3d", light_pos=(1.0, 2.0, 0.0, 2.0))
+    # Eye at 4 n: the image of (x, y, z, w) is 4 (x, y, z) / (4 - w).
+    assert p.in_view3(View4(eye_distance=4.0)).light_pos == pytest.approx((2.0, 4.0, 0.0))
+    behind = LightingParams(mode="3d", light_pos=(1.0, 2.0, 0.0, 9.0))
+    assert behind.in_view3(View4(eye_distance=4.0)).light_pos == pytest.approx((1.0, 2.0, 0.0))
