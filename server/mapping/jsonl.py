@@ -22,19 +22,27 @@ class SampleFormatError(ValueError):
 
 def _number(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise SampleFormatError(f"{where} must be a number, got {value!r}")
-    return float(value)
+        raise SampleFormatError(f"{where} must be a number, got {_short(value)}")
+    try:
+        return float(value)
+    except OverflowError:  # an integer with hundreds of digits
+        raise SampleFormatError(f"{where} is out of range, got {_short(value)}") from None
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _integer(value: Any, where: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
-        raise SampleFormatError(f"{where} must be an integer, got {value!r}")
+        raise SampleFormatError(f"{where} must be an integer, got {_short(value)}")
     return value
 
 
 def _vector(value: Any, n: int, where: str) -> np.ndarray:
     if not isinstance(value, list) or len(value) != n:
-        raise SampleFormatError(f"{where} must be a list of {n} numbers, got {value!r}")
+        raise SampleFormatError(f"{where} must be a list of {n} numbers, got {_short(value)}")
     return np.array([_number(v, where) for v in value], dtype=np.float64)
 
 
@@ -50,12 +58,12 @@ def sample_from_dict(obj: Any) -> Sample:
     lost = _integer(obj.get("lost", 0), "lost")
     sensors = obj["sensors"]
     if not isinstance(sensors, list):
-        raise SampleFormatError(f"sensors must be a list, got {sensors!r}")
+        raise SampleFormatError(f"sensors must be a list, got {_short(sensors)}")
     poses = []
     for i, s in enumerate(sensors):
         where = f"sensors[{i}]"
         if not isinstance(s, dict):
-            raise SampleFormatError(f"{where} must be an object, got {s!r}")
+            raise SampleFormatError(f"{where} must be an object, got {_short(s)}")
         for key in ("address", "position_m", "quaternion_wxyz"):
             if key not in s:
                 raise SampleFormatError(f"{where}: missing field {key!r}")
@@ -74,6 +82,8 @@ def sample_from_line(line: str) -> Sample:
         obj = json.loads(line)
     except json.JSONDecodeError as exc:
         raise SampleFormatError(f"not JSON ({exc.msg} at column {exc.colno})") from None
+    except RecursionError:
+        raise SampleFormatError("not a sample: nested too deeply") from None
     return sample_from_dict(obj)
 
 

@@ -218,8 +218,9 @@ class Mapper:
             px, py, pz = pose.position_m.tolist()
             qw, qx, qy, qz = pose.quaternion_wxyz.tolist()
             # x * 0 is 0 for every finite x, NaN for NaN and inf: one test for all seven; a
-            # string or None raises TypeError on the way
-            finite = (px + py + pz + qw + qx + qy + qz) * 0.0 == 0.0
+            # string or None raises TypeError on the way, and complex numbers fail `<=`
+            total = px + py + pz + qw + qx + qy + qz
+            finite = total * 0.0 == 0.0 and -1e300 <= total <= 1e300
         except (AttributeError, TypeError, ValueError):
             finite = False
         if not finite:
@@ -260,7 +261,8 @@ class Mapper:
             inv = 1.0 / math.sqrt(qq)
             qw, qx, qy, qz = qw * inv, qx * inv, qy * inv, qz * inv
         track.quat = (qw, qx, qy, qz)
-        track.buttons = pose.buttons
+        buttons = pose.buttons
+        track.buttons = buttons if type(buttons) is int else 0
         if self._filtering:
             track.pos = track.filter.update(t, px, py, pz)
         else:
