@@ -69,7 +69,8 @@ class SimulatedChassis:
                  rate_hz: float = 80.0, seed: int = 0, faults: FaultSchedule | None = None,
                  transform: TrackerToRoom | None = None, buttons: bool = True,
                  wireless: bool = False, answer_shutdown: bool = SIMULATOR_ANSWERS_SHUTDOWN,
-                 spin_s: float = 0.0015, record_sends: bool = False) -> None:
+                 spin_s: float = 0.0015, record_sends: bool = False,
+                 transmitter_on: bool = True) -> None:
         self.script = make_script(script, sensors=sensors, seed=seed) \
             if isinstance(script, str) else script
         self.sensors = self.script.sensors
@@ -79,6 +80,8 @@ class SimulatedChassis:
         self.answer_shutdown = answer_shutdown
         self.spin_s = spin_s
         self.counters = ChassisCounters()
+        # With the transmitter off the birds report no sensor (a client must say so).
+        self.transmitter_on = transmitter_on
         self.awake = False
         self.data_sequence = 0
         self.started = time.monotonic()
@@ -96,7 +99,8 @@ class SimulatedChassis:
         for k in range(self.sensors):
             addr = FIRST_SENSOR_ADDRESS + k
             with_buttons = buttons and k in (1, 2)  # the hands carry buttons
-            self.birds[addr] = BirdStatus(status=0x4C if with_buttons else 0x44, id=ident,
+            status = (0x4C if with_buttons else 0x44) if transmitter_on else 0x40
+            self.birds[addr] = BirdStatus(status=status, id=ident,
                                           data_format=0x64, report_rate=1, scaling=0x0090,
                                           fbb_address=addr)
 
@@ -115,7 +119,7 @@ class SimulatedChassis:
 
     def system_status(self) -> SystemStatus:
         """The system status block as sent for GET_STATUS xtype 0."""
-        devices = bytes([0xD1] + [0xE0] * self.sensors)
+        devices = bytes([0xD1] + [0xE0 if self.transmitter_on else 0xC0] * self.sensors)
         return SystemStatus(all=0x84, flock_number=len(devices), server_number=1,
                             transmitter_number=(ERC_ADDRESS << 4), measurement_rate_hz=self.rate_hz,
                             chassis_number=1, chassis_devices=len(devices), first_address=1,

@@ -68,9 +68,10 @@ class MotionScript:
 
     def hands(self, t: float) -> tuple[float, float, int]:
         """Hand spread (m), forearm turn (rad) and the button bits of the right hand."""
-        spread = 0.25 + 0.15 * math.sin(2 * math.pi * t / 3.0)
+        # Periods divide the walk period (16 s), so the whole script repeats exactly.
+        spread = 0.25 + 0.15 * math.sin(2 * math.pi * t / 3.2)
         turn = math.radians(60.0) * math.sin(2 * math.pi * t / 4.0)
-        button = 1 if math.sin(2 * math.pi * t / 6.0) > 0.5 else 0
+        button = 1 if math.sin(2 * math.pi * t / 8.0) > 0.5 else 0
         return spread, turn, button
 
     def poses(self, t: float) -> Poses:
@@ -127,7 +128,7 @@ class Walk(MotionScript):
 
     def body(self, t: float) -> tuple[np.ndarray, float, float]:
         u = t % WALK_PERIOD_S
-        look = math.radians(15.0) * math.sin(2 * math.pi * t / 5.0)
+        look = math.radians(15.0) * math.sin(2 * math.pi * t * 3.0 / WALK_PERIOD_S)
         if u < _OUT_S:
             d = WALK_OUT_M * _ease(u / _OUT_S)
             return np.array([0.0, HEAD_HEIGHT_M, -d]), 0.0, look

@@ -91,6 +91,10 @@ class _Connection:
             except OSError as exc:
                 raise StreamBroken(f"connection to the chassis broke: {exc}") from exc
             if not data:
+                if self.reasm.packets == 0 and (self.reasm.errors or self.reasm.pending):
+                    raise ChassisRefused(
+                        "the peer answered, but not in the MotionStar protocol, and closed "
+                        "the connection: is this the chassis' address and port?")
                 part = f" mid-packet ({self.reasm.pending} bytes pending)" \
                     if self.reasm.pending else ""
                 raise StreamBroken(f"the chassis closed the connection{part}")

@@ -1,0 +1,82 @@
+"""`hypercave simulate`: a simulated MotionStar chassis on TCP, with scripted motion and faults."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "a simulated MotionStar chassis on TCP (scripted motion, noise, faults on demand)"
+ORDER = 20
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the simulate options."""
+    parser.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    parser.add_argument("--port", type=int, default=6000, help="TCP port (MotionStar: 6000)")
+    parser.add_argument("--rate", type=float, default=80.0,
+                        help="measurement rate in Hz (20..144; the client may set it)")
+    parser.add_argument("--script", default="walk",
+                        help="motion: still, walk, orbit, or a CSV file "
+                             "(t,address,x,y,z,qw,qx,qy,qz[,buttons], room frame, metres)")
+    parser.add_argument("--sensors", type=int, default=3,
+                        help="sensors at FBB addresses 2.. (head, left hand, right hand, ...)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of noise and garbage bytes")
+    parser.add_argument("--noise", type=float, default=0.0, metavar="M",
+                        help="position noise, standard deviation in metres")
+    parser.add_argument("--noise-deg", type=float, default=0.0, metavar="D",
+                        help="orientation noise, standard deviation in degrees")
+    parser.add_argument("--faults", default="", metavar="SPEC",
+                        help="e.g. 'garbage=40@3~10,disconnect@7~10,stall=2@12,drop=5@4,"
+                             "bad=3@5,missing=4:2@6' (KIND[=VALUE][@AT][~EVERY], seconds)")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="stop after S seconds (default: run until interrupted)")
+    parser.add_argument("--no-shutdown-reply", action="store_true",
+                        help="never answer MSG_SHUT_DOWN, like some real servers")
+    parser.add_argument("--wireless", action="store_true", help="report wireless birds (id 7)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve the simulated chassis until interrupted or --duration has passed."""
+    import asyncio
+    import sys
+
+    from simulators.chassis import SimulatedChassis
+    from simulators.faults import FaultSchedule, FaultSpecError, parse_faults
+    from simulators.motion import ScriptError, make_script
+
+    try:
+        script = make_script(args.script, sensors=args.sensors, seed=args.seed,
+                             noise_m=args.noise, noise_deg=args.noise_deg)
+        faults = FaultSchedule(parse_faults(args.faults))
+    except (ScriptError, FaultSpecError) as exc:
+        print(f"simulate: {exc}", file=sys.stderr)
+        return 2
+    chassis = SimulatedChassis(script, rate_hz=args.rate, seed=args.seed, faults=faults,
+                               answer_shutdown=not args.no_shutdown_reply,
+                               wireless=args.wireless)
+
+    async def serve() -> int:
+        try:
+            port = await chassis.start(args.host, args.port)
+        except OSError as exc:
+            print(f"simulate: cannot listen on {args.host}:{args.port}: {exc.strerror}"
+                  f" (another simulator running? try --port 0 for any free port)",
+                  file=sys.stderr)
+            return 1
+        print(f"simulated MotionStar on {args.host}:{port}: {chassis.sensors} sensors at "
+              f"addresses 2..{chassis.sensors + 1}, script {args.script}, {chassis.rate_hz:g} Hz"
+              f"; connect with: hypercave track --connect {args.host}:{port}", flush=True)
+        loop = asyncio.get_running_loop()
+        end = None if args.duration is None else loop.time() + args.duration
+        try:
+            while end is None or loop.time() < end:
+                await asyncio.sleep(1.0 if end is None else min(1.0, end - loop.time()))
+                c = chassis.counters
+                print(f"\rconnections {c.connections} packets {c.data_packets} rate "
+                      f"{chassis.rate_hz:g} Hz dropped {c.dropped} garbage {c.garbage_bytes} B",
+                      end="", flush=True, file=sys.stderr)
+        finally:
+            print(file=sys.stderr)
+            await chassis.close()
+        return 0
+
+    return asyncio.run(serve())
