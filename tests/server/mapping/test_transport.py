@@ -164,3 +164,34 @@ def test_move_to_the_exact_antipode_stays_orthonormal():
     v = sphere_normal(0.3, -0.2, 0.1, R)
     frame.move_to(v)
     assert frame.n == v and orthonormality_error(frame.as_array()) < 1e-15
+
+
+@pytest.mark.parametrize(("plane", "axes", "stretch_power"), [("xz", (0, 2), 1), ("yz", (1, 2), 2)])
+def test_small_loop_away_from_home_turns_by_curvature_times_its_image_area(plane, axes,
+                                                                         stretch_power):
+    # Around p0 = (r0, 0, 0) the map stretches tangential directions by sin(r0/R) / (r0/R)
+    # and keeps radial ones, so a small circle of radius a there has an image of area
+    # pi a^2 (stretch)^k, k = 1 for a radial-tangential plane, 2 for a tangential one; the
+    # holonomy is K times that area, K = 1 / R^2 (to relative order (a / R)^2).
+    r0, a = 1.0, 0.05
+    stretch = math.sin(r0 / R) / (r0 / R)
+    i, j = "xyz".index(plane[0]), "xyz".index(plane[1])
+    centre = np.array([r0, 0.0, 0.0])
+
+    def on_circle(th):
+        p = centre.copy()
+        p[i] += a * math.cos(th)
+        p[j] += a * math.sin(th)
+        return tuple(p)
+
+    walker = Walker(Mapper(WIDE))
+    start = on_circle(0.0)
+    walker.path(line((0, 0, 0), start, 100))
+    walker.path([on_circle(th) for th in np.linspace(0, 2 * math.pi, 3001)[1:]])
+    frame = walker.path(line(start, (0, 0, 0), 100))[-1]
+    expected = math.pi * a * a * stretch ** stretch_power / (R * R)
+    # the loop's tangent plane, carried home along the radial path, is the plane of `axes`
+    turned = math.atan2(frame[axes[0], axes[1]], frame[axes[0], axes[0]])
+    assert turned == pytest.approx(expected, rel=3e-3)  # measured: 2e-4 and 8e-4
+    others = [k for k in range(4) if k not in axes]
+    assert np.allclose(frame[np.ix_(others, others)], np.eye(2), atol=1e-9)
