@@ -1,8 +1,16 @@
 """Body to 4D view: tracker `Sample`s to `View4` (the S^3 map, the transported frame, the hands).
 
-A pure state machine (Murata & Hashimoto §5, Tables 1-3): `Mapper(config).update(sample)` per
-sample returns a `MappingOutput` (the `View4` plus object transform, drawing mode, tracking state
-and eye positions); `Mapper.apply(Control(...))` takes the optional keyboard / mouse controls.
+A pure state machine (Murata & Hashimoto §5, Tables 1-3), no sockets, no clock:
+
+    mapper = Mapper(MappingConfig(...))      # or MappingConfig.from_dict(table)
+    out = mapper.update(sample)              # per Sample -> MappingOutput
+    mapper.apply(Control("rotate", plane="xw", amount=0.1))   # optional controls, any time
+    for c in controls_from_display(msg): mapper.apply(c)      # a display-protocol `control`
+    out = mapper.output()                    # the current view without a new sample
+
+`MappingOutput.view` is the `View4`; beside it: the object's 4D transform (object_rotation,
+object_translation, object_affine), object_name, draw_mode, lighting, tracking ("ok"/"lost"),
+frozen, head pose and eye positions, the rejected count and geometry_changed / view3_changed.
 """
 
 from server.mapping.config import FULL_SCALE_M, MappingConfig
