@@ -11,7 +11,7 @@ from server.fourd.lighting import LightingParams, light_mesh3, light_mesh4, shad
 from server.fourd.mesh import Mesh3, Mesh4
 from server.fourd.thicken import sphere3_mesh, thicken_surface
 from server.fourd.view import View4
-from server.fourd.wbuffer import project_to_view_volume, wbuffer_isosurface, wbuffer_render
+from server.fourd.wbuffer import project_to_view_volume, projected_contour, wbuffer_render
 
 LIGHT = LightingParams(light_pos=(2.5, 3.0, 2.0, 3.5), shininess=24.0)
 
@@ -160,7 +160,7 @@ def picture_pair(name: str, mesh: Mesh4, view: View4, res: int, radius: float) -
         surface3 = None
     img = wbuffer_render(solid, view, LIGHT, res)
     if surface3 is None:
-        surface3 = wbuffer_isosurface(img, smooth=2)  # the projected volume's outline
+        surface3 = projected_contour(mesh, view)  # the outline of the projected volume
     lit3 = light_mesh3(surface3, view, p3)
     half = 0.5 * img.voxel * max(img.shape)
     centre = img.lo + half

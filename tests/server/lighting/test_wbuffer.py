@@ -128,3 +128,21 @@ def test_the_wbuffer_refuses_what_it_cannot_render():
         wbuffer_render(Mesh4(verts, tets), VIEW, LIGHT, 0)
     behind = Mesh4(verts + [0, 0, 0, 10.0], tets)
     assert not wbuffer_render(behind, VIEW, LIGHT, 8).occupied.any()
+
+
+def test_projected_contour_of_a_3sphere_is_where_the_line_of_sight_grazes_it():
+    from server.fourd.wbuffer import projected_contour
+
+    verts, tets = sphere3_mesh(6)
+    mesh = Mesh4(verts, tets)
+    contour = projected_contour(mesh, VIEW)
+    used = np.unique(contour.cells)
+    assert len(contour.cells) > 100
+    # Tangency x . (x - d n) = 0 on the unit 3-sphere: w = 1 / d; the rim radius d / sqrt(d^2-1).
+    assert np.abs(verts[used, 3] - 1 / 6.0).max() < 0.2
+    r = np.linalg.norm(contour.vertices[used], axis=1)
+    assert np.abs(r - 6.0 / np.sqrt(35.0)).max() < 0.05
+    e = np.sort(np.concatenate([contour.cells[:, [0, 1]], contour.cells[:, [1, 2]],
+                                contour.cells[:, [2, 0]]]), 1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    assert np.all(counts % 2 == 0)  # a closed surface (edges where folds meet count twice more)
