@@ -40,7 +40,8 @@ from server.fourd.view import View4
 log = logging.getLogger(__name__)
 
 LOCAL_EDGES = {k: list(itertools.combinations(range(k), 2)) for k in (2, 3, 4)}
-BLOCK = 64
+BLOCK = 32
+SUPER = 32  # blocks per super-block
 _SNAP = 64 * np.finfo(np.float64).eps
 
 
@@ -94,6 +95,8 @@ def _tri_table() -> np.ndarray:
 
 
 TET_TABLE, TET_COUNT = _tet_table()
+TET_TABLE6 = np.where(TET_TABLE < 0, 0, TET_TABLE).reshape(16, 6)
+TET_PRESENT = np.stack([TET_COUNT >= 1, TET_COUNT == 2], axis=1)
 TRI_TABLE = _tri_table()
 
 
@@ -144,20 +147,13 @@ class SliceIndex:
         self.cells = cells
         self.block = block
         m = len(cells)
-        nb = -(-m // block)
+        self.super_block = block * SUPER
         if m:
             corners = verts[cells]
-            cmin, cmax = corners.min(axis=1), corners.max(axis=1)
-            pad = nb * block - m
-            if pad:
-                cmin = np.concatenate([cmin, np.repeat(cmin[-1:], pad, axis=0)])
-                cmax = np.concatenate([cmax, np.repeat(cmax[-1:], pad, axis=0)])
-            bmin = cmin.reshape(nb, block, 4).min(axis=1)
-            bmax = cmax.reshape(nb, block, 4).max(axis=1)
+            self.blocks = _Boxes(corners, block)
+            self.supers = _Boxes(corners, self.super_block)
         else:
-            bmin = bmax = np.zeros((0, 4))
-        self.block_center = (bmin + bmax) / 2
-        self.block_half = (bmax - bmin) / 2
+            self.blocks = self.supers = None
         self.scale = float(np.abs(verts).max()) if len(verts) else 1.0
         if k >= 2 and m:
             pairs = np.array(LOCAL_EDGES[k])
@@ -173,17 +169,84 @@ class SliceIndex:
             self.cell_edges = np.zeros((m, 0), dtype=np.int64)
 
     def candidate_cells(self, normal: np.ndarray, depth: float) -> np.ndarray | None:
-        """Cell rows whose block the hyperplane can reach (None: every block)."""
+        """Cell rows whose block the hyperplane can reach (None: every block).
+
+        Two levels: super-blocks of SUPER blocks first, then the blocks inside those hit.
+        """
         if not len(self.cells):
             return np.zeros(0, dtype=np.int64)
-        mid = self.block_center @ normal
-        reach = self.block_half @ np.abs(normal)
         tol = 1e-9 * (abs(depth) + self.scale)
-        hit = np.flatnonzero(np.abs(mid - depth) <= reach + tol)
-        if len(hit) == len(mid):
+        supers = self.supers.reached(normal, depth, tol)
+        n_blocks = len(self.blocks.aabb_center)
+        if len(supers) == len(self.supers.aabb_center):
+            blocks = self.blocks.reached(normal, depth, tol)
+        else:
+            blocks = (supers[:, None] * SUPER + np.arange(SUPER)).ravel()
+            blocks = blocks[blocks < n_blocks]
+            blocks = blocks[self.blocks.reached(normal, depth, tol, blocks)]
+        if len(blocks) == n_blocks:
             return None
-        rows = (hit[:, None] * self.block + np.arange(self.block)).ravel()
-        return rows[rows < len(self.cells)] if len(hit) and hit[-1] == len(mid) - 1 else rows
+        rows = (blocks[:, None] * self.block + np.arange(self.block)).ravel()
+        return rows[rows < len(self.cells)] if len(blocks) and blocks[-1] == n_blocks - 1 \
+            else rows
+
+
+class _Boxes:
+    """Axis-aligned and oriented 4D bounding boxes of consecutive groups of cells.
+
+    The oriented boxes use each group's principal axes: a patch of a curved 3-manifold is thin
+    across itself, which an axis-aligned box does not see. Both are conservative, so a group is
+    reachable only if both boxes' support intervals along n contain the depth.
+    """
+
+    def __init__(self, corners: np.ndarray, size: int) -> None:
+        m = len(corners)
+        nb = -(-m // size)
+        pad = nb * size - m
+        if pad:
+            corners = np.concatenate([corners, np.repeat(corners[-1:], pad, axis=0)])
+        pts = corners.reshape(nb, size * corners.shape[1], 4)
+        bmin, bmax = pts.min(axis=1), pts.max(axis=1)
+        self.aabb_center = (bmin + bmax) / 2
+        self.aabb_half = (bmax - bmin) / 2
+        mean = pts.mean(axis=1)
+        centred = pts - mean[:, None]
+        _, axes = np.linalg.eigh(np.einsum("bpi,bpj->bij", centred, centred))
+        local = np.einsum("bpi,bij->bpj", centred, axes)
+        lo, hi = local.min(axis=1), local.max(axis=1)
+        self.obb_axes = np.ascontiguousarray(np.swapaxes(axes, 1, 2))  # rows are the axes
+        self.obb_center = mean + np.einsum("bj,bjd->bd", (lo + hi) / 2, self.obb_axes)
+        self.obb_half = (hi - lo) / 2
+
+    def reached(self, normal: np.ndarray, depth: float, tol: float,
+                subset: np.ndarray | None = None) -> np.ndarray:
+        """Indices (into `subset` when given, else all groups) of the groups n . x = depth can
+        reach."""
+        sel = slice(None) if subset is None else subset
+        mid = self.aabb_center[sel] @ normal - depth
+        reach = self.aabb_half[sel] @ np.abs(normal) + tol
+        ok = np.abs(mid) <= reach
+        omid = self.obb_center[sel] @ normal - depth
+        oreach = np.einsum("bj,bj->b", self.obb_half[sel],
+                           np.abs(self.obb_axes[sel] @ normal)) + tol
+        ok &= np.abs(omid) <= oreach
+        return np.flatnonzero(ok)
+
+
+def _signed_distance(points: np.ndarray, normal: np.ndarray, depth: float, snap: float
+                     ) -> np.ndarray:
+    """n . p - depth per point (..., 4), with |s| <= snap set to exactly 0.
+
+    Written out per coordinate (no BLAS) so a vertex gets bit-identical values whichever
+    array it is gathered into: the sign classification must agree between neighbouring cells.
+    """
+    s = points[..., 0] * normal[0]
+    s += points[..., 1] * normal[1]
+    s += points[..., 2] * normal[2]
+    s += points[..., 3] * normal[3]
+    s -= depth
+    s[np.abs(s) <= snap] = 0.0
+    return s
 
 
 _INDEXES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -243,8 +306,8 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     normal = frame[3]
     verts = mesh.vertices
     if k == 1:
-        s = verts @ normal - depth
-        s[np.abs(s) <= _SNAP * (abs(depth) + float(np.abs(verts).max(initial=0)))] = 0.0
+        s = _signed_distance(verts, normal, depth,
+                             _SNAP * (abs(depth) + float(np.abs(verts).max(initial=0))))
         keep = np.flatnonzero(s[mesh.cells[:, 0]] == 0)
         ids = np.unique(mesh.cells[keep, 0])
         return Mesh3(verts[ids] @ frame[:3].T, np.arange(len(ids)).reshape(-1, 1),
@@ -253,17 +316,34 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     if index.mesh is not mesh:
         raise GeometryError("the slice index was built for another mesh")
     rows = index.candidate_cells(normal, depth)
-    s = verts @ normal - depth
+    if rows is not None and 4 * len(rows) > len(index.cells):
+        rows = None  # gathering a large share of the cells costs more than classifying all
     # |s| below the rounding error of the dot product means "on the hyperplane": snapping it
     # to 0 welds the cut at the vertex instead of leaving a cut point an ulp away from it
-    s[np.abs(s) <= _SNAP * (abs(depth) + index.scale)] = 0.0
+    snap = _SNAP * (abs(depth) + index.scale)
     cells = index.cells if rows is None else index.cells[rows]
     cell_edges = index.cell_edges if rows is None else index.cell_edges[rows]
-    sc = s[cells]
+    if rows is None or 4 * len(rows) > len(verts):
+        s_all = _signed_distance(verts, normal, depth, snap)
+        sc = s_all[cells]
+
+        def s_of(ids: np.ndarray) -> np.ndarray:
+            return s_all[ids]
+    else:  # few cells: only their corners, not every vertex of the mesh
+        sc = _signed_distance(verts[cells], normal, depth, snap)
+
+        def s_of(ids: np.ndarray) -> np.ndarray:
+            return _signed_distance(verts[ids], normal, depth, snap)
     pos = sc >= 0 if depth >= 0 else sc > 0
-    code = pos[:, 0].astype(np.int64)
-    for i in range(1, k):
-        code |= pos[:, i].astype(np.int64) << i
+    if k == 4:
+        # four 0/1 bytes read as one little-endian uint32; the multiply gathers bit i of the
+        # sign pattern into bit 24 + i without carries
+        word = np.ascontiguousarray(pos).view(np.uint32).ravel()
+        code = (word * np.uint32(0x01020408)) >> np.uint32(24)
+    else:
+        code = pos[:, 0].astype(np.uint32)
+        for i in range(1, k):
+            code |= pos[:, i].astype(np.uint32) << np.uint32(i)
     full = (1 << k) - 1
     mixed = np.flatnonzero((code != 0) & (code != full))
     if not len(mixed):
@@ -271,51 +351,50 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     code = code[mixed]
     ce = cell_edges[mixed]
     if k == 4:
-        first = TET_TABLE[code, 0]
-        second_rows = np.flatnonzero(TET_COUNT[code] == 2)
-        le = np.concatenate([first, TET_TABLE[code[second_rows], 1]])
-        owner = np.concatenate([np.arange(len(code)), second_rows])
+        ge6 = np.take_along_axis(ce, TET_TABLE6[code], axis=1)  # (K, 2 triangles x 3 corners)
+        ge = ge6.reshape(-1, 3)[TET_PRESENT[code].ravel()]
     elif k == 3:
-        le = TRI_TABLE[code]
-        owner = np.arange(len(code))
+        ge = np.take_along_axis(ce, TRI_TABLE[code], axis=1)
     else:
-        le = np.zeros((len(code), 1), dtype=np.int64)
-        owner = np.arange(len(code))
-    ge = ce[owner[:, None], le]  # global edge of each output corner
+        ge = ce
     n_vert = len(verts)
     key = ge + n_vert
     touching = bool((sc[mixed] == 0).any())
     if touching:
         ea, eb = index.edges[ge, 0], index.edges[ge, 1]
-        za, zb = s[ea] == 0, s[eb] == 0
+        za, zb = s_of(ea) == 0, s_of(eb) == 0
         key[za] = ea[za]
         key[zb] = eb[zb]
+    # weld: a scatter table over all vertex and edge keys (np.empty: only touched slots are
+    # ever read, so it needs no clearing), first occurrence of each key is its output vertex
     flat = key.ravel()
     slots = np.empty(n_vert + len(index.edges), dtype=np.int64)
     order = np.arange(len(flat))
     slots[flat] = order
     rep = slots[flat]
-    is_first = rep == order
-    new_id = np.cumsum(is_first) - 1
-    out_cells = new_id[rep].reshape(key.shape)
-    ukeys = flat[is_first]
+    first = np.flatnonzero(rep == order)
+    compact = np.empty(len(flat), dtype=np.int64)
+    compact[first] = np.arange(len(first))
+    out_cells = compact[rep].reshape(key.shape)
+    ukeys = flat[first]
 
     on_edge = ukeys >= n_vert
-    a = np.where(on_edge, 0, ukeys)
-    b = a.copy()
+    a = ukeys.copy()
+    b = ukeys.copy()
     t = np.zeros(len(ukeys))
     e_ids = ukeys[on_edge] - n_vert
     ea_u, eb_u = index.edges[e_ids, 0], index.edges[e_ids, 1]
     a[on_edge], b[on_edge] = ea_u, eb_u
-    sa, sb = s[ea_u], s[eb_u]
+    sa, sb = s_of(ea_u), s_of(eb_u)
     t[on_edge] = sa / (sa - sb)
-    p4 = verts[a] + t[:, None] * (verts[b] - verts[a])
-    out_v = p4 @ np.ascontiguousarray(frame[:3].T)
+    f3 = np.ascontiguousarray(frame[:3].T)
+    ya, yb = verts[a] @ f3, verts[b] @ f3
+    out_v = ya + t[:, None] * (yb - ya)
     scalars = {name: v[a] + t * (v[b] - v[a]) for name, v in mesh.scalars.items()}
     normals = None
     if mesh.normals is not None and k == 4:
-        n4 = mesh.normals[a] + t[:, None] * (mesh.normals[b] - mesh.normals[a])
-        n3 = n4 @ frame[:3].T
+        n3a, n3b = mesh.normals[a] @ f3, mesh.normals[b] @ f3
+        n3 = n3a + t[:, None] * (n3b - n3a)
         length = np.linalg.norm(n3, axis=1, keepdims=True)
         normals = n3 / np.where(length > 0, length, 1.0)
 
@@ -334,7 +413,8 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
                 out_v = out_v[used]
                 scalars = {name: v[used] for name, v in scalars.items()}
                 normals = None if normals is None else normals[used]
-    return Mesh3(out_v, out_cells, scalars, normals, name=f"{mesh.name} slice")
+    # valid by construction (finite: |t| <= 1 between finite vertices; indices compacted)
+    return Mesh3.trusted(out_v, out_cells, scalars, normals, name=f"{mesh.name} slice")
 
 
 def _drop_degenerate(cells: np.ndarray, ukeys: np.ndarray, n_vert: int) -> np.ndarray:
