@@ -26,7 +26,7 @@ from typing import Literal
 import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
-from server.fourd.normals import mesh_normals
+from server.fourd.normals import fold_contour, mesh_normals
 from server.fourd.view import View4
 
 LightMode = Literal["4d", "3d", "none"]
@@ -244,10 +244,14 @@ def light_mesh3(
     """The projected Mesh3 with an 'intensity' scalar from 3D light (the paper's comparison).
 
     Mode '3d' only; other modes return the mesh unchanged. The light is carried into the image
-    axes by `LightingParams.in_view3`; the camera is `eye3` or `default_eye3(view)`.
+    axes by `LightingParams.in_view3`; the camera is `eye3` or `default_eye3(view)`. Projected
+    tetrahedra (a 3-manifold) are replaced by their fold contour (`normals.fold_contour`), the
+    outline surface of the projected volume, which is what 3D light can shade.
     """
     if params.mode != "3d":
         return mesh3
+    if mesh3.cell_size == 4 and mesh3.normals is None:
+        mesh3 = fold_contour(mesh3)  # a projected 3-manifold shows its outline surface
     p3 = params.in_view3(view)
     normals = mesh_normals(mesh3)
     eye = default_eye3(view) if eye3 is None else np.asarray(eye3, dtype=float)

@@ -301,3 +301,25 @@ def double_cover(mesh: Mesh4 | Mesh3) -> Mesh4 | Mesh3:
         np.concatenate([n, -n]),
         mesh.name,
     )
+
+
+def fold_contour(mesh3: Mesh3) -> Mesh3:
+    """The apparent contour of a projected 3-manifold: its fold faces, as a triangle Mesh3.
+
+    With cells oriented coherently (combinatorially, as in 4D), two neighbours whose projected
+    tetrahedra have opposite signed volumes fold over their shared face: there the 4D line of
+    sight grazes the object, and for a closed object these faces bound its 3D image. This is
+    the surface the paper's comparison (3D projection, 3D light) shades for a 3-manifold.
+    """
+    if mesh3.cell_size != 4:
+        raise GeometryError(f"fold contours are made from projected tetrahedra, got {mesh3.kind}")
+    cells = orient_cells(mesh3.vertices, mesh3.cells, outward=False)
+    e = mesh3.vertices[cells[:, 1:]] - mesh3.vertices[cells[:, :1]]
+    sign = np.sign(np.linalg.det(e))
+    a, b, _ = cell_adjacency(cells)
+    fold = (sign[a] != sign[b]) & (sign[a] != 0) & (sign[b] != 0)
+    a, b = a[fold], b[fold]
+    shared = (cells[a][:, :, None] == cells[b][:, None, :]).any(axis=2)  # three True per row
+    order = np.argsort(~shared, axis=1, kind="stable")[:, :3]
+    faces = np.take_along_axis(cells[a], order, axis=1)
+    return Mesh3(mesh3.vertices, faces, dict(mesh3.scalars), None, mesh3.name)

@@ -28,7 +28,7 @@ import numpy as np
 
 from server.fourd.lighting import INTENSITY, LightingParams, shade
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
-from server.fourd.normals import cell_adjacency, mesh_normals, normalize, orient_cells
+from server.fourd.normals import fold_contour, mesh_normals, normalize
 from server.fourd.view import View4
 
 _TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
@@ -68,26 +68,12 @@ def project_to_view_volume(vertices: np.ndarray, view: View4) -> tuple[np.ndarra
 
 
 def projected_contour(mesh: Mesh4, view: View4) -> Mesh3:
-    """The apparent contour of a projected 3-manifold: the fold faces, as a triangle Mesh3.
-
-    With cells oriented coherently, two neighbours whose projected tetrahedra have opposite
-    signed volumes fold over their shared face: those faces are where the 4D line of sight
-    grazes the object, and for a closed object they bound its 3D image. This is the surface
-    the paper's comparison (3D projection, 3D light) shades for a 3-manifold.
-    """
+    """The apparent contour of a projected 3-manifold (see `normals.fold_contour`)."""
     if not isinstance(mesh, Mesh4) or mesh.cell_size != 4:
         raise GeometryError("the projected contour is defined for tetrahedra (a 3-manifold)")
-    cells = orient_cells(mesh.vertices, mesh.cells)
     p3, w = project_to_view_volume(mesh.vertices, view)
-    e = p3[cells[:, 1:]] - p3[cells[:, :1]]
-    sign = np.sign(np.linalg.det(e))
-    a, b, _ = cell_adjacency(cells)
-    fold = (sign[a] != sign[b]) & (w[cells[a]] > 0).all(axis=1) & (w[cells[b]] > 0).all(axis=1)
-    a, b = a[fold], b[fold]
-    shared = (cells[a][:, :, None] == cells[b][:, None, :]).any(axis=2)  # (F, 4), three True
-    order = np.argsort(~shared, axis=1, kind="stable")[:, :3]
-    faces = np.take_along_axis(cells[a], order, axis=1)
-    return Mesh3(p3, faces, dict(mesh.scalars), name=f"{mesh.name} contour")
+    cells = mesh.cells[(w[mesh.cells] > 0).all(axis=1)]
+    return fold_contour(Mesh3(p3, cells, dict(mesh.scalars), name=f"{mesh.name} contour"))
 
 
 def _resolution(resolution) -> np.ndarray:

@@ -185,3 +185,18 @@ def test_point_light_is_carried_into_the_image_like_the_object():
     assert p.in_view3(View4(eye_distance=4.0)).light_pos == pytest.approx((2.0, 4.0, 0.0))
     behind = LightingParams(mode="3d", light_pos=(1.0, 2.0, 0.0, 9.0))
     assert behind.in_view3(View4(eye_distance=4.0)).light_pos == pytest.approx((1.0, 2.0, 0.0))
+
+
+def test_3d_light_on_a_projected_3manifold_shades_its_outline():
+    projection = pytest.importorskip("server.fourd.projection")
+    view = View4(eye_distance=4.0)
+    projected = projection.project(unit_3sphere_mesh(6), view).mesh
+    lit = light_mesh3(projected, view, LightingParams(mode="3d", light_dir=(0, 0, 1),
+                                                      specular=0.0))
+    assert lit.kind == "triangles" and len(lit.cells) > 100
+    used = np.unique(lit.cells)
+    # The outline is the rim sphere of radius d / sqrt(d^2 - 1); lit from +z: n . z = z / r.
+    r = np.linalg.norm(lit.vertices[used], axis=1)
+    assert np.abs(r - 4 / np.sqrt(15)).max() < 0.05
+    expected = np.maximum(0, lit.vertices[used, 2] / r)
+    assert np.abs(lit.scalars[INTENSITY][used] - expected).max() < 0.15
