@@ -115,20 +115,24 @@ def project_vertices(vertices: np.ndarray, view: View4, *, orthographic: bool = 
     """(N, 4) points -> ((N, 3) image coordinates, (N,) distance in front of the eye).
 
     No clipping: points closer than `near` (default 1 % of the eye distance) are divided by
-    `near` instead, so the output is always finite; use `project` to clip them away.
+    `near` instead, so the output is always finite; use `project` to clip them away. The image
+    array may be a strided view of an (N, 4) buffer (np.ascontiguousarray it if needed).
     """
     frame, eye = _frame_and_distance(view)
     c = float(image_offset)
     if not orthographic and c >= eye:
         raise GeometryError(f"image hyperplane offset {c} must be below the eye distance {eye}")
-    y4 = np.asarray(vertices, dtype=np.float64) @ frame.T
-    depth = eye - y4[:, 3]
-    out = y4[:, :3]
+    points = np.asarray(vertices, dtype=np.float64)
     if orthographic:
-        return np.ascontiguousarray(out), depth
+        return points @ np.ascontiguousarray(frame[:3].T), eye - points @ frame[3]
+    y4 = points @ np.ascontiguousarray(frame.T)
+    depth = eye - y4[:, 3]
     nr = _near(near, eye)
-    out *= ((eye - c) / np.maximum(depth, nr))[:, None]
-    return out, depth
+    factor = np.maximum(depth, nr)
+    np.divide(eye - c, factor, out=factor)
+    # scaling all four columns in place is one contiguous pass; the fourth is then dropped
+    y4 *= factor[:, None]
+    return y4[:, :3], depth
 
 
 def _near(near: float | None, eye: float) -> float:
