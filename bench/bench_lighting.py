@@ -112,11 +112,15 @@ def bench_wbuffer(quick: bool) -> list[list]:
     mesh = Mesh4(verts, tets, normals=verts)
     view = View4(frame=_rotation((0, 3, 0.4), (1, 2, 0.3)), eye_distance=4.0)
     for res in ((32, 64) if quick else (64, 128)):
-        dt = _best(lambda r=res: wbuffer_render(mesh, view, LIGHT, r), 1 if res > 64 else 2)
-        img = wbuffer_render(mesh, view, LIGHT, res)
+        start = time.perf_counter()
+        img = wbuffer_render(mesh, view, LIGHT, res)  # first call: fresh memory pages
+        cold = time.perf_counter() - start
+        dt = _best(lambda r=res: wbuffer_render(mesh, view, LIGHT, r), 3)
         filled = int(img.occupied.sum())
         rows.append([f"w-buffer {res}^3, 3-sphere {len(tets)} tets", res**3, res**3 / dt,
                      filled / dt, "voxels/s (grid, filled)"])
+        rows.append([f"w-buffer {res}^3, first call", res**3, res**3 / cold, filled / cold,
+                     "voxels/s (grid, filled)"])
     return rows
 
 
@@ -220,7 +224,8 @@ def run(quick: bool) -> None:
         title="4D lighting, thickening and w-buffer",
         notes=["light rows: shade() alone, then light_mesh4 (normals + new Mesh4)",
                "thicken rows: second figure = tetrahedra produced",
-               "w-buffer rows: third column grid voxels/s, fourth filled voxels/s",
+               "w-buffer rows: third column grid voxels/s, fourth filled voxels/s; best of 3 "
+               "after a first call (shown separately: it pays for fresh memory pages)",
                "numpy on the CPU; no GPU was lent to this task"],
     )
     pic_rows, notes = bench_pictures(quick)

@@ -102,7 +102,7 @@ def wbuffer_render(
     resolution: int | tuple[int, int, int] = 64,
     bounds: tuple[np.ndarray, float] | None = None,
     shading: Literal["phong", "gouraud"] = "phong",
-    max_candidates: int = 2_000_000,
+    max_candidates: int = 200_000,
 ) -> WBufferImage:
     """Rasterise a tetrahedral Mesh4 into a w-buffered, lit view-volume voxel image.
 
@@ -160,16 +160,30 @@ def wbuffer_render(
     k1 = np.clip(np.floor(z.max(axis=1)), -1, res[2] - 1).astype(np.int64)
     tet_of_pair, local = _ragged(np.maximum(k1 - k0 + 1, 0))
     kz = k0[tet_of_pair] + local
-    ea, eb = tet_g[tet_of_pair][:, _TET_EDGES[:, 0]], tet_g[tet_of_pair][:, _TET_EDGES[:, 1]]
-    za, zb = ea[..., 2], eb[..., 2]
-    crosses = (np.minimum(za, zb) <= kz[:, None]) & (kz[:, None] <= np.maximum(za, zb))
-    dz = zb - za
-    t = np.where(np.abs(dz) > 0, (kz[:, None] - za) / np.where(np.abs(dz) > 0, dz, 1.0), 0.0)
-    corner = ea[..., :2] + np.clip(t, 0, 1)[..., None] * (eb[..., :2] - ea[..., :2])
-    big = np.where(crosses[..., None], corner, np.inf)
-    small = np.where(crosses[..., None], corner, -np.inf)
-    lo_xy = np.clip(np.ceil(big.min(axis=1)), 0, res[:2]).astype(np.int64)
-    hi_xy = np.clip(np.floor(small.max(axis=1)), -1, res[:2] - 1).astype(np.int64)
+    # Corners of the cut polygon: where the plane z = k crosses the six edges. Per-coordinate
+    # 1D gathers, since fancy indexing of (P, 6, 3) blocks is several times slower.
+    cols = [[np.ascontiguousarray(tet_g[:, v, c])[tet_of_pair] for c in range(3)]
+            for v in range(4)]
+    kzf = kz.astype(float)
+    lo_x = np.full(len(kz), np.inf)
+    lo_y = np.full(len(kz), np.inf)
+    hi_x = np.full(len(kz), -np.inf)
+    hi_y = np.full(len(kz), -np.inf)
+    for va, vb in _TET_EDGES:
+        (xa, ya, za), (xb, yb, zb) = cols[va], cols[vb]
+        crosses = (np.minimum(za, zb) <= kzf) & (kzf <= np.maximum(za, zb))
+        dz = zb - za
+        flat = dz == 0
+        t = np.clip(np.where(flat, 0.0, (kzf - za) / np.where(flat, 1.0, dz)), 0.0, 1.0)
+        cx_, cy_ = xa + t * (xb - xa), ya + t * (yb - ya)
+        lo_x = np.where(crosses, np.minimum(lo_x, cx_), lo_x)
+        hi_x = np.where(crosses, np.maximum(hi_x, cx_), hi_x)
+        lo_y = np.where(crosses, np.minimum(lo_y, cy_), lo_y)
+        hi_y = np.where(crosses, np.maximum(hi_y, cy_), hi_y)
+    lo_xy = np.stack([np.clip(np.ceil(lo_x), 0, res[0]), np.clip(np.ceil(lo_y), 0, res[1])],
+                     1).astype(np.int64)
+    hi_xy = np.stack([np.clip(np.floor(hi_x), -1, res[0] - 1),
+                      np.clip(np.floor(hi_y), -1, res[1] - 1)], 1).astype(np.int64)
     nx = np.maximum(hi_xy[:, 0] - lo_xy[:, 0] + 1, 0)
     ny = np.maximum(hi_xy[:, 1] - lo_xy[:, 1] + 1, 0)
     counts = nx * ny
