@@ -34,7 +34,11 @@ def _edges(cells: np.ndarray) -> np.ndarray:
     pairs = [cells[:, [i, j]] for i in range(k) for j in range(i + 1, k)]
     e = np.sort(np.concatenate(pairs), axis=1)
     e = e[e[:, 0] != e[:, 1]]
-    return np.unique(e, axis=0) if len(e) else e.reshape(0, 2)
+    if len(e) == 0:
+        return e.reshape(0, 2)
+    n = int(e.max()) + 1
+    key = np.unique(e[:, 0] * n + e[:, 1])  # one integer per edge: a 1D sort, not a row sort
+    return np.stack([key // n, key % n], axis=1)
 
 
 def _accumulate(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
