@@ -81,11 +81,22 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
 def quat_normalise(q: np.ndarray) -> np.ndarray:
     """Unit quaternions with w >= 0; a zero quaternion becomes the identity."""
     q = np.asarray(q, dtype=np.float64)
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    ident = np.zeros_like(q)
-    ident[..., 0] = 1.0
-    out = np.where(n > 1e-12, q / np.where(n > 1e-12, n, 1.0), ident)
-    return np.where(out[..., :1] < 0, -out, out)
+    n = np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
+    ok = n > 1e-12
+    out = q / np.where(ok, n, 1.0)
+    if not ok.all():
+        out = np.where(ok, out, np.array([1.0, 0.0, 0.0, 0.0]))
+    return out * np.where(out[..., :1] < 0, -1.0, 1.0)
+
+
+def quat_left_matrix(p: np.ndarray) -> np.ndarray:
+    """The 4x4 matrix L with L @ q == p * q (Hamilton product, w first)."""
+    return np.stack([quat_multiply(p, e) for e in np.eye(4)], axis=-1)
+
+
+def quat_right_matrix(q: np.ndarray) -> np.ndarray:
+    """The 4x4 matrix R with R @ p == p * q."""
+    return np.stack([quat_multiply(e, q) for e in np.eye(4)], axis=-1)
 
 
 def matrix_from_quat(q: np.ndarray) -> np.ndarray:
@@ -139,6 +150,11 @@ def quat_from_wire(q: np.ndarray) -> np.ndarray:
     return quat_conjugate(q) if WIRE_ROTATION_IS_REFERENCE_TO_SENSOR else q
 
 
+#: Linear map from the wire's (q0..q3) to the sensor -> transmitter quaternion (unnormalised).
+WIRE_TO_SENSOR_QUAT = np.diag([1.0, -1.0, -1.0, -1.0]) if WIRE_ROTATION_IS_REFERENCE_TO_SENSOR \
+    else np.eye(4)
+
+
 def wire_from_quat(q: np.ndarray) -> np.ndarray:
     """The wire's (q0, q1, q2, q3) for a sensor -> transmitter quaternion."""
     return quat_normalise(quat_from_wire(q))
@@ -168,8 +184,13 @@ class TrackerToRoom:
             object.__setattr__(self, name, r)
         t = np.asarray(self.translation_m, dtype=np.float64).reshape(3)
         object.__setattr__(self, "translation_m", t)
-        object.__setattr__(self, "_q_axes", quat_from_matrix(self.rotation))
-        object.__setattr__(self, "_q_body", quat_from_matrix(self.body_rotation))
+        q_axes = quat_from_matrix(self.rotation)
+        q_body = quat_from_matrix(self.body_rotation)
+        # q_room = q_axes * q * conj(q_body) is linear in q: one 4x4 matrix.
+        to_room = quat_left_matrix(q_axes) @ quat_right_matrix(quat_conjugate(q_body))
+        object.__setattr__(self, "_to_room", to_room)
+        object.__setattr__(self, "_from_room", to_room.T)  # orthogonal: inverse = transpose
+        object.__setattr__(self, "wire_quat_to_room_matrix", to_room @ WIRE_TO_SENSOR_QUAT)
 
     def position_to_room(self, position_units: np.ndarray) -> np.ndarray:
         """(..., 3) transmitter-frame positions in tracker units -> room metres."""
@@ -183,11 +204,8 @@ class TrackerToRoom:
 
     def quat_to_room(self, q_sensor_to_tx: np.ndarray) -> np.ndarray:
         """Sensor -> transmitter quaternions (..., 4) -> sensor -> room (project body axes)."""
-        q = quat_multiply(quat_multiply(self._q_axes, q_sensor_to_tx),
-                          quat_conjugate(self._q_body))
-        return quat_normalise(q)
+        return quat_normalise(np.asarray(q_sensor_to_tx, dtype=np.float64) @ self._to_room.T)
 
     def quat_from_room(self, q_room: np.ndarray) -> np.ndarray:
         """Inverse of `quat_to_room`."""
-        q = quat_multiply(quat_multiply(quat_conjugate(self._q_axes), q_room), self._q_body)
-        return quat_normalise(q)
+        return quat_normalise(np.asarray(q_room, dtype=np.float64) @ self._from_room.T)

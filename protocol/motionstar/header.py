@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from protocol.motionstar.choices import MAX_BODY_BYTES, MILLISECONDS_IS_TIMESTAMP_PART
 from protocol.motionstar.codes import BARE_CODES, KNOWN_CODES, PROTOCOL_VERSION
@@ -13,9 +13,11 @@ HEADER = struct.Struct(">HHIBBBBHH")
 HEADER_SIZE = HEADER.size  # 16
 
 
-@dataclass(frozen=True, slots=True)
-class Header:
-    """One packet header; `number_bytes` is the length of the body that follows."""
+class Header(NamedTuple):
+    """One packet header; `number_bytes` is the length of the body that follows.
+
+    A NamedTuple, not a dataclass: building one per packet must cost well under a microsecond.
+    """
 
     sequence: int
     type: int
@@ -42,6 +44,9 @@ class Header:
             raise ProtocolError(f"header field out of range: {exc}", field="header") from exc
 
 
+_make_header = Header._make
+
+
 def decode_header(data: bytes | bytearray | memoryview, offset: int = 0,
                   stream_offset: int | None = None) -> Header:
     """Decode and validate a header at `offset`; ProtocolError names the offending field."""
@@ -65,4 +70,4 @@ def decode_header(data: bytes | bytearray | memoryview, offset: int = 0,
     if MILLISECONDS_IS_TIMESTAMP_PART and ms > 999:
         raise ProtocolError(f"milliseconds is {ms}, over 999", offset=where + 2,
                             field="milliseconds")
-    return Header(seq, typ, xtype, nbytes, secs, ms, proto, err, ext)
+    return _make_header((seq, typ, xtype, nbytes, secs, ms, proto, err, ext))

@@ -14,6 +14,7 @@ from protocol.motionstar.frames import (
     matrix_from_quat,
     quat_from_matrix,
     quat_from_wire,
+    quat_normalise,
     rotation_from_angles,
     rotation_from_wire_matrix,
     wire_from_quat,
@@ -52,19 +53,25 @@ def room_poses(records: Sequence[Record], transform: TrackerToRoom,
     without orientation gives the identity quaternion; one without position gives NaN.
     """
     n = len(records)
-    fmt = Format(records[0].format)
+    fmt = records[0].format
     if any(r.format != fmt for r in records):
         raise ValueError("room_poses needs records of one format; split them first")
     words = np.array([r.words for r in records], dtype=np.float64).reshape(n, -1)
-    if isinstance(full_scale, Mapping):
-        fs = np.array([full_scale.get(r.address, DEFAULT_FULL_SCALE_INCHES) for r in records])
-    else:
-        fs = np.full(n, float(full_scale))
     if fmt in _HAS_POS:
-        pos = transform.position_to_room(words[:, :3] * (fs / WORD_DIVISOR)[:, None])
+        if isinstance(full_scale, dict | Mapping):
+            fs = np.array([full_scale.get(r.address, DEFAULT_FULL_SCALE_INCHES)
+                           for r in records])[:, None]
+        else:
+            fs = float(full_scale)
+        pos = transform.position_to_room(words[:, :3] * (fs / WORD_DIVISOR))
     else:
         pos = np.full((n, 3), np.nan)
-    q = _sensor_quats(words, fmt)
+    if fmt == Format.POS_QUAT or fmt == Format.QUATERNION:
+        # The hot path: wire words -> room quaternion is one 4x4 matrix and a normalisation.
+        start = 3 if fmt == Format.POS_QUAT else 0
+        quat = quat_normalise(words[:, start:start + 4] @ transform.wire_quat_to_room_matrix.T)
+        return pos, quat
+    q = _sensor_quats(words, Format(fmt))
     if q is None:
         quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     else:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,9 +29,11 @@ _EXPECTED_WORDS[Format.FEEDTHROUGH] = None
 _EXPECTED_WORDS[Format.BAD_DATA] = None
 
 
-@dataclass(frozen=True, slots=True)
-class Record:
-    """One sensor's record: FBB address, format code, raw signed words, buttons (None: absent)."""
+class Record(NamedTuple):
+    """One sensor's record: FBB address, format code, raw signed words, buttons (None: absent).
+
+    A NamedTuple so that decoding a packet's records stays in the microseconds.
+    """
 
     address: int
     format: int
@@ -66,6 +69,9 @@ class Record:
         if not self.words:
             return 0
         return ((self.words[0] & 0xFFFF) >> 8) & FEEDTHROUGH_BUTTON_MASK
+
+
+_make_record = Record._make
 
 
 def encode_records(records: list[Record] | tuple[Record, ...]) -> bytes:
@@ -113,7 +119,7 @@ def decode_records(body: bytes | bytearray | memoryview, *, strict: bool = False
                                 offset=base_offset + off, field="words")
         words = _WORDS[n].unpack_from(body, off + 2)
         buttons = _BUTTONS.unpack_from(body, off + 2 + 2 * n)[0] if has_buttons else None
-        out.append(Record(address, code, words, buttons))
+        out.append(_make_record((address, code, words, buttons)))
         off += size
     return tuple(out)
 

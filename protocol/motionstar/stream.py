@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from protocol.motionstar.codes import (
     BARE_CODES,
@@ -18,8 +18,7 @@ from protocol.motionstar.records import decode_records
 from protocol.motionstar.status import BIRD_SIZE, decode_system_status
 
 
-@dataclass(frozen=True, slots=True)
-class Packet:
+class Packet(NamedTuple):
     """One whole packet: its header, its body, and the stream offset where it began."""
 
     header: Header
@@ -35,8 +34,7 @@ class Packet:
         """Header and body bytes (number_bytes taken from the body)."""
         h = self.header
         if h.number_bytes != len(self.body):
-            h = Header(h.sequence, h.type, h.xtype, len(self.body), h.time, h.milliseconds,
-                       h.protocol, h.error_code, h.error_code_extension)
+            h = h._replace(number_bytes=len(self.body))
         return h.encode() + self.body
 
 

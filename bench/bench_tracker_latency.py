@@ -1,0 +1,111 @@
+"""Tracker latency: simulator write -> client Sample on loopback, p50/p99 (target p99 < 1 ms)."""
+
+from __future__ import annotations
+
+import asyncio
+import multiprocessing as mp
+import os
+import time
+
+import numpy as np
+
+TARGET_P99_MS = 1.0
+
+
+def chassis_child(port_q, stop_ev, log_q, rate_hz: float, spin_s: float) -> None:
+    """Run a simulated chassis in this (child) process; send back its send log at the end."""
+    from simulators.chassis import SimulatedChassis
+
+    async def main() -> None:
+        chassis = SimulatedChassis("walk", rate_hz=rate_hz, record_sends=True, spin_s=spin_s)
+        port_q.put(await chassis.start("127.0.0.1", 0))
+        while not stop_ev.is_set():
+            await asyncio.sleep(0.05)
+        await chassis.close()
+        log_q.put(list(chassis.send_log))
+
+    asyncio.run(main())
+
+
+async def consume(port: int, rate_hz: float, seconds: float) -> list[tuple[int, float]]:
+    """Client: (sequence, monotonic time the Sample reached the consumer) for `seconds`."""
+    from server.tracking.client import TrackerClient
+
+    client = TrackerClient("127.0.0.1", port, rate_hz=rate_hz)
+    got: list[tuple[int, float]] = []
+    start = None
+    async for sample in client.samples(first_error_fatal=True):
+        now = time.monotonic()
+        got.append((sample.sequence, now))
+        start = start or now
+        if now - start >= seconds:
+            break
+    return got
+
+
+def run_against_child(seconds: float, rate_hz: float = 80.0, spin_s: float = 0.0015):
+    """Chassis in a child process, client here; (client receipts, chassis send log)."""
+    ctx = mp.get_context("spawn")
+    port_q, log_q, stop_ev = ctx.Queue(), ctx.Queue(), ctx.Event()
+    proc = ctx.Process(target=chassis_child, args=(port_q, stop_ev, log_q, rate_hz, spin_s))
+    proc.start()
+    try:
+        port = port_q.get(timeout=30)
+        got = asyncio.run(consume(port, rate_hz, seconds))
+        stop_ev.set()
+        sends = log_q.get(timeout=30)
+    finally:
+        stop_ev.set()
+        proc.join(timeout=10)
+        if proc.is_alive():
+            proc.terminate()
+    return got, sends
+
+
+def _chart(lat_ms: np.ndarray, name: str) -> str | None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    from bench.results import results_dir
+
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    ax.hist(lat_ms, bins=80, color="#3060a0")
+    ax.axvline(TARGET_P99_MS, color="r", ls="--", label="p99 target")
+    ax.set_xlabel("simulator write -> Sample yielded, ms")
+    ax.set_ylabel("packets")
+    ax.set_yscale("log")
+    ax.legend()
+    fig.tight_layout()
+    path = results_dir() / f"{name}.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return str(path)
+
+
+def run(quick: bool) -> None:
+    """Measure write -> Sample latency on loopback with the chassis in its own process."""
+    from bench.results import write_results
+
+    seconds = 3.0 if quick else 20.0
+    got, sends = run_against_child(seconds)
+    sent = {}
+    for seq, t_send, _due in sends:
+        sent.setdefault(seq, t_send)  # first send of a number (the stream starts once)
+    lat = np.array([(t - sent[s]) * 1e3 for s, t in got if s in sent])
+    p50, p90, p99 = np.percentile(lat, [50, 90, 99])
+    chart = _chart(lat, "tracker_latency")
+    verdict = "PASS" if p99 < TARGET_P99_MS else "FAIL"
+    write_results(
+        "tracker_latency", ["samples", "p50 ms", "p90 ms", "p99 ms", "max ms", "mean ms"],
+        [[len(lat), round(p50, 4), round(p90, 4), round(p99, 4), round(lat.max(), 4),
+          round(lat.mean(), 4)]],
+        title="Tracker latency, simulator write -> client Sample, loopback, 80 Hz, 3 sensors",
+        notes=[f"target p99 < {TARGET_P99_MS} ms: {verdict}",
+               "chassis in a separate process (spawn), both on time.monotonic()",
+               f"load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores",
+               *([f"chart: {chart}"] if chart else [])],
+        extra={"p50_ms": p50, "p99_ms": p99, "target_p99_ms": TARGET_P99_MS})
