@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from protocol.motionstar import (
     BirdStatus,
     Format,
+    Header,
     Msg,
     ProtocolError,
     Record,
@@ -120,3 +121,53 @@ def test_garbage_of_random_bytes_counts_errors_and_skips():
     got = r.drain()
     assert [p.encode() for p in got][-len(pkts):] == pkts
     assert r.errors >= 1 and r.skipped_bytes >= 400
+
+
+@st.composite
+def any_packet(draw):
+    from protocol.motionstar.codes import BARE_CODES
+    from tests.protocol.strategies import headers, record_lists
+
+
+    kind = draw(st.sampled_from(["bare", "system", "bird", "data"]))
+    if kind == "bare":
+        h = draw(headers(body_len=0).filter(lambda h: h.type in BARE_CODES))
+        return h, b""
+    if kind == "system":
+        body = SystemStatus(measurement_rate_hz=draw(st.integers(20_000, 144_000)) / 1000,
+                            devices=draw(st.binary(max_size=120))).encode()
+        code = draw(st.sampled_from([Msg.RSP_GET_STATUS, Msg.SEND_SETUP]))
+        return Header(draw(st.integers(0, 0xFFFF)), int(code), 0, len(body)), body
+    if kind == "bird":
+        body = BirdStatus(fbb_address=draw(st.integers(1, 120))).encode()
+        code = draw(st.sampled_from([Msg.RSP_GET_STATUS, Msg.SEND_SETUP]))
+        return Header(draw(st.integers(0, 0xFFFF)), int(code), draw(st.integers(1, 120)),
+                      70), body
+    body = encode_records(draw(record_lists()))
+    code = draw(st.sampled_from([Msg.DATA_PACKET_MULTI, Msg.DATA_PACKET_SINGLE]))
+    return Header(draw(st.integers(0, 0xFFFF)), int(code), 0, len(body),
+                  draw(st.integers(0, 2**32 - 1)), draw(st.integers(0, 999))), body
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(any_packet(), min_size=1, max_size=8), st.integers(1, 97))
+def test_every_message_round_trips_through_the_stream(items, chunk):
+    from protocol.motionstar import decode_bird_status, decode_records, decode_system_status
+    from protocol.motionstar.stream import validate_body
+
+    data = b"".join(h.encode() + body for h, body in items)
+    r = StreamReassembler()
+    got = []
+    for i in range(0, len(data), chunk):
+        r.feed(data[i:i + chunk])
+        got += r.drain()
+    assert r.errors == 0
+    assert [(p.header, p.body) for p in got] == items
+    for p in got:
+        validate_body(p.header, p.body)  # what a resync would accept, too
+        if p.type in (Msg.DATA_PACKET_MULTI, Msg.DATA_PACKET_SINGLE):
+            assert encode_records(decode_records(p.body)) == p.body
+        elif p.body and p.header.xtype == 0:
+            assert decode_system_status(p.body).encode() == p.body
+        elif p.body:
+            assert decode_bird_status(p.body).encode() == p.body
