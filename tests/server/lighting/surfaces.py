@@ -34,34 +34,31 @@ def flat_torus(n: int = 24):
 
 
 def steiner(n: int = 24):
-    """Hanson's Steiner surface on [0, pi]^2: mesh, analytic tangents (zero at v = pi/2)."""
+    """Hanson's Steiner surface on an unwelded [0, pi]^2 grid: mesh, analytic tangents.
+
+    The row v = pi/2 is n + 1 coincident vertices at the origin, where d/du vanishes.
+    """
     t = np.linspace(0.0, np.pi, n + 1)
     u, v = (a.reshape(-1) for a in np.meshgrid(t, t, indexing="ij"))
     cu, su, cv, sv = np.cos(u), np.sin(u), np.cos(v), np.sin(v)
     x = np.stack([cu**2 * cv**2 - su**2 * cv**2, su * cu * cv**2, cu * sv * cv, su * sv * cv], 1)
+    mesh = Mesh4(x, grid_triangles(n + 1, n + 1, False, False), {"u": u, "v": v}, name="steiner")
+    return mesh, steiner_tangents(u, v)
+
+
+def tesseract(center=(0.0, 0.0, 0.0, 0.0), half: float = 1.0, resolution: int = 2) -> Mesh4:
+    """The shapes registry's tesseract (boundary tetrahedra), scaled and moved."""
+    from server.fourd.shapes import registry
+
+    solid = registry.build("tesseract", resolution, size=2.0 * half).primary
+    return Mesh4(solid.vertices + np.asarray(center, dtype=float), solid.cells, name="tesseract")
+
+
+def steiner_tangents(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Analytic (d/du, d/dv) of Hanson's Steiner parametrisation, (N, 2, 4)."""
+    cu, su, cv, sv = np.cos(u), np.sin(u), np.cos(v), np.sin(v)
     pu = np.stack([-2 * np.sin(2 * u) * cv**2, np.cos(2 * u) * cv**2, -su * sv * cv,
                    cu * sv * cv], 1)
     pv = np.stack([-np.cos(2 * u) * np.sin(2 * v), -np.sin(2 * u) * np.sin(2 * v) / 2,
                    cu * np.cos(2 * v), su * np.cos(2 * v)], 1)
-    mesh = Mesh4(x, grid_triangles(n + 1, n + 1, False, False), {"u": u, "v": v}, name="steiner")
-    return mesh, np.stack([pu, pv], 1)
-
-
-def tesseract_boundary(n: int, center=(0.0, 0.0, 0.0, 0.0), half: float = 1.0) -> Mesh4:
-    """The boundary of an axis-aligned tesseract as Kuhn-split tetrahedra (n cubes per edge)."""
-    grid = np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    perms = np.array([[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]])
-    steps = np.eye(3, dtype=np.int64)[perms]
-    path = np.concatenate([np.zeros((6, 1, 3), np.int64), np.cumsum(steps, axis=1)], axis=1)
-    local = grid[:, None, None, :] + path[None]
-    pts = []
-    for axis in range(4):
-        others = [i for i in range(4) if i != axis]
-        for side in (0, n):
-            p = np.zeros(local.shape[:-1] + (4,), dtype=np.int64)
-            p[..., others] = local
-            p[..., axis] = side
-            pts.append(p.reshape(-1, 4))
-    uniq, inv = np.unique(np.concatenate(pts), axis=0, return_inverse=True)
-    verts = (uniq / n * 2.0 - 1.0) * half + np.asarray(center)
-    return Mesh4(verts, inv.reshape(-1, 4), name="tesseract")
+    return np.stack([pu, pv], 1)

@@ -17,7 +17,7 @@ from server.fourd.normals import (
 )
 from server.fourd.thicken import sphere3_mesh
 
-from .surfaces import tesseract_boundary
+from .surfaces import tesseract
 
 RNG = np.random.default_rng(7)
 
@@ -74,7 +74,7 @@ def test_averaged_normals_converge_to_the_gradient():
 
 
 def test_oriented_cells_agree_and_enclose_positive_volume():
-    mesh = tesseract_boundary(2)
+    mesh = tesseract()
     tets = mesh.cells.copy()
     tets[::3] = tets[::3][:, [0, 2, 1, 3]]
     oriented = orient_cells(mesh.vertices, tets)

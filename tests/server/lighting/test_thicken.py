@@ -16,7 +16,7 @@ from server.fourd.thicken import (
     thicken_surface,
 )
 
-from .surfaces import flat_torus, steiner
+from .surfaces import flat_torus, steiner, steiner_tangents
 
 K = 10  # circle samples
 
@@ -190,3 +190,23 @@ def test_closed_knotted_curve_tube_has_no_seam_twist():
     step = np.einsum("isk,isk->is", normals, np.roll(normals, -1, axis=0))
     assert np.degrees(np.arccos(np.clip(step.min(), -1, 1))) < 10.0
     assert closed_manifold(tube.cells)
+
+
+def test_registry_steiner_with_analytic_tangents_at_its_welded_pole():
+    registry = pytest.importorskip("server.fourd.shapes.registry")
+    if "steiner" not in registry.names():
+        pytest.skip("steiner is not registered yet")
+    surface = registry.build("steiner", 24).primary
+    u, v = surface.scalars["u"], surface.scalars["v"]
+    tangents = steiner_tangents(u, v)
+    thick = thicken_surface(surface, 0.05, K, tangents=tangents)
+    n = thick.normals.reshape(-1, K, 4)
+    pole = np.linalg.norm(surface.vertices, axis=1) < 1e-12
+    assert pole.sum() == 1 and np.linalg.norm(tangents[pole, 0]) < 1e-12
+    assert np.all(np.isfinite(n)) and np.allclose(np.linalg.norm(n, axis=2), 1.0, atol=1e-12)
+    # Welded, the pole sees the whole disk around it: its circle lies in the (x, y) plane.
+    assert np.abs(n[pole][..., 2:]).max() < 0.05
+    regular = ~pole
+    for t in (tangents[regular, 0], tangents[regular, 1]):
+        t = t / np.linalg.norm(t, axis=1, keepdims=True)
+        assert np.abs(np.einsum("nsk,nk->ns", n[regular], t)).max() < 1e-12

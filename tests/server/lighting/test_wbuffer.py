@@ -15,7 +15,7 @@ from server.fourd.wbuffer import (
     wbuffer_render,
 )
 
-from .surfaces import flat_torus, tesseract_boundary
+from .surfaces import flat_torus, tesseract
 
 VIEW = View4(eye_distance=6.0)
 LIGHT = LightingParams(light_pos=(2.0, 3.0, 1.0, 4.0), shininess=8.0)
@@ -27,8 +27,8 @@ def merged(a: Mesh4, b: Mesh4) -> Mesh4:
 
 
 def test_two_tesseracts_at_different_w_nearer_wins_on_every_overlapping_voxel():
-    near = tesseract_boundary(2, center=(0.0, 0.0, 0.0, 1.0), half=0.5)
-    far = tesseract_boundary(2, center=(0.7, 0.0, 0.0, -1.0), half=0.5)
+    near = tesseract(center=(0.0, 0.0, 0.0, 1.0), half=0.5)
+    far = tesseract(center=(0.7, 0.0, 0.0, -1.0), half=0.5)
     both = merged(near, far)
     lo, voxel = np.array([-1.2, -1.2, -1.2]), 2.4 / 40
     render = [wbuffer_render(m, VIEW, LIGHT, 40, bounds=(lo, voxel)) for m in (near, far, both)]
