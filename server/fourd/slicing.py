@@ -237,16 +237,15 @@ def _signed_distance(points: np.ndarray, normal: np.ndarray, depth: float, snap:
                      ) -> np.ndarray:
     """n . p - depth per point (..., 4), with |s| <= snap set to exactly 0.
 
-    Written out per coordinate (no BLAS) so a vertex gets bit-identical values whichever
-    array it is gathered into: the sign classification must agree between neighbouring cells.
+    Computed row by row on a contiguous (L, 4) array by einsum's fixed 4-term loop (no BLAS
+    blocking), so a vertex gets bit-identical values whichever array it was gathered into:
+    the sign classification must agree between neighbouring cells.
     """
-    s = points[..., 0] * normal[0]
-    s += points[..., 1] * normal[1]
-    s += points[..., 2] * normal[2]
-    s += points[..., 3] * normal[3]
+    flat = np.ascontiguousarray(points).reshape(-1, 4)
+    s = np.einsum("ij,j->i", flat, normal)
     s -= depth
     s[np.abs(s) <= snap] = 0.0
-    return s
+    return s.reshape(points.shape[:-1])
 
 
 _INDEXES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -359,7 +358,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
         ge = ce
     n_vert = len(verts)
     key = ge + n_vert
-    touching = bool((sc[mixed] == 0).any())
+    touching = not sc[mixed].all()
     if touching:
         ea, eb = index.edges[ge, 0], index.edges[ge, 1]
         za, zb = s_of(ea) == 0, s_of(eb) == 0

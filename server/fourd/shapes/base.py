@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,7 +18,8 @@ class Shape:
     `meshes` maps a part name to a Mesh4 of one cell dimension: "solid" (tetrahedra),
     "surface" or "faces" (triangles), "edges" (segments). `error` bounds the distance between
     the meshes and the exact object (0 for polytopes and sampled data); `error_kind` says how it
-    was obtained ("exact", "bound" or "estimate").
+    was obtained ("exact", "bound" or "estimate"). `implicit`, for smooth 3-manifolds, lets a
+    section's vertices be moved onto the exact object (`refine.refine_section`).
     """
 
     name: str
@@ -27,6 +29,9 @@ class Shape:
     params: dict = field(default_factory=dict)
     smooth: bool = True
     error_kind: str = "bound"
+    # F(points) -> (values, outward gradients), zero on the exact object (smooth 3-manifolds),
+    # for `refine.refine_section`; None where the mesh is the object
+    implicit: Callable | None = None
 
     @property
     def primary(self) -> Mesh4:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh4
+from server.fourd.refine import graph_implicit
 from server.fourd.shapes._lattice import grid_index, grid_tets
 from server.fourd.shapes.base import Shape, orient_outward, parse_resolution, positive
 from server.fourd.shapes.expressions import compile_expression
@@ -40,4 +41,4 @@ def build_gaussian(resolution: int | None = None, f: str = DEFAULT_FIELD, extent
         error = max(error, float(np.abs(exact - p[:, 3]).max()))
     mesh = Mesh4(vertices, tets, {"value": vertices[:, 3].copy()}, name="gaussian")
     return Shape("gaussian", {"solid": mesh}, error, n, {"f": f, "extent": half},
-                 error_kind="estimate")
+                 error_kind="estimate", implicit=graph_implicit(field))

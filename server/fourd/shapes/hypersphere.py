@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from server.fourd.mesh import Mesh4
+from server.fourd.refine import sphere_implicit
 from server.fourd.shapes._lattice import tesseract_boundary
 from server.fourd.shapes.base import Shape, orient_outward, parse_resolution, positive
 from server.fourd.transforms import cross4
@@ -46,5 +47,6 @@ def build_3sphere(resolution: int | None = None, radius: float = 1.0) -> Shape:
     error = float(hull_gap(vertices, tets, r).max())
     scalars = {"w": vertices[:, 3].copy()}
     mesh = Mesh4(vertices, tets, scalars, normals=vertices / r, name="3-sphere")
-    return Shape("3-sphere", {"solid": mesh}, error, n, {"radius": r}, error_kind="bound")
+    return Shape("3-sphere", {"solid": mesh}, error, n, {"radius": r}, error_kind="bound",
+                 implicit=sphere_implicit(r))
 

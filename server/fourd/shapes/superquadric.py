@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh4
+from server.fourd.refine import superquadric_implicit
 from server.fourd.shapes._lattice import tesseract_boundary
 from server.fourd.shapes.base import Shape, orient_outward, parse_resolution, positive
 from server.fourd.shapes.hypersphere import _warp
@@ -51,4 +52,4 @@ def build_superquadric(resolution: int | None = None, g: float = 4.0, r: float =
     scalars = {"w": vertices[:, 3].copy()}
     mesh = Mesh4(vertices, tets, scalars, name=f"superquadric g={g:g}")
     return Shape("superquadric", {"solid": mesh}, error, n, {"g": g, "r": r},
-                 error_kind="estimate")
+                 error_kind="estimate", implicit=superquadric_implicit(g, r))

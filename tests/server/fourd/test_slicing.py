@@ -179,3 +179,38 @@ def test_skipping_blocks_changes_nothing():
     assert len(coarse.candidate_cells(normal, 0.8) or []) == 0
     assert len(slice_hyperplane(mesh, normal, 0.8).cells) > 0
     assert 0 < len(SliceIndex(mesh).candidate_cells(normal, 0.9)) < 0.5 * len(mesh.cells)
+
+
+def test_signed_distance_is_bit_identical_in_any_gather():
+    from server.fourd.slicing import _signed_distance
+
+    rng = np.random.default_rng(9)
+    v = rng.normal(size=(1000, 4))
+    n = rng.normal(size=4)
+    full = _signed_distance(v, n, 0.3, 0.0)
+    ids = rng.integers(0, 1000, size=(333, 4))
+    assert np.array_equal(_signed_distance(v[ids], n, 0.3, 0.0), full[ids])
+
+
+def test_refined_sections_lie_on_the_exact_object():
+    from server.fourd.refine import refine_section
+
+    for name, params, normal, depth in (("3-sphere", {"radius": 1.2}, N1111, 0.4),
+                                        ("superquadric", {"g": 4.0}, N1111, 0.2),
+                                        ("gaussian", {}, np.array([0, 0, 0, 1.0]), 0.5)):
+        shape = build(name, 6, **params)
+        frame = frame_from_normal(normal)
+        section = slice_hyperplane(shape.primary, normal, depth)
+        refined = refine_section(section, shape.implicit, frame, depth)
+        assert refined.cells is section.cells
+        p4 = refined.vertices @ frame[:3] + depth * normal
+        if name == "3-sphere":
+            assert np.allclose(np.linalg.norm(p4, axis=1), 1.2, atol=1e-9)
+        elif name == "superquadric":
+            assert np.allclose(np.sum(p4**4, axis=1), 1.0, atol=1e-9)
+        else:
+            assert np.allclose(np.linalg.norm(refined.vertices, axis=1), np.sqrt(np.log(2)),
+                               atol=1e-8)
+        assert enclosed_volume(refined) > 0
+        # exact normals point outward: along the position for the sphere-like sections
+        assert np.all(np.einsum("ij,ij->i", refined.normals, refined.vertices) > 0)

@@ -1,0 +1,123 @@
+"""The Gaussian graph's slice w = c against skimage marching_cubes on a grid of the same size."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from bench.results import results_dir, write_results
+from server.fourd.refine import refine_section
+from server.fourd.shapes import build
+from server.fourd.slicing import slice_hyperplane, slice_index
+
+LEVEL = 0.5
+EXTENT = 2.0
+
+
+def best_ms(fn, repeats: int) -> tuple[float, object]:
+    """Best wall time of `repeats` calls in ms, and the last result."""
+    best, out = float("inf"), None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return best * 1e3, out
+
+
+def errors(vertices: np.ndarray, triangles: np.ndarray) -> tuple[float, float]:
+    """(vertex, surface) error: largest |radius - sqrt(-ln c)| over the vertices, and over the
+    vertices, edge midpoints and centroids of the triangles (the flat triangles' chord error
+    included)."""
+    rho0 = math.sqrt(-math.log(LEVEL))
+    p = vertices[triangles]
+    pts = np.concatenate([vertices, p.mean(axis=1), (p[:, 0] + p[:, 1]) / 2,
+                          (p[:, 1] + p[:, 2]) / 2, (p[:, 2] + p[:, 0]) / 2])
+    vertex = float(np.abs(np.linalg.norm(vertices, axis=1) - rho0).max())
+    return vertex, float(np.abs(np.linalg.norm(pts, axis=1) - rho0).max())
+
+
+def interpolate_time(errors: list[float], times: list[float], target: float) -> float:
+    """Our time at a given error, log-log interpolated along our (error, time) curve."""
+    order = np.argsort(errors)
+    e = np.log(np.array(errors)[order])
+    t = np.log(np.array(times)[order])
+    if not e[0] <= math.log(target) <= e[-1]:
+        return float("nan")
+    return float(np.exp(np.interp(math.log(target), e, t)))
+
+
+def run(quick: bool) -> None:
+    """Measure, tabulate and chart."""
+    from skimage.measure import marching_cubes
+
+    grids = (16, 24, 32) if quick else (16, 24, 32, 48, 64)
+    repeats = 3 if quick else 7
+    frame = np.eye(4)
+    results: dict[str, list[tuple]] = {"slice": [], "slice + refine": [], "marching_cubes": []}
+    for n in grids:
+        shape = build("gaussian", n, extent=EXTENT)
+        mesh = shape.primary
+        slice_index(mesh)
+        ms, section = best_ms(lambda m=mesh: slice_hyperplane(m, [0, 0, 0, 1], LEVEL), repeats)
+        results["slice"].append((n, *errors(section.vertices, section.cells), ms,
+                                 len(section.cells)))
+        ms_r, refined = best_ms(lambda m=mesh, s=shape: refine_section(
+            slice_hyperplane(m, [0, 0, 0, 1], LEVEL), s.implicit, frame, LEVEL), repeats)
+        results["slice + refine"].append((n, *errors(refined.vertices, refined.cells), ms_r,
+                                          len(refined.cells)))
+        axis = np.linspace(-EXTENT, EXTENT, n + 1)
+        x, y, z = np.meshgrid(axis, axis, axis, indexing="ij")
+        volume = np.exp(-(x**2 + y**2 + z**2))
+        h = 2 * EXTENT / n
+        ms_mc, (verts, faces, _, _) = best_ms(
+            lambda v=volume, h=h: marching_cubes(v, LEVEL, spacing=(h, h, h)), repeats)
+        results["marching_cubes"].append((n, *errors(verts - EXTENT, faces), ms_mc, len(faces)))
+    rows = []
+    for method, data in results.items():
+        for n, e_v, e_s, ms, tris in data:
+            rows.append([method, n, e_v, e_s, ms, tris])
+    notes = ["target: at equal error, the slice faster than marching_cubes",
+             "slice: the graph's Kuhn tetrahedra (6 per grid cube) cut at w = 0.5, per-mesh "
+             "index built beforehand; refine: Newton steps of the section vertices onto the "
+             "exact level set (refine.refine_section); marching_cubes: the same (n+1)^3 samples",
+             "vertex error: max |radius - sqrt(ln 2)| over vertices; surface error: also over "
+             "edge midpoints and centroids (includes the flat triangles' chord error)"]
+    for method in ("slice", "slice + refine"):
+        for kind, col in (("vertex", 1), ("surface", 2)):
+            ours = results[method]
+            for n, *mc_vals in results["marching_cubes"]:
+                target = mc_vals[col - 1]
+                t = interpolate_time([o[col] for o in ours], [o[3] for o in ours], target)
+                if t == t:
+                    notes.append(f"{method}, equal {kind} error {target:.2e} (MC grid {n}): "
+                                 f"{t:.3g} ms vs MC {mc_vals[2]:.3g} ms -> MC/ours = "
+                                 f"{mc_vals[2] / t:.2f}")
+    write_results(
+        "gaussian_vs_marching_cubes",
+        ["method", "grid n", "vertex error", "surface error", "ms", "triangles"],
+        rows,
+        title="Gaussian graph slice w = 0.5 vs skimage marching_cubes, grid [-2, 2]^3",
+        notes=notes)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for label, data in results.items():
+        for col, style in ((2, "o-"), (1, "x:")):
+            ax.loglog([d[3] for d in data], [d[col] for d in data], style,
+                      label=f"{label} ({'surface' if col == 2 else 'vertex'} error)")
+        for d in data:
+            ax.annotate(str(d[0]), (d[3], d[2]), textcoords="offset points", xytext=(3, 3),
+                        fontsize=7)
+    ax.set_xlabel("ms per isosurface / slice")
+    ax.set_ylabel("max radial error")
+    ax.legend(fontsize=7)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title("Gaussian level 0.5: error against time (labels: grid n)")
+    fig.tight_layout()
+    fig.savefig(results_dir() / "gaussian_vs_marching_cubes.png", dpi=110)
+    plt.close(fig)
