@@ -266,6 +266,8 @@ def mesh_normals(mesh: Mesh4 | Mesh3, orient: bool = True) -> np.ndarray:
     same object every frame orients and averages its cells once.
     """
     if mesh.normals is not None:
+        if not np.all(np.isfinite(mesh.normals)):
+            raise GeometryError(f"{type(mesh).__name__} {mesh.name!r} carries non-finite normals")
         return mesh.normals
     if mesh.cell_size != mesh.DIM:
         raise GeometryError(

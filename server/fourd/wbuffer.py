@@ -53,6 +53,18 @@ class WBufferImage:
         """Voxel counts along e1, e2, e3."""
         return self.depth.shape
 
+    def volume_uint8(self) -> np.ndarray:
+        """The intensity as a 3D texture: 0 empty, 1..255 the occupied voxels scaled to the
+        brightest (so a ray-marching client can tell dark surfaces from empty space)."""
+        top = float(self.intensity.max()) if self.occupied.any() else 0.0
+        scaled = np.zeros(self.shape, dtype=np.uint8)
+        if top > 0:
+            level = 1.0 + np.clip(self.intensity / top, 0.0, 1.0) * 254.0
+            scaled[self.occupied] = np.rint(level[self.occupied]).astype(np.uint8)
+        else:
+            scaled[self.occupied] = 1
+        return scaled
+
     def centers(self, index: np.ndarray) -> np.ndarray:
         """View-volume coordinates of voxel centres given integer indices (..., 3)."""
         return self.lo + (np.asarray(index, dtype=float) + 0.5) * self.voxel

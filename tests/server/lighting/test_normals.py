@@ -135,3 +135,10 @@ def test_averaged_normals_are_computed_once_per_mesh():
     assert mesh_normals(mesh) is first
     assert mesh_normals(Mesh4(verts, tets)) is not first
     assert np.allclose(mesh_normals(Mesh4(verts, tets)), first)
+
+
+def test_non_finite_normals_are_refused():
+    bad = np.eye(4)
+    bad[0, 0] = np.nan
+    with pytest.raises(GeometryError, match="non-finite normals"):
+        mesh_normals(Mesh4(np.eye(4), [[0, 1, 2, 3]], normals=bad))

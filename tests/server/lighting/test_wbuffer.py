@@ -146,3 +146,12 @@ def test_projected_contour_of_a_3sphere_is_where_the_line_of_sight_grazes_it():
                                 contour.cells[:, [2, 0]]]), 1)
     _, counts = np.unique(e, axis=0, return_counts=True)
     assert np.all(counts % 2 == 0)  # a closed surface (edges where folds meet count twice more)
+
+
+def test_volume_texture_keeps_empty_apart_from_dark():
+    verts, tets = sphere3_mesh(3)
+    img = wbuffer_render(Mesh4(verts, tets, normals=verts), VIEW, LIGHT, 16)
+    tex = img.volume_uint8()
+    assert tex.dtype == np.uint8 and tex.shape == img.shape
+    assert np.array_equal(tex > 0, img.occupied)
+    assert tex.max() == 255
