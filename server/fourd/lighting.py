@@ -11,11 +11,15 @@ in 3D with the normals of the projected 3D mesh.
 How the scene / export use it::
 
     params = LightingParams.from_cli("4d", light_dir="1,1,1,1", specular=1, shininess=32)
+    mesh4 = thicken(mesh4)                # surfaces, curves, points -> 3-manifold (thicken.py)
     if params.mode == "4d":
         mesh4 = light_mesh4(mesh4, view, params)        # before projecting / slicing
-    mesh3 = project(mesh4, view)                          # carries 'intensity'
+    mesh3 = projection.project(mesh4, view).mesh      # or slicing.slice_mesh: both carry it
     if params.mode == "3d":
-        mesh3 = light_mesh3(mesh3, view, params)        # after projecting
+        mesh3 = light_mesh3(mesh3, view, params)        # after projecting (3D normals)
+
+For '3d', project the *unthickened* surface (the paper's comparison shows the plain surface);
+projected tetrahedra are replaced by their outline (fold contour).
 """
 
 from __future__ import annotations
