@@ -210,3 +210,11 @@ def test_registry_steiner_with_analytic_tangents_at_its_welded_pole():
     for t in (tangents[regular, 0], tangents[regular, 1]):
         t = t / np.linalg.norm(t, axis=1, keepdims=True)
         assert np.abs(np.einsum("nsk,nk->ns", n[regular], t)).max() < 1e-12
+
+
+def test_fully_degenerate_surface_still_thickens_without_nan():
+    # Every triangle has zero area: no tangent plane anywhere, a default normal plane is used.
+    mesh = Mesh4(np.zeros((4, 4)), [[0, 1, 2], [1, 2, 3]])
+    thick = thicken_surface(mesh, 0.1, 6)
+    assert np.all(np.isfinite(thick.vertices)) and np.all(np.isfinite(thick.normals))
+    assert np.allclose(np.linalg.norm(thick.normals, axis=1), 1.0)
