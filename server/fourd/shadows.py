@@ -6,9 +6,11 @@ A point P seen from the light X lands on the hyperplane n . x = c at
 
 (the line X + t (P - X) at t0 = (c - n . X) / (n . (P - X))). A directional light (at infinity,
 shining along -L) casts I = P - ((n . P - c) / (n . L')) L' with L' = -L the direction of travel.
-Only points between the light and the wall cast a shadow (t0 >= 1); cells with a vertex that
-casts none are dropped. The result is a Mesh4 lying in the hyperplane, with the object's scalars
-and a 'shadow' scalar (1.0), that the scene projects or slices and sends semi-transparent.
+Only points between the light and the wall cast a shadow (t0 >= 1), and on a finite wall
+(`ShadowPlane.half_size`, the paper's rectangular solids) only those landing on it; cells with
+a vertex that casts none are dropped. The result is a Mesh4 lying in the hyperplane, with the
+object's scalars and a 'shadow' scalar (1.0), that the scene projects or slices and sends
+semi-transparent.
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ class ShadowPlane:
 
     normal: tuple[float, float, float, float]
     offset: float
+    # A finite wall: the rectangular solid |coordinate_i| <= half_size_i in the hyperplane, on
+    # the axes e1, e2, e3 of transforms.frame_from_normal(normal), centred at offset * normal.
+    half_size: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         n = np.asarray(self.normal, dtype=float).reshape(-1)
@@ -40,6 +45,19 @@ class ShadowPlane:
             )
         object.__setattr__(self, "normal", tuple(n / length))
         object.__setattr__(self, "offset", float(self.offset) / length)
+        if self.half_size is not None:
+            h = np.broadcast_to(np.asarray(self.half_size, dtype=float), (3,))
+            if not (np.all(np.isfinite(h)) and np.all(h > 0)):
+                raise GeometryError(f"a wall's half sizes must be > 0, got {self.half_size!r}")
+            object.__setattr__(self, "half_size", tuple(float(x) for x in h))
+
+    def wall_coordinates(self, points: np.ndarray) -> np.ndarray:
+        """Coordinates (N, 3) of points of the hyperplane on the wall's axes e1, e2, e3."""
+        from server.fourd.transforms import frame_from_normal
+
+        frame = frame_from_normal(np.asarray(self.normal))
+        centre = self.offset * np.asarray(self.normal)
+        return (np.asarray(points, dtype=float) - centre) @ frame[:3].T
 
     @classmethod
     def through(cls, point, normal) -> ShadowPlane:
@@ -82,6 +100,10 @@ def cast_points(
     else:
         raise GeometryError("a shadow needs a light position or a light direction")
     images = np.where(cast[:, None], images, p)
+    if plane.half_size is not None:
+        # Shadows fall only on the finite wall (a rectangular solid in the hyperplane).
+        inside = (np.abs(plane.wall_coordinates(images)) <= np.asarray(plane.half_size)).all(1)
+        cast &= inside
     return images, cast
 
 

@@ -65,3 +65,13 @@ def test_bad_walls_and_missing_light_are_refused():
         ShadowPlane((0, 0, 0, 0), 1.0)
     with pytest.raises(GeometryError, match="light position or a light direction"):
         cast_points(np.zeros((1, 4)), ShadowPlane((0, 0, 0, 1), 0.0))
+
+
+def test_a_finite_wall_receives_only_what_lands_on_it():
+    wall = ShadowPlane((0, 0, 0, 1.0), -1.0, half_size=(0.5, 0.5, 0.5))
+    pts = np.array([[0.2, 0.1, 0.0, 0.0], [0.9, 0.0, 0.0, 0.0], [0.0, 0.0, -0.45, 0.0]])
+    img, cast = cast_points(pts, wall, light_dir=(0, 0, 0, 1.0))
+    assert cast.tolist() == [True, False, True]
+    assert np.allclose(np.abs(wall.wall_coordinates(img[cast])), np.abs(pts[cast, :3]))
+    with pytest.raises(GeometryError, match="half sizes"):
+        ShadowPlane((0, 0, 0, 1.0), 0.0, half_size=(1.0, 0.0, 1.0))
