@@ -14,6 +14,8 @@ import random
 import time
 from dataclasses import dataclass, replace
 
+import numpy as np
+
 from protocol.motionstar import (
     BirdStatus,
     ErrorCode,
@@ -37,7 +39,7 @@ from protocol.motionstar.codes import (
     ID_WIRELESS,
     parse_setup_format_byte,
 )
-from protocol.motionstar.poses import pose_record
+from protocol.motionstar.poses import pose_records
 from protocol.motionstar.status import clamp_rate
 from simulators.faults import Fault, FaultSchedule
 from simulators.motion import MotionScript, make_script
@@ -132,7 +134,8 @@ class SimulatedChassis:
     def data_body(self, t: float, cycle: int = 0) -> bytes:
         """The records of one measurement cycle at motion time t."""
         poses = self.script.poses(t)
-        records = []
+        records: list[Record] = []
+        groups: dict[int, list[int]] = {}  # format -> sensor indices, encoded together
         for k in range(self.sensors):
             addr = FIRST_SENSOR_ADDRESS + k
             bird = self.birds[addr]
@@ -141,14 +144,21 @@ class SimulatedChassis:
             fmt = bird.format
             if fmt == Format.NONE:
                 continue
-            buttons = int(poses.buttons[k]) if bird.appends_buttons else None
             if addr in self._bad_next:
                 self._bad_next.discard(addr)
+                buttons = int(poses.buttons[k]) if bird.appends_buttons else None
                 records.append(Record(addr, Format.BAD_DATA, (0,) * FORMAT_WORDS[fmt], buttons))
                 continue
-            records.append(pose_record(addr, fmt, poses.positions_m[k],
-                                       poses.quaternions_wxyz[k], self.transform,
-                                       full_scale=bird.full_scale, buttons=buttons))
+            groups.setdefault(int(fmt), []).append(k)
+        for fmt, idx in groups.items():
+            birds = [self.birds[FIRST_SENSOR_ADDRESS + k] for k in idx]
+            records += pose_records(
+                [b.fbb_address for b in birds], Format(fmt), poses.positions_m[idx],
+                poses.quaternions_wxyz[idx], self.transform,
+                full_scale=np.array([b.full_scale for b in birds], dtype=np.float64),
+                buttons=[int(poses.buttons[k]) if b.appends_buttons else None
+                         for k, b in zip(idx, birds, strict=True)])
+        records.sort(key=lambda r: r.address)  # ascending FBB address on the wire
         return encode_records(records)
 
     def _address(self, value: float) -> int:

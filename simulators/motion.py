@@ -46,10 +46,20 @@ def axis_angle_quat(axis: np.ndarray, angle: np.ndarray | float) -> np.ndarray:
     return np.concatenate([np.cos(a)[..., None], np.sin(a)[..., None] * axis], axis=-1)
 
 
-def _yaw_pitch_roll(yaw: float, pitch: float = 0.0, roll: float = 0.0) -> np.ndarray:
-    q = axis_angle_quat(np.array([0.0, 1.0, 0.0]), yaw)
-    q = quat_multiply(q, axis_angle_quat(np.array([1.0, 0.0, 0.0]), pitch))
-    return quat_multiply(q, axis_angle_quat(np.array([0.0, 0.0, -1.0]), roll))
+def _qmul(p: tuple[float, ...], q: tuple[float, ...]) -> tuple[float, float, float, float]:
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw)
+
+
+def _yaw_pitch_roll(yaw: float, pitch: float = 0.0, roll: float = 0.0) -> tuple[float, ...]:
+    """Yaw about +y, then pitch about +x, then roll about the forward axis -z (plain floats:
+    this runs for every sensor of every packet)."""
+    q_yaw = (math.cos(yaw / 2), 0.0, math.sin(yaw / 2), 0.0)
+    q_pitch = (math.cos(pitch / 2), math.sin(pitch / 2), 0.0, 0.0)
+    q_roll = (math.cos(roll / 2), 0.0, 0.0, -math.sin(roll / 2))
+    return _qmul(_qmul(q_yaw, q_pitch), q_roll)
 
 
 class MotionScript:
@@ -84,9 +94,11 @@ class MotionScript:
         buttons = np.zeros(n, dtype=np.int64)
         c, s = math.cos(body_yaw), math.sin(body_yaw)
 
-        def body_to_room(v: tuple[float, float, float]) -> np.ndarray:
+        hx, hy, hz = (float(v) for v in head)
+
+        def body_to_room(v: tuple[float, float, float]) -> tuple[float, float, float]:
             x, y, z = v  # body frame: x right, y up, -z forward; yaw about +y
-            return head + np.array([c * x + s * z, y, -s * x + c * z])
+            return (hx + c * x + s * z, hy + y, hz - s * x + c * z)
 
         pos[0] = head
         quat[0] = _yaw_pitch_roll(body_yaw + look, math.radians(-8.0))

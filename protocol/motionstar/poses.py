@@ -20,7 +20,7 @@ from protocol.motionstar.frames import (
     wire_from_quat,
     wire_matrix_from_rotation,
 )
-from protocol.motionstar.records import Record, values_record
+from protocol.motionstar.records import Record
 
 _HAS_POS = {Format.POSITION: 0, Format.POS_ANGLES: 0, Format.POS_MATRIX: 0, Format.POS_QUAT: 0}
 # Offset of the orientation words and their kind, per format.
@@ -79,14 +79,54 @@ def room_poses(records: Sequence[Record], transform: TrackerToRoom,
     return pos, quat
 
 
+def _to_words(values: np.ndarray, per_word: np.ndarray | float) -> np.ndarray:
+    return np.clip(np.rint(values * (WORD_DIVISOR / per_word)), -32768, 32767).astype(np.int64)
+
+
+def pose_words(fmt: Format, positions_m: np.ndarray, quats_room: np.ndarray,
+               transform: TrackerToRoom,
+               full_scale: np.ndarray | float = DEFAULT_FULL_SCALE_INCHES) -> np.ndarray:
+    """(n, words) signed words of format `fmt` for n room-frame poses (vectorised)."""
+    fmt = Format(fmt)
+    p = np.asarray(positions_m, dtype=np.float64).reshape(-1, 3)
+    q = np.asarray(quats_room, dtype=np.float64).reshape(-1, 4)
+    parts = []
+    if fmt in _HAS_POS:
+        fs = np.asarray(full_scale, dtype=np.float64).reshape(-1, 1) if np.ndim(full_scale) \
+            else float(full_scale)
+        parts.append(_to_words(transform.position_from_room(p), fs))
+    if fmt in _ORIENT:
+        q_tx = transform.quat_from_room(q)
+        kind = _ORIENT[fmt][1]
+        if kind == "quat":
+            parts.append(_to_words(wire_from_quat(q_tx), 1.0))
+        else:
+            rot = matrix_from_quat(q_tx)
+            if kind == "matrix":
+                m = wire_matrix_from_rotation(rot)
+                parts.append(_to_words(m.transpose(0, 2, 1).reshape(-1, 9), 1.0))  # col-major
+            else:
+                angles = (angles_from_rotation(rot) + 180.0) % 360.0 - 180.0
+                parts.append(_to_words(angles, 180.0))
+    if not parts:
+        raise ValueError(f"format {fmt.name} carries no pose")
+    return np.concatenate(parts, axis=1)
+
+
+def pose_records(addresses: Sequence[int], fmt: Format, positions_m: np.ndarray,
+                 quats_room: np.ndarray, transform: TrackerToRoom, *,
+                 full_scale: np.ndarray | float = DEFAULT_FULL_SCALE_INCHES,
+                 buttons: Sequence[int | None] | None = None) -> list[Record]:
+    """Records a chassis would send for room-frame poses, all in one format."""
+    words = pose_words(fmt, positions_m, quats_room, transform, full_scale).tolist()
+    btn = buttons if buttons is not None else [None] * len(addresses)
+    return [Record(int(a), int(fmt), tuple(w), b)
+            for a, w, b in zip(addresses, words, btn, strict=True)]
+
+
 def pose_record(address: int, fmt: Format, position_m: np.ndarray, quat_room: np.ndarray,
                 transform: TrackerToRoom, *, full_scale: float = DEFAULT_FULL_SCALE_INCHES,
                 buttons: int | None = None) -> Record:
-    """The record a chassis would send for a room-frame pose (the simulator's direction)."""
-    fmt = Format(fmt)
-    q_tx = transform.quat_from_room(np.asarray(quat_room, dtype=np.float64))
-    rot = matrix_from_quat(q_tx)
-    return values_record(
-        address, fmt, position=transform.position_from_room(position_m),
-        angles_deg=angles_from_rotation(rot), matrix=wire_matrix_from_rotation(rot),
-        quaternion=wire_from_quat(q_tx), buttons=buttons, full_scale=full_scale)
+    """The record a chassis would send for one room-frame pose (the simulator's direction)."""
+    return pose_records([address], fmt, position_m, quat_room, transform,
+                        full_scale=full_scale, buttons=[buttons])[0]

@@ -85,7 +85,8 @@ class _Connection:
                 self.counters.timeouts += 1
                 raise ChassisTimeout(f"no {what} from the chassis within {timeout:.2f} s")
             try:
-                data = await asyncio.wait_for(self.reader.read(65536), left)
+                async with asyncio.timeout(left):  # no extra task per read, unlike wait_for
+                    data = await self.reader.read(65536)
             except TimeoutError:
                 continue
             except OSError as exc:

@@ -5,10 +5,12 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+
 from hypercave.cli import main
 
 
-def test_track_json_against_a_simulate_process(capsys):
+def test_track_json_against_a_simulate_process(capsys, tmp_path):
     sim = subprocess.Popen([sys.executable, "-m", "hypercave", "simulate", "--port", "0",
                             "--duration", "6", "--script", "orbit"],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
@@ -16,7 +18,9 @@ def test_track_json_against_a_simulate_process(capsys):
         line = sim.stdout.readline()
         addr = line.split(" on ", 1)[1].split(":", 2)
         hostport = f"{addr[0]}:{addr[1].split()[0]}"
-        assert main(["track", "--connect", hostport, "--count", "5", "--json"]) == 0
+        rec = tmp_path / "rec.csv"
+        assert main(["track", "--connect", hostport, "--count", "5", "--json",
+                     "--csv", str(rec)]) == 0
         rows = [json.loads(r) for r in capsys.readouterr().out.splitlines()]
         assert len(rows) == 5
         for r in rows:
@@ -28,6 +32,12 @@ def test_track_json_against_a_simulate_process(capsys):
             x, y, z = head["position_m"]
             assert abs((x * x + z * z) ** 0.5 - 1.2) < 1e-3 and abs(y - 1.7) < 1e-3
         assert [r["seq"] for r in rows] == list(range(rows[0]["seq"], rows[0]["seq"] + 5))
+        # The recording plays back as a motion script (simulate --script FILE).
+        from simulators.motion import make_script
+
+        played = make_script(str(rec)).poses(0.0)
+        assert played.positions_m.shape == (3, 3)
+        assert np.allclose(played.positions_m[0], rows[0]["sensors"][0]["position_m"], atol=1e-5)
     finally:
         sim.kill()
         sim.wait()
