@@ -168,6 +168,22 @@ class SliceIndex:
             self.edges = np.zeros((0, 2), dtype=np.int64)
             self.cell_edges = np.zeros((m, 0), dtype=np.int64)
 
+    def take_scratch(self) -> np.ndarray:
+        """The weld table (one slot per vertex and edge), reused between slices.
+
+        A fresh table would cost a page fault for every page the scatter touches; stale values
+        are harmless because every slot is written before it is read. A concurrent slice of the
+        same mesh finds none here and allocates its own.
+        """
+        table = self.__dict__.pop("_scratch", None)
+        if table is None:
+            table = np.empty(len(self.mesh.vertices) + len(self.edges), dtype=np.int64)
+        return table
+
+    def give_scratch(self, table: np.ndarray) -> None:
+        """Return the weld table for the next slice."""
+        self.__dict__["_scratch"] = table
+
     def candidate_cells(self, normal: np.ndarray, depth: float) -> np.ndarray | None:
         """Cell rows whose block the hyperplane can reach (None: every block).
 
@@ -367,7 +383,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     # weld: a scatter table over all vertex and edge keys (np.empty: only touched slots are
     # ever read, so it needs no clearing), first occurrence of each key is its output vertex
     flat = key.ravel()
-    slots = np.empty(n_vert + len(index.edges), dtype=np.int64)
+    slots = index.take_scratch()
     order = np.arange(len(flat))
     slots[flat] = order
     rep = slots[flat]
@@ -376,6 +392,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     compact[first] = np.arange(len(first))
     out_cells = compact[rep].reshape(key.shape)
     ukeys = flat[first]
+    index.give_scratch(slots)
 
     on_edge = ukeys >= n_vert
     a = ukeys.copy()
