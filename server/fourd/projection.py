@@ -116,23 +116,26 @@ def project_vertices(vertices: np.ndarray, view: View4, *, orthographic: bool = 
 
     No clipping: points closer than `near` (default 1 % of the eye distance) are divided by
     `near` instead, so the output is always finite; use `project` to clip them away. The image
-    array may be a strided view of an (N, 4) buffer (np.ascontiguousarray it if needed).
+    is a Fortran-ordered (N, 3) view (the transpose of a (3, N) buffer); np.ascontiguousarray
+    (or astype(np.float32) for the wire) makes it C-ordered.
     """
     frame, eye = _frame_and_distance(view)
     c = float(image_offset)
     if not orthographic and c >= eye:
         raise GeometryError(f"image hyperplane offset {c} must be below the eye distance {eye}")
     points = np.asarray(vertices, dtype=np.float64)
+    # (4, 4) @ (4, N): every later step runs along long contiguous rows, and the (N, 3) result
+    # is the transpose of three of them (no copy)
     if orthographic:
-        return points @ np.ascontiguousarray(frame[:3].T), eye - points @ frame[3]
-    y4 = points @ np.ascontiguousarray(frame.T)
-    depth = eye - y4[:, 3]
+        return (frame[:3] @ points.T).T, eye - points @ frame[3]
+    rows = frame @ points.T
+    depth = eye - rows[3]
     nr = _near(near, eye)
     factor = np.maximum(depth, nr)
     np.divide(eye - c, factor, out=factor)
-    # scaling all four columns in place is one contiguous pass; the fourth is then dropped
-    y4 *= factor[:, None]
-    return y4[:, :3], depth
+    image = rows[:3]
+    image *= factor
+    return image.T, depth
 
 
 def _near(near: float | None, eye: float) -> float:
