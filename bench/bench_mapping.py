@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import math
 import statistics
 import time
@@ -46,18 +47,31 @@ def walk_samples(n: int, noise_m: float = NOISE_M, seed: int = 0) -> list[Sample
     return out
 
 
-def time_mapper(config: MappingConfig, samples: list[Sample]) -> list[float]:
-    """Microseconds per `Mapper.update`, one figure per sample (after a warm-up pass)."""
+def time_mapper(config: MappingConfig, samples: list[Sample], gc_on: bool = False
+                ) -> list[float]:
+    """Microseconds per `Mapper.update`, one figure per sample (after a warm-up pass).
+
+    The garbage collector is off while timing unless gc_on, as timeit does: its full passes
+    over everything the process holds (here the 10^5 samples themselves) land on whichever
+    update happens to trigger them.
+    """
     mapper = Mapper(config)
     for s in samples[:200]:
         mapper.update(s)
     mapper = Mapper(config)
     clock = time.perf_counter_ns
     costs = []
-    for s in samples:
-        t0 = clock()
-        mapper.update(s)
-        costs.append((clock() - t0) / 1000.0)
+    was_on = gc.isenabled()
+    if not gc_on:
+        gc.disable()
+    try:
+        for s in samples:
+            t0 = clock()
+            mapper.update(s)
+            costs.append((clock() - t0) / 1000.0)
+    finally:
+        if was_on:
+            gc.enable()
     return costs
 
 
@@ -88,27 +102,31 @@ def cost_table(quick: bool) -> None:
         runs = [time_mapper(cfg, samples) for _ in range(repeats)]
         best = min(statistics.fmean(r) for r in runs)
         pooled = sorted(c for r in runs for c in r)
+        with_gc = sorted(time_mapper(cfg, samples, gc_on=True))
         rows.append([name, n * repeats, best, pooled[len(pooled) // 2],
-                     pooled[int(0.99 * len(pooled))], "< 20 us", "yes" if best < 20 else "NO"])
+                     pooled[int(0.99 * len(pooled))], statistics.fmean(with_gc),
+                     with_gc[int(0.99 * len(with_gc))], "< 20 us",
+                     "yes" if pooled[len(pooled) // 2] < 20 else "NO"])
     # the parts: transport of the frame alone, and building the output alone
     frame = TransportedFrame()
     ns = [tuple(v) for v in np.array([
         [math.sin(0.01 * k) * 0.6, math.sin(0.01 * k) * 0.8, 0.0, math.cos(0.01 * k)]
         for k in range(n)]).tolist()]
     it = iter(ns * repeats)
+    blank = [math.nan] * 4 + ["", ""]
     rows.append(["part: frame transport step", n * repeats,
-                 best_mean_us(lambda: frame.move_to(next(it)), n, repeats), math.nan, math.nan,
-                 "", ""])
+                 best_mean_us(lambda: frame.move_to(next(it)), n, repeats), *blank])
     mapper = Mapper()
     mapper.update(samples[0])
     rows.append(["part: building the output", n * repeats,
-                 best_mean_us(mapper.output, n, repeats), math.nan, math.nan, "", ""])
+                 best_mean_us(mapper.output, n, repeats), *blank])
     write_results(
         "mapping_cost", ["configuration", "samples", "best mean us", "p50 us", "p99 us",
-                         "target", "met"], rows,
+                         "mean us, gc on", "p99 us, gc on", "target", "met (p50)"], rows,
         title="Mapping cost per sample (Mapper.update, 3 sensors, 80 Hz walk with 1 mm noise)",
-        notes=["best mean: the lowest of the runs' mean cost (the code's own cost; the machine "
-               "is 2 cores shared with other work); p50 and p99 over every sample of every run",
+        notes=["best mean: the lowest of the runs' mean cost with the garbage collector off "
+               "(the code's own cost; the machine is 2 cores shared with other work); p50 and "
+               "p99 over every sample of every run; 'gc on': one more run with it on",
                "parts: TransportedFrame.move_to alone; Mapper.output (View4 + MappingOutput)"])
 
 

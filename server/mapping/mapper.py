@@ -497,9 +497,17 @@ class Mapper:
             return cfg.eye_distance.neutral, cfg.scale(d), cfg.slice_depth.neutral
         return cfg.eye_distance(d), cfg.scale.neutral, cfg.slice_depth.neutral
 
+    def _oldest_pose_time(self) -> float | None:
+        """The receive time of the stalest of the three role sensors' last poses (None: never)."""
+        a, b, c = self._head.good_t, self._left.good_t, self._right.good_t
+        if a is None or b is None or c is None:
+            return None
+        return a if a <= b and a <= c else (b if b <= c else c)
+
     def _output(self) -> MappingOutput:
         cfg = self.config
-        frame_list = self.frame.as_list()
+        f = self.frame
+        e1, e2, e3, n = f.e1, f.e2, f.e3, f.n
         eye_distance, hand_scale, depth = self._hand_values()
         yaw, pitch, _ = self._hands
         rot = rotation_from_angles(yaw, pitch)
@@ -510,7 +518,7 @@ class Mapper:
                      _readonly(obj.translation.copy()))
             self._obj_cache = cache
         scale = hand_scale * obj.scale
-        key4 = (frame_list, self.mode, eye_distance, depth, obj.revision, self.object_name,
+        key4 = (e1, e2, e3, n, self.mode, eye_distance, depth, obj.revision, self.object_name,
                 self.draw_mode, self.lighting)
         key3 = (rot, scale)
         last = self._last_out
@@ -538,37 +546,17 @@ class Mapper:
             dx, dy, dz = _rotate(hq, self._eye_offset)
             cx, cy, cz = cx + dx, cy + dy, cz + dz
         # one allocation for every per-sample array; the fields are views into it
-        buf = np.array([*frame_list, *rot, *hp, *hq, cx - ax, cy - ay, cz - az,
-                        cx + ax, cy + ay, cz + az])
-        view = View4(
-            frame=buf[0:16].reshape(4, 4),
-            mode=self.mode,
-            eye_distance=eye_distance,
-            slice_depth=depth,
-            rotation3=buf[16:25].reshape(3, 3),
-            scale=scale,
-        )
+        buf = np.array((*e1, *e2, *e3, *n, *rot, *hp, *hq, cx - ax, cy - ay, cz - az,
+                        cx + ax, cy + ay, cz + az))
+        view = View4(frame=buf[0:16].reshape(4, 4), mode=self.mode, eye_distance=eye_distance,
+                     slice_depth=depth, rotation3=buf[16:25].reshape(3, 3), scale=scale)
         now = self._time
-        lost = max(head.held_for(now), self._left.held_for(now),
-                   self._right.held_for(now)) > cfg.hold_s
+        oldest = self._oldest_pose_time()
+        lost = oldest is None or now - oldest > cfg.hold_s
+        # positional (our own type, fields in declaration order): measurably cheaper per sample
         out = MappingOutput(
-            view=view,
-            sequence=self._sequence,
-            time=now,
-            object_rotation=cache[2],
-            object_translation=cache[3],
-            object_name=self.object_name,
-            draw_mode=self.draw_mode,
-            lighting=self.lighting,
-            tracking="lost" if lost else "ok",
-            frozen=self.frozen,
-            head_position_m=buf[25:28],
-            head_quaternion_wxyz=buf[28:32],
-            eye_left_m=buf[32:35],
-            eye_right_m=buf[35:38],
-            rejected=self.stats.rejected,
-            geometry_changed=geometry_changed,
-            view3_changed=view3_changed,
-        )
+            view, self._sequence, now, cache[2], cache[3], self.object_name, self.draw_mode,
+            self.lighting, "lost" if lost else "ok", self.frozen, buf[25:28], buf[28:32],
+            buf[32:35], buf[35:38], self.stats.rejected, geometry_changed, view3_changed)
         self._last_out = out
         return out
