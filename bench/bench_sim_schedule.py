@@ -25,6 +25,24 @@ def _measure(seconds: float, spin_s: float) -> dict:
             "jitter": jitter_ms, "received": len(got)}
 
 
+def _bare_ticker(seconds: float) -> np.ndarray:
+    """The machine's own jitter: the same Ticker in this process, no sockets, no encoding."""
+    import asyncio
+    import time
+
+    from simulators.schedule import Ticker
+
+    async def main() -> np.ndarray:
+        ticker = Ticker(RATE_HZ)
+        late = []
+        while time.monotonic() - ticker.t0 < seconds:
+            due = await ticker.wait()
+            late.append((time.monotonic() - due) * 1e3)
+        return np.array(late)
+
+    return asyncio.run(main())
+
+
 def run(quick: bool) -> None:
     """Count and jitter of the chassis' data packets, with and without the final spin."""
     from bench.results import results_dir, write_results
@@ -61,6 +79,12 @@ def run(quick: bool) -> None:
         plt.close(fig)
     except ImportError:
         chart = None
+    bare_s = min(seconds, 10.0)
+    j = _bare_ticker(bare_s)
+    p50, p99 = np.percentile(j, [50, 99])
+    rows.append(["peer: bare Ticker, no sockets", bare_s, len(j), "-", "-", round(p50, 4),
+                 round(p99, 4), round(j.max(), 4)])
+    extra["bare"] = {"p99_ms": p99}
     default_p99 = rows[0][6]
     write_results(
         "sim_schedule",
@@ -69,7 +93,10 @@ def run(quick: bool) -> None:
         title=f"Simulated chassis schedule at {RATE_HZ:g} Hz (monotonic grid)",
         notes=[f"target jitter p99 < {TARGET_P99_MS} ms (default schedule): "
                f"{'PASS' if default_p99 < TARGET_P99_MS else 'FAIL'}",
-               "jitter = time.monotonic() at the socket write - ideal grid time",
+               "jitter = time.monotonic() at the socket write - ideal grid time; the peer row "
+               "is the scheduler alone (what this machine allows)",
+               "share of sends over 1 ms late (default schedule): "
+               f"{100 * np.mean(series[cases[0][0]] > 1.0):.1f} %",
                f"load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores",
                *([f"chart: {chart}"] if chart else [])],
         extra=extra)

@@ -27,6 +27,51 @@ def chassis_child(port_q, stop_ev, log_q, rate_hz: float, spin_s: float) -> None
     asyncio.run(main())
 
 
+def bare_child(port_q, stop_ev, log_q, rate_hz: float, spin_s: float) -> None:
+    """The peer to measure against: bare asyncio writing 64-byte blobs on the same grid."""
+    import struct
+
+    from simulators.schedule import Ticker
+
+    sends: list[tuple[int, float, float]] = []
+
+    async def serve(reader, writer) -> None:  # noqa: ANN001
+        ticker = Ticker(rate_hz, spin_s=spin_s)
+        k = 0
+        try:
+            while not writer.is_closing():
+                due = await ticker.wait()
+                sends.append((k, time.monotonic(), due))
+                writer.write(struct.pack(">I", k) + bytes(60))
+                k += 1
+        except (ConnectionError, OSError, asyncio.CancelledError):
+            pass  # the reader left, or the bench is over
+
+    async def main() -> None:
+        server = await asyncio.start_server(serve, "127.0.0.1", 0)
+        port_q.put(server.sockets[0].getsockname()[1])
+        while not stop_ev.is_set():
+            await asyncio.sleep(0.05)
+        server.close()
+        log_q.put(sends)
+
+    asyncio.run(main())
+
+
+async def consume_bare(port: int, seconds: float) -> list[tuple[int, float]]:
+    """Read the bare blobs: (number, monotonic arrival)."""
+    import struct
+
+    reader, writer = await asyncio.open_connection("127.0.0.1", port)
+    got: list[tuple[int, float]] = []
+    start = time.monotonic()
+    while time.monotonic() - start < seconds:
+        blob = await reader.readexactly(64)
+        got.append((struct.unpack(">I", blob[:4])[0], time.monotonic()))
+    writer.close()
+    return got
+
+
 async def consume(port: int, rate_hz: float, seconds: float) -> list[tuple[int, float]]:
     """Client: (sequence, monotonic time the Sample reached the consumer) for `seconds`."""
     from server.tracking.client import TrackerClient
@@ -43,15 +88,18 @@ async def consume(port: int, rate_hz: float, seconds: float) -> list[tuple[int, 
     return got
 
 
-def run_against_child(seconds: float, rate_hz: float = 80.0, spin_s: float = 0.0015):
-    """Chassis in a child process, client here; (client receipts, chassis send log)."""
+def run_against_child(seconds: float, rate_hz: float = 80.0, spin_s: float = 0.0015,
+                      bare: bool = False):
+    """Chassis (or the bare peer) in a child process, reader here; (receipts, send log)."""
     ctx = mp.get_context("spawn")
     port_q, log_q, stop_ev = ctx.Queue(), ctx.Queue(), ctx.Event()
-    proc = ctx.Process(target=chassis_child, args=(port_q, stop_ev, log_q, rate_hz, spin_s))
+    proc = ctx.Process(target=bare_child if bare else chassis_child,
+                       args=(port_q, stop_ev, log_q, rate_hz, spin_s))
     proc.start()
     try:
         port = port_q.get(timeout=30)
-        got = asyncio.run(consume(port, rate_hz, seconds))
+        got = asyncio.run(consume_bare(port, seconds) if bare
+                          else consume(port, rate_hz, seconds))
         stop_ev.set()
         sends = log_q.get(timeout=30)
     finally:
@@ -91,21 +139,31 @@ def run(quick: bool) -> None:
     from bench.results import write_results
 
     seconds = 3.0 if quick else 20.0
-    got, sends = run_against_child(seconds)
-    sent = {}
-    for seq, t_send, _due in sends:
-        sent.setdefault(seq, t_send)  # first send of a number (the stream starts once)
-    lat = np.array([(t - sent[s]) * 1e3 for s, t in got if s in sent])
-    p50, p90, p99 = np.percentile(lat, [50, 90, 99])
+    rows = []
+    stats = {}
+    for label, bare in [("MotionStar chassis -> TrackerClient Sample", False),
+                        ("peer: bare asyncio 64-byte write -> read", True)]:
+        got, sends = run_against_child(seconds, bare=bare)
+        sent = {}
+        for seq, t_send, _due in sends:
+            sent.setdefault(seq, t_send)  # first send of a number (the stream starts once)
+        lat = np.array([(t - sent[s]) * 1e3 for s, t in got if s in sent])
+        p50, p90, p99 = np.percentile(lat, [50, 90, 99])
+        rows.append([label, len(lat), round(p50, 4), round(p90, 4), round(p99, 4),
+                     round(lat.max(), 4), f"{100 * np.mean(lat > 1.0):.1f} %"])
+        stats[label] = (lat, p50, p99)
+    lat, p50, p99 = stats[rows[0][0]]
     chart = _chart(lat, "tracker_latency")
     verdict = "PASS" if p99 < TARGET_P99_MS else "FAIL"
     write_results(
-        "tracker_latency", ["samples", "p50 ms", "p90 ms", "p99 ms", "max ms", "mean ms"],
-        [[len(lat), round(p50, 4), round(p90, 4), round(p99, 4), round(lat.max(), 4),
-          round(lat.mean(), 4)]],
+        "tracker_latency",
+        ["path", "samples", "p50 ms", "p90 ms", "p99 ms", "max ms", "over 1 ms"], rows,
         title="Tracker latency, simulator write -> client Sample, loopback, 80 Hz, 3 sensors",
         notes=[f"target p99 < {TARGET_P99_MS} ms: {verdict}",
-               "chassis in a separate process (spawn), both on time.monotonic()",
+               "the peer row is the same harness with no protocol at all: what this machine's "
+               "scheduler and loopback allow",
+               "writer in a separate process (spawn), both on time.monotonic()",
                f"load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores",
                *([f"chart: {chart}"] if chart else [])],
-        extra={"p50_ms": p50, "p99_ms": p99, "target_p99_ms": TARGET_P99_MS})
+        extra={"p50_ms": p50, "p99_ms": p99, "target_p99_ms": TARGET_P99_MS,
+               "peer_p99_ms": stats[rows[1][0]][2]})

@@ -72,7 +72,7 @@ class SimulatedChassis:
                  transform: TrackerToRoom | None = None, buttons: bool = True,
                  wireless: bool = False, answer_shutdown: bool = SIMULATOR_ANSWERS_SHUTDOWN,
                  spin_s: float = 0.0015, record_sends: bool = False,
-                 transmitter_on: bool = True) -> None:
+                 transmitter_on: bool = True, illegal_wake_when_awake: bool = False) -> None:
         self.script = make_script(script, sensors=sensors, seed=seed) \
             if isinstance(script, str) else script
         self.sensors = self.script.sensors
@@ -84,6 +84,9 @@ class SimulatedChassis:
         self.counters = ChassisCounters()
         # With the transmitter off the birds report no sensor (a client must say so).
         self.transmitter_on = transmitter_on
+        # How a chassis still awake from an earlier session answers WAKE_UP: RSP_WAKE_UP with
+        # an error code (default), or RSP_ILLEGAL (servers differ; clients must survive both).
+        self.illegal_wake_when_awake = illegal_wake_when_awake
         self.awake = False
         self.data_sequence = 0
         self.started = time.monotonic()
@@ -192,6 +195,8 @@ class SimulatedChassis:
         self._session = session
         try:
             await session.run()
+        except (ConnectionError, OSError) as exc:
+            log.info("simulator: client connection lost: %s", exc)
         finally:
             await session.close()
             if self._session is session:
@@ -205,6 +210,9 @@ class SimulatedChassis:
 
 class _Session:
     """One TCP connection: requests in, responses and the data stream out."""
+
+    #: The records of a cycle are encoded this long before its tick.
+    ENCODE_LEAD_S = 0.004
 
     def __init__(self, chassis: SimulatedChassis, reader: asyncio.StreamReader,
                  writer: asyncio.StreamWriter) -> None:
@@ -281,7 +289,8 @@ class _Session:
             return
         if typ == Msg.WAKE_UP:
             if c.awake:  # still awake from an earlier session: the client must shut down first
-                self.send(Msg.RSP_WAKE_UP, seq, error=ErrorCode.UNEXPECTED_TYPE)
+                self.send(Msg.RSP_ILLEGAL if c.illegal_wake_when_awake else Msg.RSP_WAKE_UP, seq,
+                          error=ErrorCode.UNEXPECTED_TYPE)
             else:
                 c.awake = True
                 self.send(Msg.RSP_WAKE_UP, seq, error=err)
@@ -352,8 +361,13 @@ class _Session:
         ticker = Ticker(c.rate_hz, spin_s=c.spin_s)
         cycle = 0
         drop = 0
-        body = c.data_body(ticker.next_due - c.started, cycle)
-        while True:
+        while not self.writer.is_closing():
+            # Encode the cycle's records shortly before its tick, not right after the previous
+            # write, so the client has the CPU while it decodes (2 cores are easily shared).
+            lead = ticker.next_due - self.ENCODE_LEAD_S - time.monotonic()
+            if lead > 0:
+                await asyncio.sleep(lead)
+            body = c.data_body(ticker.next_due - c.started, cycle)
             due = await ticker.wait()
             for fault in c.faults.due(c.uptime):
                 if fault.kind == "drop":
@@ -390,8 +404,6 @@ class _Session:
             cycle += 1
             if self.writer.transport.get_write_buffer_size() > 1 << 20:
                 await self.writer.drain()  # a client that stopped reading: do not grow forever
-            # The next cycle's records are computed now, so the write at the tick is immediate.
-            body = c.data_body(ticker.next_due - c.started, cycle)
 
     def _data_packet(self, body: bytes, seq: int | None = None) -> bytes:
         now = time.time()

@@ -202,11 +202,14 @@ class TrackerClient:
         return _Connection(reader, writer, self.counters)
 
     async def _wake(self, conn: _Connection) -> None:
-        rsp = await conn.request(Msg.WAKE_UP, Msg.RSP_WAKE_UP, self.reply_timeout)
-        if rsp.header.error_code == 0:
-            return
-        log.info("tracker: wake-up answered with error %d: shutting down and waking again",
-                 rsp.header.error_code)
+        try:
+            rsp = await conn.request(Msg.WAKE_UP, Msg.RSP_WAKE_UP, self.reply_timeout)
+            if rsp.header.error_code == 0:
+                return
+            why = f"error {rsp.header.error_code}"
+        except ChassisRefused as exc:  # some answer RSP_ILLEGAL while still awake
+            why = str(exc)
+        log.info("tracker: wake-up answered with %s: shutting down and waking again", why)
         await self._shutdown(conn)
         rsp = await conn.request(Msg.WAKE_UP, Msg.RSP_WAKE_UP, self.reply_timeout)
         if rsp.header.error_code:

@@ -138,8 +138,10 @@ async def test_client_resumes_within_a_second_of_the_chassis_coming_back():
     assert client.counters.reconnects >= 3  # 0.05, 0.1, 0.2, ... while the chassis was away
 
 
-async def test_silent_shutdown_server_still_reconnects():
-    chassis = SimulatedChassis("still", rate_hz=80, answer_shutdown=False)
+@pytest.mark.parametrize("illegal_wake", [False, True])
+async def test_silent_shutdown_server_still_reconnects(illegal_wake):
+    chassis = SimulatedChassis("still", rate_hz=80, answer_shutdown=False,
+                               illegal_wake_when_awake=illegal_wake)
     await chassis.start()
     client = TrackerClient("127.0.0.1", chassis.port)
 
