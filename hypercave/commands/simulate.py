@@ -67,15 +67,19 @@ def run(args: argparse.Namespace) -> int:
               f"; connect with: hypercave track --connect {args.host}:{port}", flush=True)
         loop = asyncio.get_running_loop()
         end = None if args.duration is None else loop.time() + args.duration
+        tty = sys.stderr.isatty()
         try:
             while end is None or loop.time() < end:
-                await asyncio.sleep(1.0 if end is None else min(1.0, end - loop.time()))
+                await asyncio.sleep((1.0 if tty else 10.0) if end is None
+                                    else min(1.0, end - loop.time()))
                 c = chassis.counters
-                print(f"\rconnections {c.connections} packets {c.data_packets} rate "
-                      f"{chassis.rate_hz:g} Hz dropped {c.dropped} garbage {c.garbage_bytes} B",
-                      end="", flush=True, file=sys.stderr)
+                line = (f"connections {c.connections} packets {c.data_packets} rate "
+                        f"{chassis.rate_hz:g} Hz dropped {c.dropped} garbage {c.garbage_bytes} B")
+                print(f"\r{line}" if tty else line, end="" if tty else "\n", flush=True,
+                      file=sys.stderr)
         finally:
-            print(file=sys.stderr)
+            if tty:
+                print(file=sys.stderr)
             await chassis.close()
         return 0
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocol.motionstar import Format, TrackerToRoom, decode_records
@@ -21,6 +21,7 @@ quats = st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(
     lambda v: np.linalg.norm(v) > 0.1).map(lambda v: quat_normalise(np.array(v)))
 
 
+@settings(deadline=None)  # a shared 2-core machine: no per-example deadline
 @given(angle, st.floats(-85.0, 85.0), angle)
 def test_ascension_matrix_closed_form(a, e, r):
     m = ascension_matrix(np.array([a, e, r]))
@@ -32,6 +33,7 @@ def test_ascension_matrix_closed_form(a, e, r):
     assert np.allclose(angles_from_rotation(rotation_from_angles([a, e, r])), [a, e, r])
 
 
+@settings(deadline=None)  # a shared 2-core machine: no per-example deadline
 @given(quats)
 def test_quaternion_matrix_round_trip(q):
     m = matrix_from_quat(q)
@@ -61,6 +63,7 @@ def test_transform_rejects_a_reflection():
         TrackerToRoom(rotation=np.diag([1.0, 1.0, -1.0]))
 
 
+@settings(deadline=None)  # a shared 2-core machine: no per-example deadline
 @given(st.sampled_from(sorted(POSE_FORMATS)), quats,
        st.tuples(*[st.floats(-2.5, 2.5)] * 3))
 def test_room_pose_round_trip_every_format(fmt, q, p):

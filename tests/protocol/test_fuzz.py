@@ -15,7 +15,7 @@ from protocol.motionstar.header import Header
 from protocol.motionstar.stream import validate_body
 
 
-@settings(max_examples=400)
+@settings(deadline=None, max_examples=400)
 @given(st.binary(max_size=200))
 def test_decoders_raise_only_protocol_error(data):
     for decode in (decode_header, decode_system_status, decode_bird_status):
@@ -33,7 +33,7 @@ def test_decoders_raise_only_protocol_error(data):
         pass
 
 
-@settings(max_examples=200)
+@settings(deadline=None, max_examples=200)
 @given(st.integers(0, 255), st.integers(0, 120), st.binary(max_size=120))
 def test_validate_body_raises_only_protocol_error(code, xtype, body):
     try:

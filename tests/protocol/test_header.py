@@ -1,12 +1,13 @@
 """The 16-byte header: round trips, exact bytes, and impossible headers named by field."""
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 
 from protocol.motionstar import HEADER_SIZE, Header, Msg, ProtocolError, decode_header
 from tests.protocol.strategies import headers
 
 
+@settings(deadline=None)  # a shared 2-core machine: no per-example deadline
 @given(headers())
 def test_header_round_trip(h):
     raw = h.encode()

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 
 from protocol.motionstar import (
     Format,
@@ -17,6 +17,7 @@ from protocol.motionstar import (
 from tests.protocol.strategies import record_lists, records
 
 
+@settings(deadline=None)  # a shared 2-core machine: no per-example deadline
 @given(records())
 def test_record_round_trip(rec):
     raw = rec.encode()
@@ -24,6 +25,7 @@ def test_record_round_trip(rec):
     assert decode_records(raw) == (rec,)
 
 
+@settings(deadline=None)  # a shared 2-core machine: no per-example deadline
 @given(record_lists())
 def test_body_round_trip(recs):
     assert decode_records(encode_records(recs), strict=True) == tuple(recs)

@@ -1,7 +1,7 @@
 """System and bird status blocks: round trips, the rate digits, device bytes, exact layout."""
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocol.motionstar import (
@@ -17,6 +17,7 @@ from tests.protocol.strategies import s16, u8, u16
 sev = st.lists(u16, min_size=7, max_size=7).map(tuple)
 
 
+@settings(deadline=None)  # a shared 2-core machine: no per-example deadline
 @given(all_=u8, error=u8, flock=u8, tx=u8, rate=st.integers(0, 999_999), rev=st.tuples(u8, u8),
        devices=st.binary(max_size=120))
 def test_system_status_round_trip(all_, error, flock, tx, rate, rev, devices):
@@ -27,6 +28,7 @@ def test_system_status_round_trip(all_, error, flock, tx, rate, rev, devices):
     assert decode_system_status(raw) == s
 
 
+@settings(deadline=None)  # a shared 2-core machine: no per-example deadline
 @given(status=u8, ident=u8, setup=u8, fmt=u8, rr=u8, scaling=u16, hemi=u8, addr=u8, tt=u8,
        amin=sev, amax=sev, vm=sev, ref=st.tuples(s16, s16, s16), align=st.tuples(s16, s16, s16))
 def test_bird_status_round_trip(status, ident, setup, fmt, rr, scaling, hemi, addr, tt, amin,

@@ -43,6 +43,7 @@ def test_one_byte_at_a_time():
     assert got[4].offset == sum(len(p) for p in pkts[:4])
 
 
+@settings(deadline=None)  # a shared 2-core machine: no per-example deadline
 @given(st.lists(st.integers(1, 200), min_size=1, max_size=40))
 def test_random_chunks(cuts):
     pkts = sample_stream()
