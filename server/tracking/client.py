@@ -64,9 +64,17 @@ class _Connection:
         self.reasm = StreamReassembler()
         self.counters = counters
         self.seq = 0
+        self.busy = False  # a coroutine is waiting in next_packet
 
     async def next_packet(self, timeout: float, what: str) -> Packet:
         """The next whole packet within `timeout` seconds; ChassisTimeout / StreamBroken."""
+        self.busy = True
+        try:
+            return await self._next_packet(timeout, what)
+        finally:
+            self.busy = False
+
+    async def _next_packet(self, timeout: float, what: str) -> Packet:
         deadline = time.monotonic() + timeout
         while True:
             skipped = self.reasm.skipped_bytes
@@ -297,6 +305,11 @@ class TrackerClient:
         self.counters.connected = False
         if conn is None:
             return
+        if conn.busy:
+            # samples() is reading this connection in another task: only close the socket
+            # (two readers on one stream is an error); that task then ends its iteration.
+            await conn.close()
+            return
         try:
             await conn.request(Msg.STOP_DATA, Msg.RSP_STOP_DATA, self.reply_timeout)
             await self._shutdown(conn)
@@ -418,6 +431,8 @@ class TrackerClient:
                 except (TrackerError, OSError) as exc:
                     self.counters.last_error = str(exc)
                     await self._drop_connection()
+                    if self._closing:
+                        return  # close() from another task broke the stream on purpose
                     if not reconnect or (first_error_fatal and not got_any):
                         raise
                     log.warning("tracker: %s; reconnecting in %.2f s", exc, backoff)

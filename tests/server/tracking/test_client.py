@@ -200,3 +200,19 @@ async def test_record_from_unconfigured_address_reconfigures(chassis):
     samples = await asyncio.wait_for(collect(client, n=40, on_sample=on_sample), 6)
     assert client.counters.unknown_addresses == 1 and client.counters.reconnects == 1
     assert [p.address for p in samples[-1].sensors] == [2, 3, 4, 5]
+
+
+async def test_close_from_another_task_ends_the_stream(chassis):
+    client = TrackerClient("127.0.0.1", chassis.port)
+    got = []
+
+    async def consume():
+        async for s in client.samples():
+            got.append(s)
+
+    task = asyncio.create_task(consume())
+    while len(got) < 10:
+        await asyncio.sleep(0.01)
+    await client.close()
+    await asyncio.wait_for(task, 2)  # ends by itself, no error, no reconnect
+    assert client.counters.reconnects == 0 and not client.counters.connected
