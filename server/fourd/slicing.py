@@ -41,6 +41,7 @@ log = logging.getLogger(__name__)
 
 LOCAL_EDGES = {k: list(itertools.combinations(range(k), 2)) for k in (2, 3, 4)}
 BLOCK = 32
+_CHUNK = 1 << 20
 SUPER = 32  # blocks per super-block
 _SNAP = 64 * np.finfo(np.float64).eps
 
@@ -128,30 +129,45 @@ class SliceIndex:
         self.mesh = mesh
         k = mesh.cell_size
         cells = mesh.cells
-        verts = mesh.vertices
+        # vertices in Morton order too, so the corners of nearby cells sit in nearby memory: the
+        # gathers of a slice then hit the cache instead of striding across a grid's rows
+        self.perm = np.argsort(_morton(mesh.vertices), kind="stable") if len(mesh.vertices) \
+            else np.zeros(0, dtype=np.int64)
+        inverse = np.empty_like(self.perm)
+        inverse[self.perm] = np.arange(len(self.perm))
+        verts = self.verts = np.ascontiguousarray(mesh.vertices[self.perm])
+        self.scalars = {name: v[self.perm] for name, v in mesh.scalars.items()}
+        self.normals = None if mesh.normals is None else mesh.normals[self.perm]
+        cells = inverse[cells] if len(cells) else cells
         self.dropped = 0
-        if k >= 2 and len(cells):
-            srt = np.sort(cells, axis=1)
-            ok = np.all(srt[:, 1:] != srt[:, :-1], axis=1)
-            p = verts[cells]
-            scale2 = max(float(np.ptp(verts, axis=0).max()) ** 2, 1e-300)
-            ok &= _cell_measure_sq(p) > (1e-13 * scale2) ** (k - 1)
-            self.dropped = int((~ok).sum())
-            if self.dropped:
-                log.warning("slicing %r: dropped %d zero-volume cells of %d",
-                            mesh.name, self.dropped, len(cells))
-                cells = cells[ok]
+        centroids = np.empty((len(cells), 4))
+        ok = np.ones(len(cells), dtype=bool)
+        scale2 = max(float(np.ptp(verts, axis=0).max()) ** 2, 1e-300) if len(verts) else 1.0
+        for c0 in range(0, len(cells), _CHUNK):  # chunks: bounded temporaries for 10^7 cells
+            part = cells[c0:c0 + _CHUNK]
+            p = verts[part]
+            centroids[c0:c0 + len(part)] = p.mean(axis=1)
+            if k >= 2:
+                srt = np.sort(part, axis=1)
+                good = np.all(srt[:, 1:] != srt[:, :-1], axis=1)
+                good &= _cell_measure_sq(p) > (1e-13 * scale2) ** (k - 1)
+                ok[c0:c0 + len(part)] = good
+        self.dropped = int((~ok).sum())
+        if self.dropped:
+            log.warning("slicing %r: dropped %d zero-volume cells of %d",
+                        mesh.name, self.dropped, len(cells))
+            cells, centroids = cells[ok], centroids[ok]
         if len(cells):
-            order = np.argsort(_morton(verts[cells].mean(axis=1)), kind="stable")
+            order = np.argsort(_morton(centroids), kind="stable")
             cells = np.ascontiguousarray(cells[order])
+        del centroids
         self.cells = cells
         self.block = block
         m = len(cells)
         self.super_block = block * SUPER
         if m:
-            corners = verts[cells]
-            self.blocks = _Boxes(corners, block)
-            self.supers = _Boxes(corners, self.super_block)
+            self.blocks = _Boxes(verts, cells, block)
+            self.supers = _Boxes(verts, cells, self.super_block)
         else:
             self.blocks = self.supers = None
         self.scale = float(np.abs(verts).max()) if len(verts) else 1.0
@@ -177,7 +193,7 @@ class SliceIndex:
         """
         table = self.__dict__.pop("_scratch", None)
         if table is None:
-            table = np.empty(len(self.mesh.vertices) + len(self.edges), dtype=np.int64)
+            table = np.empty(len(self.verts) + len(self.edges), dtype=np.int64)
         return table
 
     def give_scratch(self, table: np.ndarray) -> None:
@@ -215,24 +231,36 @@ class _Boxes:
     reachable only if both boxes' support intervals along n contain the depth.
     """
 
-    def __init__(self, corners: np.ndarray, size: int) -> None:
-        m = len(corners)
+    def __init__(self, verts: np.ndarray, cells: np.ndarray, size: int) -> None:
+        m = len(cells)
         nb = -(-m // size)
-        pad = nb * size - m
-        if pad:
-            corners = np.concatenate([corners, np.repeat(corners[-1:], pad, axis=0)])
-        pts = corners.reshape(nb, size * corners.shape[1], 4)
+        self.aabb_center = np.empty((nb, 4))
+        self.aabb_half = np.empty((nb, 4))
+        self.obb_axes = np.empty((nb, 4, 4))
+        self.obb_center = np.empty((nb, 4))
+        self.obb_half = np.empty((nb, 4))
+        per_chunk = max(1, (1 << 18) // size)  # groups per pass: bounded temporary memory
+        for g0 in range(0, nb, per_chunk):
+            g1 = min(nb, g0 + per_chunk)
+            corners = verts[cells[g0 * size:g1 * size]]
+            pad = (g1 - g0) * size - len(corners)
+            if pad:
+                corners = np.concatenate([corners, np.repeat(corners[-1:], pad, axis=0)])
+            self._fill(slice(g0, g1), corners.reshape(g1 - g0, -1, 4))
+
+    def _fill(self, sel: slice, pts: np.ndarray) -> None:
         bmin, bmax = pts.min(axis=1), pts.max(axis=1)
-        self.aabb_center = (bmin + bmax) / 2
-        self.aabb_half = (bmax - bmin) / 2
+        self.aabb_center[sel] = (bmin + bmax) / 2
+        self.aabb_half[sel] = (bmax - bmin) / 2
         mean = pts.mean(axis=1)
         centred = pts - mean[:, None]
         _, axes = np.linalg.eigh(np.einsum("bpi,bpj->bij", centred, centred))
         local = np.einsum("bpi,bij->bpj", centred, axes)
         lo, hi = local.min(axis=1), local.max(axis=1)
-        self.obb_axes = np.ascontiguousarray(np.swapaxes(axes, 1, 2))  # rows are the axes
-        self.obb_center = mean + np.einsum("bj,bjd->bd", (lo + hi) / 2, self.obb_axes)
-        self.obb_half = (hi - lo) / 2
+        rows = np.swapaxes(axes, 1, 2)  # rows are the axes
+        self.obb_axes[sel] = rows
+        self.obb_center[sel] = mean + np.einsum("bj,bjd->bd", (lo + hi) / 2, rows)
+        self.obb_half[sel] = (hi - lo) / 2
 
     def reached(self, normal: np.ndarray, depth: float, tol: float,
                 subset: np.ndarray | None = None) -> np.ndarray:
@@ -253,14 +281,19 @@ def _signed_distance(points: np.ndarray, normal: np.ndarray, depth: float, snap:
                      ) -> np.ndarray:
     """n . p - depth per point (..., 4), with |s| <= snap set to exactly 0.
 
-    Computed row by row on a contiguous (L, 4) array by einsum's fixed 4-term loop (no BLAS
-    blocking), so a vertex gets bit-identical values whichever array it was gathered into:
-    the sign classification must agree between neighbouring cells.
+    The classification must agree between neighbouring cells, which read the same vertex from
+    different gathers. Away from the snap threshold any rounding of the fast product gives the
+    same sign; values near it are recomputed by einsum's fixed per-row loop, bit-identical
+    whichever array a vertex sits in, so the snap decision is the same everywhere too.
     """
-    flat = np.ascontiguousarray(points).reshape(-1, 4)
-    s = np.einsum("ij,j->i", flat, normal)
+    flat = points.reshape(-1, 4)
+    s = flat @ normal
     s -= depth
-    s[np.abs(s) <= snap] = 0.0
+    close = np.flatnonzero(np.abs(s) < 4 * snap)
+    if len(close):
+        exact = np.einsum("ij,j->i", flat[close], normal) - depth
+        exact[np.abs(exact) <= snap] = 0.0
+        s[close] = exact
     return s.reshape(points.shape[:-1])
 
 
@@ -330,25 +363,27 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     index = index or slice_index(mesh)
     if index.mesh is not mesh:
         raise GeometryError("the slice index was built for another mesh")
+    verts = index.verts  # the index's (Morton) vertex order; cells and edges index into it
     rows = index.candidate_cells(normal, depth)
     if rows is not None and 4 * len(rows) > len(index.cells):
         rows = None  # gathering a large share of the cells costs more than classifying all
     # |s| below the rounding error of the dot product means "on the hyperplane": snapping it
     # to 0 welds the cut at the vertex instead of leaving a cut point an ulp away from it
     snap = _SNAP * (abs(depth) + index.scale)
-    cells = index.cells if rows is None else index.cells[rows]
-    cell_edges = index.cell_edges if rows is None else index.cell_edges[rows]
+    # np.take: row gathers several times faster than fancy indexing
+    cells = index.cells if rows is None else np.take(index.cells, rows, axis=0)
+    cell_edges = index.cell_edges if rows is None else np.take(index.cell_edges, rows, axis=0)
     if rows is None or 4 * len(rows) > len(verts):
         s_all = _signed_distance(verts, normal, depth, snap)
-        sc = s_all[cells]
+        sc = np.take(s_all, cells)
 
         def s_of(ids: np.ndarray) -> np.ndarray:
-            return s_all[ids]
+            return np.take(s_all, ids)
     else:  # few cells: only their corners, not every vertex of the mesh
-        sc = _signed_distance(verts[cells], normal, depth, snap)
+        sc = _signed_distance(np.take(verts, cells, axis=0), normal, depth, snap)
 
         def s_of(ids: np.ndarray) -> np.ndarray:
-            return _signed_distance(verts[ids], normal, depth, snap)
+            return _signed_distance(np.take(verts, ids, axis=0), normal, depth, snap)
     pos = sc >= 0 if depth >= 0 else sc > 0
     if k == 4:
         # four 0/1 bytes read as one little-endian uint32; the multiply gathers bit i of the
@@ -363,18 +398,21 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     mixed = np.flatnonzero((code != 0) & (code != full))
     if not len(mixed):
         return _empty(mesh, k - 1)
-    code = code[mixed]
-    ce = cell_edges[mixed]
+    code = np.take(code, mixed)
+    ce = np.take(cell_edges, mixed, axis=0)
     if k == 4:
-        ge6 = np.take_along_axis(ce, TET_TABLE6[code], axis=1)  # (K, 2 triangles x 3 corners)
-        ge = ge6.reshape(-1, 3)[TET_PRESENT[code].ravel()]
+        # (K, 2 triangles x 3 corners) global edges, by one flat take
+        picks = np.take(TET_TABLE6, code, axis=0)
+        picks += (np.arange(len(code)) * 6)[:, None]
+        ge6 = np.take(ce, picks)
+        ge = np.compress(np.take(TET_PRESENT, code, axis=0).ravel(), ge6.reshape(-1, 3), axis=0)
     elif k == 3:
-        ge = np.take_along_axis(ce, TRI_TABLE[code], axis=1)
+        ge = np.take_along_axis(ce, np.take(TRI_TABLE, code, axis=0), axis=1)
     else:
         ge = ce
     n_vert = len(verts)
     key = ge + n_vert
-    touching = not sc[mixed].all()
+    touching = not np.take(sc, mixed, axis=0).all()
     if touching:
         ea, eb = index.edges[ge, 0], index.edges[ge, 1]
         za, zb = s_of(ea) == 0, s_of(eb) == 0
@@ -386,12 +424,12 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     slots = index.take_scratch()
     order = np.arange(len(flat))
     slots[flat] = order
-    rep = slots[flat]
+    rep = np.take(slots, flat)
     first = np.flatnonzero(rep == order)
     compact = np.empty(len(flat), dtype=np.int64)
     compact[first] = np.arange(len(first))
-    out_cells = compact[rep].reshape(key.shape)
-    ukeys = flat[first]
+    out_cells = np.take(compact, rep).reshape(key.shape)
+    ukeys = np.take(flat, first)
     index.give_scratch(slots)
 
     on_edge = ukeys >= n_vert
@@ -399,17 +437,21 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     b = ukeys.copy()
     t = np.zeros(len(ukeys))
     e_ids = ukeys[on_edge] - n_vert
-    ea_u, eb_u = index.edges[e_ids, 0], index.edges[e_ids, 1]
+    ends = np.take(index.edges, e_ids, axis=0)
+    ea_u, eb_u = ends[:, 0], ends[:, 1]
     a[on_edge], b[on_edge] = ea_u, eb_u
     sa, sb = s_of(ea_u), s_of(eb_u)
     t[on_edge] = sa / (sa - sb)
     f3 = np.ascontiguousarray(frame[:3].T)
-    ya, yb = verts[a] @ f3, verts[b] @ f3
+    ya, yb = np.take(verts, a, axis=0) @ f3, np.take(verts, b, axis=0) @ f3
     out_v = ya + t[:, None] * (yb - ya)
-    scalars = {name: v[a] + t * (v[b] - v[a]) for name, v in mesh.scalars.items()}
+    scalars = {}
+    for name, v in index.scalars.items():
+        va, vb = np.take(v, a), np.take(v, b)
+        scalars[name] = va + t * (vb - va)
     normals = None
-    if mesh.normals is not None and k == 4:
-        n3a, n3b = mesh.normals[a] @ f3, mesh.normals[b] @ f3
+    if index.normals is not None and k == 4:
+        n3a, n3b = index.normals[a] @ f3, index.normals[b] @ f3
         n3 = n3a + t[:, None] * (n3b - n3a)
         length = np.linalg.norm(n3, axis=1, keepdims=True)
         normals = n3 / np.where(length > 0, length, 1.0)

@@ -185,11 +185,17 @@ def test_signed_distance_is_bit_identical_in_any_gather():
     from server.fourd.slicing import _signed_distance
 
     rng = np.random.default_rng(9)
-    v = rng.normal(size=(1000, 4))
     n = rng.normal(size=4)
-    full = _signed_distance(v, n, 0.3, 0.0)
-    ids = rng.integers(0, 1000, size=(333, 4))
-    assert np.array_equal(_signed_distance(v[ids], n, 0.3, 0.0), full[ids])
+    n /= np.linalg.norm(n)
+    v = rng.normal(size=(3000, 4))
+    snap = 64 * np.finfo(float).eps * 4
+    # many points within a few snap distances of the hyperplane n . x = 0.3, on both sides
+    v[:1000] += (0.3 - v[:1000] @ n + rng.uniform(-8, 8, size=1000) * snap)[:, None] * n
+    full = _signed_distance(v, n, 0.3, snap)
+    assert (full == 0).sum() > 100 and (np.abs(full) < 4 * snap).sum() > (full == 0).sum()
+    for size in (1, 7, 333, 2048):
+        ids = rng.integers(0, 3000, size=(size, 4))
+        assert np.array_equal(_signed_distance(v[ids], n, 0.3, snap), full[ids])
 
 
 def test_refined_sections_lie_on_the_exact_object():
