@@ -32,6 +32,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-shutdown-reply", action="store_true",
                         help="never answer MSG_SHUT_DOWN, like some real servers")
     parser.add_argument("--wireless", action="store_true", help="report wireless birds (id 7)")
+    parser.add_argument("--transmitter", metavar="X,Y,Z",
+                        help="transmitter position in the room, metres (default 0,1.5,-1); "
+                             "give `track` the same")
+
+
+def transmitter_transform(text: str | None):  # noqa: ANN201 - TrackerToRoom, lazily
+    """The default TrackerToRoom, moved to the transmitter position 'X,Y,Z' (room metres)."""
+    from protocol.motionstar import TrackerToRoom
+
+    if not text:
+        return TrackerToRoom()
+    try:
+        xyz = [float(v) for v in text.split(",")]
+    except ValueError:
+        xyz = []
+    if len(xyz) != 3:
+        raise ValueError(f"--transmitter {text!r}: expected X,Y,Z in metres, e.g. 0,1.5,-1")
+    return TrackerToRoom(translation_m=xyz)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,17 +58,19 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from simulators.chassis import SimulatedChassis
-    from simulators.faults import FaultSchedule, FaultSpecError, parse_faults
+    from simulators.faults import FaultSchedule, parse_faults
     from simulators.motion import ScriptError, make_script
 
     try:
         script = make_script(args.script, sensors=args.sensors, seed=args.seed,
                              noise_m=args.noise, noise_deg=args.noise_deg)
         faults = FaultSchedule(parse_faults(args.faults))
-    except (ScriptError, FaultSpecError) as exc:
+        transform = transmitter_transform(args.transmitter)
+    except (ScriptError, ValueError) as exc:  # FaultSpecError is a ValueError
         print(f"simulate: {exc}", file=sys.stderr)
         return 2
     chassis = SimulatedChassis(script, rate_hz=args.rate, seed=args.seed, faults=faults,
+                               transform=transform,
                                answer_shutdown=not args.no_shutdown_reply,
                                wireless=args.wireless)
 

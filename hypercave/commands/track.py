@@ -26,6 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also record the poses as CSV (playable with simulate --script)")
     parser.add_argument("--timeout", type=float, default=2.0, metavar="S",
                         help="connect / answer timeout in seconds")
+    parser.add_argument("--transmitter", metavar="X,Y,Z",
+                        help="transmitter position in the room, metres (default 0,1.5,-1)")
 
 
 def _json_line(sample) -> str:  # noqa: ANN001 - Sample, imported lazily
@@ -52,6 +54,21 @@ def _table_line(sample) -> str:  # noqa: ANN001
     return " | ".join(parts)
 
 
+def transmitter_transform(text: str | None):  # noqa: ANN201 - TrackerToRoom, lazily
+    """The default TrackerToRoom, moved to the transmitter position 'X,Y,Z' (room metres)."""
+    from protocol.motionstar import TrackerToRoom
+
+    if not text:
+        return TrackerToRoom()
+    try:
+        xyz = [float(v) for v in text.split(",")]
+    except ValueError:
+        xyz = []
+    if len(xyz) != 3:
+        raise ValueError(f"--transmitter {text!r}: expected X,Y,Z in metres, e.g. 0,1.5,-1")
+    return TrackerToRoom(translation_m=xyz)
+
+
 def run(args: argparse.Namespace) -> int:
     """Print samples until --count or interrupted; an operator-friendly error when it fails."""
     import asyncio
@@ -65,11 +82,13 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         host, port = parse_host_port(args.connect)
+        transform = transmitter_transform(args.transmitter)
     except ValueError as exc:
         print(f"track: {exc}", file=sys.stderr)
         return 2
     client = TrackerClient(host, port, rate_hz=args.rate, data_format=FORMAT_NAMES[args.format],
-                           connect_timeout=args.timeout, reply_timeout=args.timeout)
+                           transform=transform, connect_timeout=args.timeout,
+                           reply_timeout=args.timeout)
     csv_file = open(args.csv, "w") if args.csv else None  # noqa: SIM115 - closed below
     if csv_file:
         csv_file.write("t,address,x,y,z,qw,qx,qy,qz,buttons\n")

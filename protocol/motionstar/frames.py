@@ -192,6 +192,32 @@ class TrackerToRoom:
         object.__setattr__(self, "_from_room", to_room.T)  # orthogonal: inverse = transpose
         object.__setattr__(self, "wire_quat_to_room_matrix", to_room @ WIRE_TO_SENSOR_QUAT)
 
+    @classmethod
+    def from_config(cls, config: dict) -> TrackerToRoom:
+        """From a mapping with optional keys `rotation` (3x3 rows), `translation_m` (3),
+        `metres_per_unit` and `body_rotation`; ValueError naming the key when one is wrong."""
+        known = {"rotation", "translation_m", "metres_per_unit", "body_rotation"}
+        unknown = set(config) - known
+        if unknown:
+            raise ValueError(f"unknown tracker-to-room keys {sorted(unknown)}; "
+                             f"known: {sorted(known)}")
+        kwargs = {}
+        for key in known & set(config):
+            try:
+                value = np.asarray(config[key], dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"tracker-to-room {key!r} is not numeric") from exc
+            shape = {"rotation": (3, 3), "body_rotation": (3, 3), "translation_m": (3,),
+                     "metres_per_unit": ()}[key]
+            if value.shape != shape or not np.all(np.isfinite(value)):
+                raise ValueError(f"tracker-to-room {key!r} must be finite with shape {shape}")
+            kwargs[key] = float(value) if key == "metres_per_unit" else value
+        if "rotation" in kwargs and "body_rotation" not in kwargs:
+            kwargs["body_rotation"] = kwargs["rotation"]
+        if kwargs.get("metres_per_unit", 1.0) <= 0:
+            raise ValueError("tracker-to-room 'metres_per_unit' must be > 0")
+        return cls(**kwargs)
+
     def position_to_room(self, position_units: np.ndarray) -> np.ndarray:
         """(..., 3) transmitter-frame positions in tracker units -> room metres."""
         p = np.asarray(position_units, dtype=np.float64) * self.metres_per_unit

@@ -80,3 +80,17 @@ def test_room_pose_round_trip_every_format(fmt, q, p):
     else:
         # Quantisation of words to 1/32768 (angles: 180/32768 deg) bounds the error.
         assert abs(abs(float(got_q[0] @ q)) - 1.0) < 1e-6
+
+
+def test_transform_from_config():
+    t = TrackerToRoom.from_config({"translation_m": [0, 2.0, 0], "metres_per_unit": 0.01})
+    assert np.allclose(t.position_to_room([100.0, 0, 0]), [0, 2.0, -1.0])
+    flipped = np.array([[0.0, -1, 0], [0, 0, -1], [1, 0, 0]])  # transmitter facing backwards
+    t2 = TrackerToRoom.from_config({"rotation": flipped.tolist()})
+    assert np.allclose(t2.body_rotation, flipped)
+    assert np.allclose(t2.quat_to_room(np.array([1.0, 0, 0, 0])), [1, 0, 0, 0])
+    for bad, key in [({"rotation": [[1, 0], [0, 1]]}, "rotation"), ({"spin": 1}, "spin"),
+                     ({"translation_m": [0, "x", 0]}, "translation_m"),
+                     ({"metres_per_unit": -1}, "metres_per_unit")]:
+        with pytest.raises(ValueError, match=key):
+            TrackerToRoom.from_config(bad)
