@@ -172,3 +172,25 @@ def test_every_message_round_trips_through_the_stream(items, chunk):
             assert decode_system_status(p.body).encode() == p.body
         elif p.body:
             assert decode_bird_status(p.body).encode() == p.body
+
+
+def test_fake_long_header_in_garbage_does_not_swallow_the_next_packet():
+    pkts = sample_stream(3)
+    # A plausible header claiming a 4000-byte status body, then junk, then good packets.
+    fake = Header(9, Msg.RSP_GET_STATUS, 0, 4000).encode()
+    data = pkts[0] + b"\xff" + fake + b"\x55" * 40 + b"".join(pkts[3:])
+    r = StreamReassembler()
+    got = []
+    for byte in data:  # one byte at a time, the hardest case for a resync
+        r.feed(bytes([byte]))
+        got += r.drain()
+    assert [p.encode() for p in got] == [pkts[0], *pkts[3:]]
+
+
+def test_after_resync_normal_framing_resumes():
+    pkts = sample_stream(8)
+    r = StreamReassembler()
+    r.feed(pkts[3] + b"\x00\x01\x02" + b"".join(pkts[4:]))
+    got = r.drain()
+    assert len(got) == 1 + len(pkts[4:]) and not r.resyncing
+    assert r.errors == 1 and r.skipped_bytes == 3

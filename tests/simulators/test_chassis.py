@@ -161,3 +161,16 @@ async def test_report_rate_divides_the_measurement_rate(chassis):
             counts[r.address] += 1
     assert counts[3] == 20 and counts[2] == 10
     await d.close()
+
+
+async def test_client_sequence_gaps_are_reported_in_error_code(chassis):
+    d = await RawDriver.connect(chassis.port)
+    await d.ask(Msg.WAKE_UP)
+    assert (await d.ask(Msg.GET_STATUS)).header.error_code == 0
+    d.seq += 1  # one of our packets "lost"
+    assert (await d.ask(Msg.GET_STATUS)).header.error_code == 1
+    d.seq += 3
+    assert (await d.ask(Msg.GET_STATUS)).header.error_code == 2
+    d.seq -= 1  # the same number again
+    assert (await d.ask(Msg.GET_STATUS)).header.error_code == 4
+    await d.close()

@@ -102,3 +102,17 @@ def test_sample_from_packet_units_feedthrough_bad_and_gaps():
     assert c.counters.lost == 3 and s.lost == 3
     # Address 3 was bad (not missing) in the first packet and absent from the second.
     assert c.counters.missing_records == 1
+
+
+def test_sequence_wraps_without_loss_and_gaps_across_the_wrap_count():
+    c = configured_client()
+    t = TrackerToRoom()
+    rec = pose_record(2, Format.POS_QUAT, np.array([0.0, 1.6, 0.0]), np.array([1.0, 0, 0, 0]), t)
+    c._expected_seq = 65534
+    for seq in (65534, 65535, 0, 1):
+        c.sample_from_packet(packet([rec], seq=seq), 0.0)
+    assert c.counters.lost == 0
+    c.sample_from_packet(packet([rec], seq=4), 0.0)  # 2 and 3 missing
+    assert c.counters.lost == 2
+    c.sample_from_packet(packet([rec], seq=3), 0.0)  # a late or repeated one: not a loss
+    assert c.counters.lost == 2 and c.counters.repeated == 1
