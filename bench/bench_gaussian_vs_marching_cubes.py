@@ -52,7 +52,7 @@ def run(quick: bool) -> None:
     """Measure, tabulate and chart."""
     from skimage.measure import marching_cubes
 
-    grids = (16, 24, 32) if quick else (16, 24, 32, 48, 64)
+    grids = (16, 24, 32) if quick else (16, 24, 32, 48, 64, 80, 96)
     repeats = 3 if quick else 7
     frame = np.eye(4)
     results: dict[str, list[tuple]] = {"slice": [], "slice + refine": [], "marching_cubes": []}
