@@ -4,8 +4,10 @@
 
 The tracker task only stores the newest sample and wakes the frame task; it never waits for
 geometry. The frame task takes the newest sample (samples that arrived while the previous frame
-was computing are superseded and counted, never queued) and runs mapping, scene and encoding in a
-worker thread, so the event loop keeps reading the tracker and writing to the screens meanwhile.
+was computing are superseded and counted, never queued) and runs mapping, scene and encoding:
+inline when the last frame took under half the tracker period (a thread hop costs more
+than that under the GIL), else in a worker thread, so that a heavy frame never stops the loop
+from reading the tracker and writing to the screens.
 Each frame is encoded once and handed to the broadcaster, which puts the same bytes in every
 client's one-frame slot.
 
@@ -173,6 +175,11 @@ class ServerApp:
         self._frames_at: deque[float] = deque(maxlen=400)
         self._error_logged = 0.0
         self._started = False
+        self._stopping = False
+        # Frames computing in under half the tracker period run inline; the first
+        # frame (shapes being built) and any slower one go to the worker thread.
+        self._inline_limit_ms = 500.0 / self.config.rate_hz
+        self._last_compute_ms = math.inf
 
     def _open_source(self) -> Any:
         from server.tracking import open_source
@@ -195,11 +202,14 @@ class ServerApp:
 
     async def stop(self) -> None:
         """Stop every task, close the tracker source and every connection."""
+        self._stopping = True
+        self._wake.set()
         for task in self._tasks:
             task.cancel()
-        for task in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await task
+        if self._tasks:
+            _, pending = await asyncio.wait(self._tasks, timeout=5.0)
+            for task in pending:
+                log.warning("task %s did not stop within 5 s", task.get_name())
         self._tasks = []
         with contextlib.suppress(Exception):
             await self.source.close()
@@ -241,6 +251,10 @@ class ServerApp:
                     self._latest = sample
                     self._latest_count += 1
                     self._wake.set()
+                    # Packets read together come out back to back: let the frame task take
+                    # this one before the next replaces it (a real supersede needs a busy
+                    # frame task, not a burst).
+                    await asyncio.sleep(0)
                 log.warning("tracker source ended; restarting it in 1 s")
             except asyncio.CancelledError:
                 raise
@@ -255,9 +269,12 @@ class ServerApp:
     async def _frame_loop(self) -> None:
         loop = asyncio.get_running_loop()
         wait = self.config.lost_after_s
-        while True:
+        while not self._stopping:
             try:
-                await asyncio.wait_for(self._wake.wait(), wait)
+                # asyncio.timeout, not wait_for: 3.11's wait_for can swallow a cancel that
+                # lands as the event fires (80 times a second here), and stop() would hang.
+                async with asyncio.timeout(wait):
+                    await self._wake.wait()
             except TimeoutError:
                 # The tracker is quiet: say so, holding the view, at a low rate.
                 self._tracking = "lost"
@@ -277,8 +294,17 @@ class ServerApp:
     async def _publish(self, loop: asyncio.AbstractEventLoop, sample: Any) -> None:
         controls = self.broadcaster.take_controls()
         try:
-            result = await loop.run_in_executor(self._executor, self._make_frame, sample,
-                                                controls)
+            out, tracking = self._map(sample, controls)
+            if (self._last_compute_ms <= self._inline_limit_ms
+                    and not self.scene.needs_rebuild(out)):
+                # A quick frame runs right here: handing it to a thread costs more (the GIL
+                # switch interval is 5 ms) than it saves.
+                result = self._make_frame(out, tracking)
+            else:
+                # A heavy one runs in the worker thread while the loop keeps reading the
+                # tracker (newest sample wins) and writing to the screens.
+                result = await loop.run_in_executor(self._executor, self._make_frame, out,
+                                                    tracking)
         except (GeometryError, ValueError) as exc:
             self.counters.frame_errors += 1
             now = time.monotonic()
@@ -307,19 +333,21 @@ class ServerApp:
                 self.counters.control_errors += 1
                 log.warning("control ignored: %s", exc)
 
-    def _make_frame(self, sample: Any, controls: list) -> tuple:
-        """Mapping, scene and encoding for one sample (None: the tracker is lost); worker thread."""
-        t0 = time.perf_counter()
+    def _map(self, sample: Any, controls: list) -> tuple[Any, str]:
+        """Controls and the mapping for one sample (None: the tracker is lost, the view holds)."""
         self._apply_controls(controls)
         if sample is not None:
-            out = self.mapper.update(sample)
             self._last_sample = sample
-            tracking = out.tracking
-        else:
-            out = self._last_out
-            if controls:
-                out = self.mapper.update(self._last_sample) if self._last_sample else out
-            tracking = "lost"
+            out = self.mapper.update(sample)
+            return out, out.tracking
+        out = self._last_out
+        if controls and self._last_sample is not None:
+            out = self.mapper.update(self._last_sample)
+        return out, "lost"
+
+    def _make_frame(self, out: Any, tracking: str) -> tuple:
+        """Scene and encoding for one mapping output (maybe in the worker thread)."""
+        t0 = time.perf_counter()
         try:
             update = self.scene.update(out)
             self._good_object = out.object_name
@@ -357,7 +385,9 @@ class ServerApp:
         data = encode(frame)
         meshes = {oid: encode(m) for oid, m in update.meshes.items()}
         retain = set(self.scene.geometry)
-        self.counters.compute_ms.append((time.perf_counter() - t0) * 1000.0)
+        ms = (time.perf_counter() - t0) * 1000.0
+        self.counters.compute_ms.append(ms)
+        self._last_compute_ms = ms
         return frame_id, data, meshes, sensor_time, retain
 
     # ------------------------------------------------------------------ status

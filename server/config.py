@@ -207,11 +207,17 @@ def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerCon
     cfg.source = src
     server = _table(data, "server", src)
     _check_keys(server, _SERVER_KEYS, f"{src} [server]")
+    for key in ("listen", "tracker"):
+        if key in server and not isinstance(server[key], str):
+            raise ConfigError(f"{src} [server] {key} must be a string, got {server[key]!r}")
     if "listen" in server:
-        cfg.listen = str(server["listen"])
-        parse_listen(cfg.listen)
+        try:
+            parse_listen(server["listen"])
+        except ConfigError as exc:
+            raise ConfigError(f"{src} [server] listen: {exc}") from None
+        cfg.listen = server["listen"]
     if "tracker" in server:
-        cfg.tracker = str(server["tracker"])
+        cfg.tracker = server["tracker"]
     if "sync" in server:
         if not isinstance(server["sync"], bool):
             raise ConfigError(f"{src} [server] sync must be true or false")
@@ -231,7 +237,9 @@ def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerCon
     scene = _table(data, "scene", src)
     _check_keys(scene, _SCENE_KEYS, f"{src} [scene]")
     if "object" in scene:
-        cfg.object_name = str(scene["object"])
+        if not isinstance(scene["object"], str):
+            raise ConfigError(f"{src} [scene] object must be a string")
+        cfg.object_name = scene["object"]
     if "mode" in scene:
         if scene["mode"] not in ("projection", "slice"):
             raise ConfigError(f"{src} [scene] mode must be projection or slice")

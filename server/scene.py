@@ -144,6 +144,7 @@ class Scene:
         self._objects: list[ObjectUpdate] = []
         self._geometry: dict[str, Mesh3] = {}
         self._capped: dict[str, int] = {}  # finest resolution the cell budget allows
+        self._radii: dict[int, tuple[Shape, float]] = {}
 
     # ------------------------------------------------------------------ public
 
@@ -186,6 +187,32 @@ class Scene:
         if recomputed:
             self.stats.last_compute_ms = ms
         return SceneUpdate(meshes, objects, recomputed, ms)
+
+    def needs_rebuild(self, out: Any) -> bool:
+        """Whether `update(out)` will build something (a shape, a slice index, projection faces,
+        a new level of detail): a cheap forecast, so the caller can run that frame off the loop.
+        """
+        name = getattr(out, "object_name", None) or self.config.object_name
+        shape = self._shape
+        if shape is None or name != self._name:
+            return True
+        view = out.view
+        for part in self._shown_parts(view.mode):
+            if view.mode == "slice" and part.index is None and part.base.cell_size >= 2:
+                return True
+            if view.mode == "projection" and part.base.cell_size == 4 and part.faces is None:
+                return True
+        spec = registry.SPECS.get(name)
+        if self.config.resolution is not None or spec is None or not spec.smooth:
+            return False
+        translation = np.asarray(out.object_translation, dtype=np.float64)
+        needed = self.required_error(view, self._radius(shape) + float(np.linalg.norm(
+            translation)))
+        capped = self._capped.get(name)
+        too_coarse = shape.error > needed and not (capped is not None
+                                                   and shape.resolution >= capped)
+        return too_coarse or (shape.error * self.config.hysteresis < needed
+                              and shape.resolution > 1)
 
     def compute(self, view: View4, rotation: np.ndarray | None = None,
                 translation: np.ndarray | None = None, light: str = "4d") -> dict[str, Mesh3]:
@@ -291,10 +318,16 @@ class Scene:
             raise SceneError(str(exc)) from exc
         return n
 
-    @staticmethod
-    def _radius(shape: Shape) -> float:
-        return max(float(np.sqrt((m.vertices ** 2).sum(axis=1).max(initial=0.0)))
-                   for m in shape.meshes.values())
+    def _radius(self, shape: Shape) -> float:
+        cached = self._radii.get(id(shape))
+        if cached is None or cached[0] is not shape:
+            r = max(float(np.sqrt((m.vertices ** 2).sum(axis=1).max(initial=0.0)))
+                    for m in shape.meshes.values())
+            cached = (shape, r)
+            if len(self._radii) > 16:
+                self._radii.clear()
+            self._radii[id(shape)] = cached
+        return cached[1]
 
     def _use(self, name: str, shape: Shape) -> None:
         parts = {}

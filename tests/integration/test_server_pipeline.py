@@ -1,0 +1,190 @@
+"""The whole server on real sockets: simulated chassis over TCP -> server -> websocket screens."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+
+import msgpack
+import numpy as np
+import pytest
+
+from protocol.display import Control, ErrorCode
+from server.app import ServerApp
+from server.broadcast_client import DisplayProbe
+from server.config import ServerConfig
+from server.fourd.projection import project
+from server.fourd.shapes import registry
+from server.fourd.slicing import slice_mesh
+from server.fourd.view import View4
+from simulators.chassis import SimulatedChassis
+
+RATE = 80.0
+
+
+@contextlib.asynccontextmanager
+async def pipeline(**overrides):
+    chassis = SimulatedChassis("walk", rate_hz=RATE)
+    port = await chassis.start("127.0.0.1", 0)
+    cfg = ServerConfig(tracker=f"tcp://127.0.0.1:{port}", listen="127.0.0.1:0",
+                       status_interval_s=0.25, **overrides)
+    app = ServerApp(cfg)
+    await app.start()
+    try:
+        yield chassis, app
+    finally:
+        await app.stop()
+        await chassis.close()
+
+
+def rss_bytes() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096
+
+
+def direct_geometry(frame, part: str) -> np.ndarray:
+    """The geometry core called directly for the view a frame says it was computed for."""
+    v = frame.view
+    view = View4(frame=v.frame4, mode=v.mode, eye_distance=float(np.linalg.norm(v.eye_4d)),
+                 slice_depth=v.slice_depth)
+    mesh = registry.build("tesseract").meshes[part]
+    if v.mode == "slice":
+        return slice_mesh(mesh, view).vertices
+    return project(mesh, view).mesh.vertices
+
+
+async def test_three_screens_get_every_frame_and_the_cores_geometry():
+    async with pipeline() as (_, app):
+        probes = [DisplayProbe(app.url, f"wall{i}", report=True) for i in range(3)]
+        for p in probes:
+            await p.connect()
+        await asyncio.sleep(0.3)
+        starts = [len(p.state.frame_ids) for p in probes]
+        t0 = time.monotonic()
+        await asyncio.sleep(2.5)
+        elapsed = time.monotonic() - t0
+        for p, start in zip(probes, starts, strict=True):
+            ids = p.state.frame_ids
+            assert all(b > a for a, b in zip(ids, ids[1:], strict=False)), "ids increase"
+            rate = (len(ids) - start) / elapsed
+            assert rate == pytest.approx(RATE, rel=0.1), rate
+            assert p.state.mismatched == 0
+            last = p.state.frames[-1].frame
+            assert last.tracking == "ok" and last.tracker_sequence is not None
+            for part in ("faces", "edges") if last.view.mode == "projection" else ("solid",):
+                got = p.geometry(part)
+                expected = direct_geometry(last, part)
+                assert got.shape == expected.shape
+                np.testing.assert_allclose(got, expected.astype(np.float32), atol=1e-6)
+        # One frame per tracker sample; a sample is superseded only when the frame task is
+        # busy, which on a shared 2-core box with the chassis and three screens in this same
+        # process still happens now and then (the benchmark measures it on its own).
+        assert app.counters.superseded <= 0.08 * app.counters.samples
+        assert app.broadcaster.latency_ms() is not None
+        for p in probes:
+            await p.close()
+
+
+async def test_a_stalled_screen_does_not_slow_the_others_and_memory_stays_flat():
+    # A 3-sphere of 35k tetrahedra: ~100 KB a frame, more than socket buffers hold for 2 s.
+    async with pipeline(object_name="3-sphere", resolution=9) as (_, app):
+        stalled = DisplayProbe(app.url, "stalled", keep_frames=2)
+        live = [DisplayProbe(app.url, f"live{i}", keep_frames=2) for i in range(2)]
+        for p in (stalled, *live):
+            await p.connect()
+        await stalled.wait_for(lambda s: s.frame_ids)
+        stalled.pause_reading()
+        await asyncio.sleep(0.5)
+        before = rss_bytes()
+        counts = [len(p.state.frame_ids) for p in live]
+        await asyncio.sleep(2.0)
+        grown = rss_bytes() - before
+        for p, start in zip(live, counts, strict=True):
+            assert len(p.state.frame_ids) - start >= 0.9 * 2.0 * RATE
+        state = next(c for c in app.broadcaster.client_states() if c.hello.client == "stalled")
+        assert state.frames_replaced > 30  # its slot absorbed the frames it could not take
+        assert grown < 8_000_000, grown  # a queue per client would have grown by ~16 MB
+        stalled.ws.transport.resume_reading()
+        for p in (stalled, *live):
+            await p.close()
+
+
+async def test_garbage_gets_an_error_and_the_others_are_unaffected():
+    async with pipeline() as (_, app):
+        good = DisplayProbe(app.url, "good")
+        bad = DisplayProbe(app.url, "bad")
+        for p in (good, bad):
+            await p.connect()
+        await asyncio.sleep(0.2)
+        start = len(good.state.frame_ids)
+        t0 = time.monotonic()
+        for payload in (b"\x00\xff garbage", msgpack.packb({"type": "stats", "frame_id": -4}),
+                        "text"):
+            await bad.send_raw(payload)
+        assert await bad.wait_for(lambda s: len(s.errors) == 3)
+        assert [e.code for e in bad.state.errors] == [
+            ErrorCode.BAD_MSGPACK, ErrorCode.BAD_FIELD, ErrorCode.NOT_BINARY]
+        await asyncio.sleep(1.0)
+        elapsed = time.monotonic() - t0
+        assert len(good.state.frame_ids) - start >= 0.85 * elapsed * RATE
+        assert not good.state.errors
+        # The bad client is still connected and still served.
+        n = len(bad.state.frame_ids)
+        assert await bad.wait_for(lambda s: len(s.frame_ids) > n + 10)
+        assert app.broadcaster.counters.malformed == 3
+        for p in (good, bad):
+            await p.close()
+
+
+async def test_control_is_refused_without_the_token_and_applied_with_it():
+    async with pipeline(control_token="letmein") as (_, app):
+        screen = DisplayProbe(app.url, "screen")
+        panel = DisplayProbe(app.url, "panel", role="control")
+        for p in (screen, panel):
+            await p.connect()
+        await panel.send(Control(draw_mode="wireframe"))
+        assert await panel.wait_for(lambda s: s.errors)
+        assert panel.state.errors[0].code == ErrorCode.UNAUTHORIZED
+        await asyncio.sleep(0.2)
+        assert app.mapper.draw_mode == "polygon"
+        assert any(o.draw_mode != "wireframe" for o in screen.state.frames[-1].frame.objects)
+        await panel.send(Control(draw_mode="wireframe", token="letmein"))
+        assert await screen.wait_for(lambda s: s.frames and all(
+            o.draw_mode == "wireframe" for o in s.frames[-1].frame.objects))
+        assert app.broadcaster.counters.controls_refused == 1
+        for p in (screen, panel):
+            await p.close()
+
+
+async def test_tracker_killed_and_restarted_lost_then_ok_without_a_server_restart():
+    async with pipeline() as (chassis, app):
+        port = chassis.port
+        screen = DisplayProbe(app.url, "screen")
+        monitor = DisplayProbe(app.url, "monitor", role="monitor")
+        for p in (screen, monitor):
+            await p.connect()
+        assert await screen.wait_for(lambda s: s.frames and s.frames[-1].frame.tracking == "ok")
+        await chassis.close()  # the chassis goes away
+        assert await screen.wait_for(
+            lambda s: s.frames[-1].frame.tracking == "lost", timeout=3.0)
+        lost_frame = screen.state.frames[-1].frame
+        held = lost_frame.view.frame4.copy()
+        n = len(screen.state.frame_ids)
+        await asyncio.sleep(0.5)
+        assert len(screen.state.frame_ids) > n  # frames keep coming, saying lost
+        np.testing.assert_array_equal(screen.state.frames[-1].frame.view.frame4, held)
+        assert await monitor.wait_for(lambda s: s.statuses and s.statuses[-1].tracking == "lost")
+        revived = SimulatedChassis("walk", rate_hz=RATE)
+        await revived.start("127.0.0.1", port)
+        try:
+            assert await screen.wait_for(
+                lambda s: s.frames[-1].frame.tracking == "ok", timeout=5.0)
+            ids = screen.state.frame_ids
+            assert all(b > a for a, b in zip(ids, ids[1:], strict=False))
+            assert app.source.counters.reconnects >= 1
+            assert screen.ws.state.name == "OPEN"  # the same connection throughout
+        finally:
+            for p in (screen, monitor):
+                await p.close()
+            await revived.close()

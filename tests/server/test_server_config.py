@@ -1,0 +1,108 @@
+"""Server configuration: files (the client's deploy files too), errors that name the key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from server.config import ConfigError, ServerConfig, load_config, parse_listen
+
+DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
+
+
+def test_defaults_are_the_desk_monitor_on_loopback():
+    cfg = ServerConfig()
+    assert cfg.listen_host_port() == ("127.0.0.1", 8765)
+    name, width, height, ppm = cfg.largest_wall()
+    assert (name, width, height) == ("desk", pytest.approx(0.6), pytest.approx(0.34))
+    assert ppm == pytest.approx(max(1280 / 0.6, 720 / 0.34))
+    centre, size = cfg.placement()
+    assert centre == pytest.approx((0.0, 1.17, -0.6))  # the middle of the screen
+    assert size == pytest.approx(0.15 * 0.34)
+    assert set(cfg.room()["walls"]) == {"desk"}
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("127.0.0.1:8765", ("127.0.0.1", 8765)),
+    ("0.0.0.0:9000", ("0.0.0.0", 9000)),
+    (":0", ("127.0.0.1", 0)),
+    ("8765", ("127.0.0.1", 8765)),
+    ("[::1]:8765", ("::1", 8765)),
+])
+def test_listen_addresses(text, expected):
+    assert parse_listen(text) == expected
+
+
+@pytest.mark.parametrize("text", ["localhost", "1.2.3.4:x", "1.2.3.4:70000", "a:b:c"])
+def test_bad_listen_addresses(text):
+    with pytest.raises(ConfigError):
+        parse_listen(text)
+
+
+def test_the_clients_cave_file_gives_four_walls_and_a_room_centre():
+    cfg = load_config(DEPLOY / "cave-4wall.toml")
+    assert set(cfg.walls) == {"front", "left", "right", "floor"}
+    _, width, height, ppm = cfg.largest_wall()
+    assert (width, height) == (pytest.approx(3.0), pytest.approx(3.0))
+    assert ppm == pytest.approx(1920 / 3.0)  # [client] size is every wall's default
+    centre, _ = cfg.placement()
+    assert centre[1] == 1.5
+
+
+def test_a_server_file(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text("""
+[server]
+listen = "0.0.0.0:9001"
+tracker = "tcp://10.0.0.5:6000"
+sync = true
+control_token = "abc"
+[scene]
+object = "3-sphere"
+mode = "slice"
+positions = "float16"
+max_error_px = 1.0
+center_m = [0, 1.5, 0]
+[mapping]
+radius_m = 1.2
+home_m = [0, 1.7, 0]
+[walls.front]
+lower_left = [-1.5, 0.0, -1.5]
+lower_right = [1.5, 0.0, -1.5]
+upper_left = [-1.5, 3.0, -1.5]
+size = [1400, 1050]
+""")
+    cfg = load_config(path)
+    assert (cfg.listen, cfg.tracker, cfg.sync, cfg.control_token) == (
+        "0.0.0.0:9001", "tcp://10.0.0.5:6000", True, "abc")
+    assert (cfg.object_name, cfg.mode, cfg.positions_dtype, cfg.max_error_px) == (
+        "3-sphere", "slice", "float16", 1.0)
+    assert cfg.mapping == {"radius_m": 1.2, "home_m": (0.0, 1.7, 0.0)}
+    assert cfg.largest_wall()[3] == pytest.approx(1400 / 3.0)
+    assert cfg.placement()[0] == (0, 1.5, 0)
+
+
+@pytest.mark.parametrize(("body", "needle"), [
+    ("[server]\nlisten = 5\n", "listen"),
+    ("[server]\nsync = 1\n", "sync"),
+    ("[server]\nbogus = 1\n", "bogus"),
+    ("[scene]\nmode = 'sideways'\n", "mode"),
+    ("[scene]\nmax_error_px = -1\n", "max_error_px"),
+    ("[walls.w]\nlower_left = [0, 0, 0]\n", "lower_right"),
+    ("[walls.w]\nlower_left = [0,0,0]\nlower_right = [0,0,0]\nupper_left = [0,1,0]\n",
+     "zero-length"),
+    ("[mapping]\nradius_m = 'big'\n", "radius_m"),
+    ("not toml at all [", "TOML"),
+])
+def test_bad_files_name_the_key(tmp_path, body, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(body)
+    with pytest.raises(ConfigError) as exc:
+        load_config(path)
+    assert needle in str(exc.value) and str(path) in str(exc.value)
+
+
+def test_missing_file():
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config("/nonexistent/hypercave.toml")
