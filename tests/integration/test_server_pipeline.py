@@ -95,7 +95,8 @@ async def test_a_stalled_screen_does_not_slow_the_others_and_memory_stays_flat()
             await p.connect()
         await stalled.wait_for(lambda s: s.frame_ids)
         stalled.pause_reading()
-        await asyncio.sleep(0.5)
+        # Past the walk's first button press (slice mode at 0.7 s): both modes' caches built.
+        await asyncio.sleep(1.2)
         before = rss_bytes()
         counts = [len(p.state.frame_ids) for p in live]
         await asyncio.sleep(2.0)

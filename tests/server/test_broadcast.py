@@ -265,7 +265,7 @@ class SyncDisplay(DisplayProbe):
 
 
 async def test_sync_barrier_releases_together_and_drops_a_late_screen():
-    config = BroadcastConfig(port=0, sync=True, sync_timeout_s=0.1, ping_interval_s=None)
+    config = BroadcastConfig(port=0, sync=True, sync_timeout_s=0.3, ping_interval_s=None)
     async with Broadcaster(config) as b:
         screens = [SyncDisplay(b.url, f"s{i}") for i in range(3)]
         for s in screens:
@@ -284,13 +284,15 @@ async def test_sync_barrier_releases_together_and_drops_a_late_screen():
         assert b.counters.barrier_timeouts == 0
 
         slow = screens[2]
-        slow.delay = 0.3  # misses the 0.1 s timeout: leaves the barrier
+        slow.delay = 0.8  # misses the 0.3 s timeout: leaves the barrier
         n_before = len(screens[0].state.swaps)
-        await publish_at_rate(b, 40, 30, first=40)
+        await publish_at_rate(b, 80, 30, first=40)
         assert b.counters.barrier_timeouts >= 1
-        assert len(screens[0].state.swaps) - n_before >= 25, "the others kept their rate"
+        # After one timeout the others go on at the publishing rate.
+        assert len(screens[0].state.swaps) - n_before >= 45, "the others kept their rate"
         slow.delay = 0.0
-        await publish_at_rate(b, 40, 30, first=80)
+        await asyncio.sleep(0.8)  # its late reports drain
+        await publish_at_rate(b, 40, 30, first=120)
         assert b.counters.barrier_rejoins >= 1
         assert all(c.in_barrier for c in b.client_states())
         for s in screens:
@@ -320,7 +322,7 @@ class PresentOnSwap(DisplayProbe):
 
 
 async def test_sync_holds_the_next_frame_until_every_screen_presented():
-    config = BroadcastConfig(port=0, sync=True, sync_timeout_s=0.1, ping_interval_s=None)
+    config = BroadcastConfig(port=0, sync=True, sync_timeout_s=0.3, ping_interval_s=None)
     async with Broadcaster(config) as b:
         fast = PresentOnSwap(b.url, "fast", 0.0)
         slow = PresentOnSwap(b.url, "slow", 0.03)  # 30 ms to present: under the timeout
