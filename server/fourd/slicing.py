@@ -412,7 +412,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
         ge = ce
     n_vert = len(verts)
     key = ge + n_vert
-    touching = not np.take(sc, mixed, axis=0).all()
+    touching = not sc.all()  # any vertex on the hyperplane (a superset check: cheaper)
     if touching:
         ea, eb = index.edges[ge, 0], index.edges[ge, 1]
         za, zb = s_of(ea) == 0, s_of(eb) == 0
@@ -443,7 +443,11 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     sa, sb = s_of(ea_u), s_of(eb_u)
     t[on_edge] = sa / (sa - sb)
     f3 = np.ascontiguousarray(frame[:3].T)
-    ya, yb = np.take(verts, a, axis=0) @ f3, np.take(verts, b, axis=0) @ f3
+    if rows is None and 2 * len(verts) < len(ukeys):
+        frame_coords = verts @ f3  # every vertex once, then 3D rows gathered
+        ya, yb = np.take(frame_coords, a, axis=0), np.take(frame_coords, b, axis=0)
+    else:
+        ya, yb = np.take(verts, a, axis=0) @ f3, np.take(verts, b, axis=0) @ f3
     out_v = ya + t[:, None] * (yb - ya)
     scalars = {}
     for name, v in index.scalars.items():
