@@ -31,7 +31,10 @@ async def run_tracker_demo(duration: float | None, *, script: str = "walk", rate
     from simulators.faults import FaultSchedule, parse_faults
 
     out = out or sys.stdout
-    chassis = SimulatedChassis(script, rate_hz=rate, faults=FaultSchedule(parse_faults(faults)))
+    # No final spin: in one process with the client (and later server and viewer) the event
+    # loop is shared, and sub-millisecond send times buy nothing here.
+    chassis = SimulatedChassis(script, rate_hz=rate, faults=FaultSchedule(parse_faults(faults)),
+                               spin_s=0.0)
     port = await chassis.start("127.0.0.1", 0)
     client = TrackerClient("127.0.0.1", port, rate_hz=rate)
     tty = out.isatty()
