@@ -107,7 +107,8 @@ def run(quick: bool) -> None:
 
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for label, data in results.items():
-        for col, style in ((2, "o-"), (1, "x:")):
+        # refined vertices sit at machine precision (in the table); plotting them hides the rest
+        for col, style in ((2, "o-"),) if label == "slice + refine" else ((2, "o-"), (1, "x:")):
             ax.loglog([d[3] for d in data], [d[col] for d in data], style,
                       label=f"{label} ({'surface' if col == 2 else 'vertex'} error)")
         for d in data:
