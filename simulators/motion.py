@@ -17,7 +17,7 @@ import numpy as np
 
 from protocol.motionstar.frames import quat_multiply, quat_normalise
 
-HEAD_HEIGHT_M = 1.70
+HEAD_HEIGHT_M = 1.60  # the mapping's default home height, so scripts start at the identity view
 #: The walk goes this far out: beyond pi*R for R = 0.95 m (a 3 m CAVE walk to the antipode),
 #: with 20 % margin: 1.2 * pi * 0.95 = 3.58 m.
 WALK_OUT_M = 3.6

@@ -30,7 +30,7 @@ def test_track_json_against_a_simulate_process(capsys, tmp_path):
             head = r["sensors"][0]
             assert set(head) == {"address", "position_m", "quaternion_wxyz", "buttons"}
             x, y, z = head["position_m"]
-            assert abs((x * x + z * z) ** 0.5 - 1.2) < 1e-3 and abs(y - 1.7) < 1e-3
+            assert abs((x * x + z * z) ** 0.5 - 1.2) < 1e-3 and abs(y - 1.6) < 1e-3
         assert [r["seq"] for r in rows] == list(range(rows[0]["seq"], rows[0]["seq"] + 5))
         # The recording plays back as a motion script (simulate --script FILE).
         from simulators.motion import make_script
