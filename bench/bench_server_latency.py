@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import multiprocessing as mp
+import os
 import time
 
 import numpy as np
@@ -62,6 +63,76 @@ def _server_process(tracker: str, obj: str, mode: str, resolution, port_out, sto
         await app.stop()
 
     asyncio.run(main())
+
+
+def _peer_process(size: int, port_out, stop) -> None:  # noqa: ANN001
+    """The peer: a bare websockets server sending `size` bytes stamped with the monotonic time
+    of the send to every connection at 80 Hz: what this machine allows, with no hypercave."""
+    import struct
+
+    from websockets.asyncio.server import serve
+
+    clients: set = set()
+
+    async def handler(ws) -> None:  # noqa: ANN001
+        clients.add(ws)
+        try:
+            await ws.wait_closed()
+        finally:
+            clients.discard(ws)
+
+    async def main() -> None:
+        async with serve(handler, "127.0.0.1", 0, compression=None) as server:
+            port_out.send(next(iter(server.sockets)).getsockname()[1])
+            t0 = time.monotonic()
+            k = 0
+            while not stop.is_set():
+                k += 1
+                await asyncio.sleep(max(0.0, t0 + k / RATE - time.monotonic()))
+                data = struct.pack("<d", time.monotonic()) + bytes(size - 8)
+                for ws in list(clients):
+                    try:
+                        await ws.send(data)
+                    except Exception:  # noqa: BLE001 - a closing peer client
+                        clients.discard(ws)
+
+    asyncio.run(main())
+
+
+def measure_peer(clients: int, duration: float, size: int = 1800, warmup: float = 1.0) -> dict:
+    """The same screens against the bare peer server: p50 / p99 of send -> received."""
+    import struct
+
+    from websockets.asyncio.client import connect
+
+    ctx = mp.get_context("spawn")
+    stop = ctx.Event()
+    port_rx, port_tx = ctx.Pipe(duplex=False)
+    peer = ctx.Process(target=_peer_process, args=(size, port_tx, stop))
+    peer.start()
+    lat: list[float] = []
+    try:
+        port = port_rx.recv()
+
+        async def one() -> None:
+            async with connect(f"ws://127.0.0.1:{port}", compression=None) as ws:
+                start = time.monotonic()
+                while time.monotonic() - start < warmup + duration:
+                    data = await ws.recv()
+                    t = time.monotonic()
+                    if t - start >= warmup:
+                        lat.append((t - struct.unpack_from("<d", data)[0]) * 1000.0)
+
+        async def all_screens() -> None:
+            await asyncio.gather(*(one() for _ in range(clients)))
+
+        asyncio.run(all_screens())
+    finally:
+        stop.set()
+        peer.join(10)
+    a = np.array(lat) if lat else np.array([np.nan])
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+            "max": float(a.max())}
 
 
 async def _screens(url: str, n: int, duration: float, warmup: float,
@@ -184,6 +255,11 @@ def run(quick: bool) -> None:
                          int(r["bytes"])])
             print(f"{scene} x{n}: p50 {r['p50']:.2f} p99 {r['p99']:.2f} ms, "
                   f"{r['rate_hz']:.1f} Hz, superseded {r['superseded']}", flush=True)
+    for n in counts:
+        peer = measure_peer(n, duration)
+        rows.append(["peer: bare websockets 1.8 kB", n, 80.0, peer["p50"], peer["p99"],
+                     peer["max"], "", "", "", "", "", "", "", 1800])
+        print(f"peer x{n}: p50 {peer['p50']:.2f} p99 {peer['p99']:.2f} ms", flush=True)
     worst16 = [r for r in results if r["clients"] == max(counts)]
     ok = all(r["p99"] < 5.0 and r["superseded"] == 0 for r in worst16)
     notes = [
@@ -200,6 +276,9 @@ def run(quick: bool) -> None:
         "encoded -> decoded by a screen; on a shared 2-core box the tail comes from processes "
         "waiting for a core, in every hop alike",
         "bytes/frame: every message a screen received per frame (a slice's new mesh included)",
+        "peer rows: a bare websockets server in its own process sending 1.8 kB stamped "
+        "messages at 80 Hz to the same screens: the floor this machine's scheduler allows",
+        f"load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores",
     ]
     write_results("server_latency",
                   ["scene", "screens", "Hz/screen", "p50 ms", "p99 ms", "max ms", "superseded",
