@@ -279,8 +279,7 @@ class ServerApp:
                 # The tracker is quiet: say so, holding the view, at a low rate.
                 self._tracking = "lost"
                 wait = self.lost_frame_interval_s
-                if self._last_out is not None:
-                    await self._publish(loop, None)
+                await self._publish(loop, None)
                 continue
             self._wake.clear()
             wait = self.config.lost_after_s
@@ -341,8 +340,10 @@ class ServerApp:
             out = self.mapper.update(sample)
             return out, out.tracking
         out = self._last_out
-        if controls and self._last_sample is not None:
-            out = self.mapper.update(self._last_sample)
+        if out is None or controls:
+            # No sample yet (the chassis is not there) or a control while lost: the mapper's
+            # view for its current state, so screens show the object and "lost" at once.
+            out = self.mapper.output()
         return out, "lost"
 
     def _make_frame(self, out: Any, tracking: str) -> tuple:
@@ -459,8 +460,19 @@ def run_server(config: ServerConfig, status_out: TextIO | None = sys.stderr) -> 
         app_holder["app"] = app
         await app.serve_forever()
 
+    async def main_with_signals() -> None:
+        import signal
+
+        task = asyncio.current_task()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+                loop.add_signal_handler(sig, task.cancel)  # a service stop: a clean exit
+        with contextlib.suppress(asyncio.CancelledError):
+            await main()
+
     try:
-        asyncio.run(main())
+        asyncio.run(main_with_signals())
     except KeyboardInterrupt:
         pass
     finally:

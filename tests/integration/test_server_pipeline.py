@@ -189,3 +189,21 @@ async def test_tracker_killed_and_restarted_lost_then_ok_without_a_server_restar
             for p in (screen, monitor):
                 await p.close()
             await revived.close()
+
+
+async def test_no_chassis_at_start_screens_see_the_object_and_lost():
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        dead = s.getsockname()[1]
+    app = ServerApp(ServerConfig(tracker=f"tcp://127.0.0.1:{dead}", listen="127.0.0.1:0"))
+    await app.start()
+    try:
+        async with DisplayProbe(app.url, "screen") as screen:
+            assert await screen.wait_for(lambda s: len(s.frames) >= 3, timeout=3.0)
+            assert {f.frame.tracking for f in screen.state.frames} == {"lost"}
+            assert set(screen.state.meshes) == {"faces", "edges"}
+            assert screen.state.mismatched == 0
+    finally:
+        await app.stop()
