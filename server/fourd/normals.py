@@ -5,8 +5,12 @@ vector of Eq. 5), the gradient of an implicit hypersurface (3-sphere, superquadr
 volume-weighted average of the cell normals of a general tetrahedral mesh. Cells are first
 oriented consistently (neighbours induce opposite orientations on their shared face) and each
 connected piece is then turned outward (positive enclosed volume), so that averaged normals
-never cancel and point outward where there is an outside. Triangle meshes in 3D get the same
-treatment (the 3D comparison lighting uses it).
+never cancel and point outward where there is an outside.
+
+One convention: `cross4` is the geometry core's `transforms.cross4` (X . y = det[a; b; c; y]),
+and "outward" means cross4(p1-p0, p2-p0, p3-p0) points out of the object, the winding every
+registry mesh already has (so `orient_cells` leaves those meshes as they are). Triangle meshes
+in 3D get the same treatment (the 3D comparison lighting uses it).
 """
 
 from __future__ import annotations
@@ -16,27 +20,9 @@ import weakref
 import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
+from server.fourd.transforms import cross4
 
 _TINY = 1e-300
-
-
-def cross4(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """The 4D cross product: n with v . n = det[v, a, b, c] (columns) for every v (Eq. 5)."""
-    a, b, c = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float), np.asarray(c, float))
-    if a.shape[-1] != 4:
-        raise GeometryError(f"cross4 needs 4-vectors, got shape {a.shape}")
-    # 2x2 minors of the (b, c) columns, then cofactors of the first column.
-    m01 = b[..., 0] * c[..., 1] - b[..., 1] * c[..., 0]
-    m02 = b[..., 0] * c[..., 2] - b[..., 2] * c[..., 0]
-    m03 = b[..., 0] * c[..., 3] - b[..., 3] * c[..., 0]
-    m12 = b[..., 1] * c[..., 2] - b[..., 2] * c[..., 1]
-    m13 = b[..., 1] * c[..., 3] - b[..., 3] * c[..., 1]
-    m23 = b[..., 2] * c[..., 3] - b[..., 3] * c[..., 2]
-    n0 = a[..., 1] * m23 - a[..., 2] * m13 + a[..., 3] * m12
-    n1 = a[..., 0] * m23 - a[..., 2] * m03 + a[..., 3] * m02
-    n2 = a[..., 0] * m13 - a[..., 1] * m03 + a[..., 3] * m01
-    n3 = a[..., 0] * m12 - a[..., 1] * m02 + a[..., 2] * m01
-    return np.stack([n0, -n1, n2, -n3], axis=-1)
 
 
 def normalize(v: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
@@ -51,9 +37,15 @@ def normalize(v: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
 
 
 def diffuse_eq5(light: np.ndarray, p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Hanson Eq. 5: det[L, P, Q, R] / (|L| |cofactor L|), clipped at zero (unit I_0)."""
+    """Hanson Eq. 5 in the core's orientation: det[P; Q; R; L] / (|L| |cross4(P, Q, R)|), >= 0.
+
+    det[P; Q; R; L] = L . cross4(P, Q, R): tangents ordered as a tetrahedron's edges
+    (p1 - p0, p2 - p0, p3 - p0) of a mesh wound the core's way give the outward side. The
+    paper prints the light in the first column, Det[L, P, Q, R] = -det[P; Q; R; L]: the same
+    equation for the tangents listed in the opposite order.
+    """
     light, p, q, r = np.broadcast_arrays(*(np.asarray(x, float) for x in (light, p, q, r)))
-    det = np.linalg.det(np.stack([light, p, q, r], axis=-1))
+    det = np.linalg.det(np.stack([p, q, r, light], axis=-2))
     h = np.linalg.norm(light, axis=-1) * np.linalg.norm(cross4(p, q, r), axis=-1)
     return np.maximum(0.0, np.divide(det, h, out=np.zeros_like(det), where=h > _TINY))
 

@@ -33,7 +33,7 @@ def quaternion_tangents(x: np.ndarray):
     p = np.stack([-b, a, d, -c], 1)
     q = np.stack([-c, -d, a, b], 1)
     r = np.stack([-d, c, -b, a], 1)
-    return p, q, r
+    return q, p, r
 
 
 def test_3sphere_directional_diffuse_is_max_n_dot_l_and_matches_eq5():

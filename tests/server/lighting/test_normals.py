@@ -25,14 +25,34 @@ RNG = np.random.default_rng(7)
 def test_cross4_is_the_cofactor_vector_of_the_determinant():
     a, b, c, v = RNG.normal(size=(4, 50, 4))
     n = cross4(a, b, c)
-    det = np.linalg.det(np.stack([v, a, b, c], axis=-1))
+    det = np.linalg.det(np.stack([a, b, c, v], axis=-2))
     assert np.allclose(np.einsum("ij,ij->i", v, n), det, atol=1e-12)
     for t in (a, b, c):
         assert np.allclose(np.einsum("ij,ij->i", t, n), 0.0, atol=1e-12)
-    # The standard basis: e1 x e2 x e3 is -e4 by det[v, e1, e2, e3] = -v4.
+    # The core's convention, X . y = det[a; b; c; y]: e1 x e2 x e3 = e4, e2 x e3 x e4 = -e1.
     e = np.eye(4)
-    assert np.allclose(cross4(e[0], e[1], e[2]), [0, 0, 0, -1])
-    assert np.allclose(cross4(e[1], e[2], e[3]), [1, 0, 0, 0])
+    assert np.allclose(cross4(e[0], e[1], e[2]), [0, 0, 0, 1])
+    assert np.allclose(cross4(e[1], e[2], e[3]), [-1, 0, 0, 0])
+
+
+def test_one_cross_product_in_the_core():
+    from server.fourd import transforms
+
+    assert cross4 is transforms.cross4
+
+
+@pytest.mark.parametrize("name, res", [("3-sphere", 3), ("tesseract", 2), ("superquadric", 3),
+                                       ("timeseries", 2)])
+def test_registry_winding_is_already_outward_for_the_normals(name, res):
+    from server.fourd.shapes import build
+
+    mesh = build(name, res).meshes["solid"]
+    # orient_cells turns pieces so cross4(p1-p0, p2-p0, p3-p0) points out: the registry's
+    # winding, so it changes nothing, and the averaged normals point away from the centre.
+    assert np.array_equal(orient_cells(mesh.vertices, mesh.cells), mesh.cells)
+    n = vertex_normals(mesh.vertices, mesh.cells, orient=False)
+    if name != "timeseries":
+        assert np.einsum("ij,ij->i", n, mesh.vertices).min() > 0
 
 
 def test_eq5_equals_eq3_with_the_cross_product_normal():
