@@ -138,10 +138,16 @@ def measure_peer(clients: int, duration: float, size: int = 1800, warmup: float 
 async def _screens(url: str, n: int, duration: float, warmup: float,
                    mark) -> list[list[tuple]]:  # noqa: ANN001
     """n display connections; per screen a list of (tracker sequence, monotonic decoded, bytes)."""
+    import gc
+
     from websockets.asyncio.client import connect
 
     from protocol.display import MAX_MESSAGE_BYTES, SUBPROTOCOL, Frame, Hello, decode, encode
 
+    # The harness, like the server, keeps its start-up objects out of the collector's walks,
+    # so that its own pauses do not count as the server's latency.
+    gc.collect()
+    gc.freeze()
     records: list[list[tuple]] = [[] for _ in range(n)]
     pending = [0] * n
     start = time.monotonic()
@@ -276,6 +282,9 @@ def run(quick: bool) -> None:
         "encoded -> decoded by a screen; on a shared 2-core box the tail comes from processes "
         "waiting for a core, in every hop alike",
         "bytes/frame: every message a screen received per frame (a slice's new mesh included)",
+        "server and screens run with gc.freeze() after start-up (ServerConfig.gc_freeze): "
+        "without it, full collections walking the start-up objects gave p99 25-35 ms with "
+        "one screen",
         "peer rows: a bare websockets server in its own process sending 1.8 kB stamped "
         "messages at 80 Hz to the same screens: the floor this machine's scheduler allows",
         f"load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores",

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import json
 import logging
 import math
@@ -192,6 +193,11 @@ class ServerApp:
         """Bind the display server and start the tracker, frame and status tasks."""
         await self.broadcaster.start()
         self._started = True
+        if self.config.gc_freeze:
+            # Everything built so far (modules, shapes, tables) lives as long as the server:
+            # out of the collector's sight, a full collection no longer walks it mid-frame.
+            gc.collect()
+            gc.freeze()
         self._tasks = [
             asyncio.create_task(self._tracker_loop(), name="hypercave-tracker"),
             asyncio.create_task(self._frame_loop(), name="hypercave-frames"),

@@ -93,6 +93,7 @@ class ServerConfig:
     status_interval_s: float = 1.0
     lost_after_s: float = 0.25
     log_json: bool = False
+    gc_freeze: bool = True  # move start-up objects out of the garbage collector's walks
 
     def listen_host_port(self) -> tuple[str, int]:
         """(host, port) of `listen` ("HOST:PORT", "[v6]:PORT" or ":PORT" for loopback)."""
