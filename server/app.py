@@ -22,6 +22,9 @@ In process (what `hypercave demo` does)::
     await app.start()            # binds; app.url is ws://127.0.0.1:PORT
     ...                          # connect viewers to app.url
     await app.stop()
+
+From a thread that is not running asyncio (a window's main loop): `ServerThread(config)
+.start()` ... `.stop()`; `run_server(config)` is `hypercave serve` (until Ctrl-C / SIGTERM).
 """
 
 from __future__ import annotations
@@ -485,3 +488,72 @@ def run_server(config: ServerConfig, status_out: TextIO | None = sys.stderr) -> 
         if status_out is not None and status_out.isatty():
             status_out.write("\n")
     return 0
+
+
+class ServerThread:
+    """The server on its own event loop in a background thread, for a process whose main thread
+    belongs to something else (a window): `start()` returns once it listens, `stop()` ends it.
+
+        server = ServerThread(ServerConfig(listen="127.0.0.1:0")).start()
+        ...  # connect viewers to server.url
+        server.stop()
+    """
+
+    def __init__(self, config: ServerConfig | None = None, *, source: Any = None,
+                 status_out: TextIO | None = None) -> None:
+        self.config = config or ServerConfig()
+        self._source = source
+        self._status_out = status_out
+        self.app: ServerApp | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._thread: Any = None
+        self._ready: Any = None
+        self._error: BaseException | None = None
+        self._done: asyncio.Event | None = None
+
+    @property
+    def url(self) -> str:
+        """ws://HOST:PORT of the running server."""
+        assert self.app is not None, "start() first"
+        return self.app.url
+
+    def start(self, timeout: float = 30.0) -> ServerThread:
+        """Start the thread and wait until the server listens (raises what start raised)."""
+        import threading
+
+        self._ready = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="hypercave-server", daemon=True)
+        self._thread.start()
+        if not self._ready.wait(timeout):
+            raise TimeoutError(f"the server did not start within {timeout} s")
+        if self._error is not None:
+            raise self._error
+        return self
+
+    def _run(self) -> None:
+        async def main() -> None:
+            self._loop = asyncio.get_running_loop()
+            self._done = asyncio.Event()
+            try:
+                self.app = ServerApp(self.config, source=self._source,
+                                     status_out=self._status_out)
+                await self.app.start()
+            except BaseException as exc:  # noqa: BLE001 - handed to the starting thread
+                self._error = exc
+                self._ready.set()
+                return
+            self._ready.set()
+            try:
+                await self._done.wait()
+            finally:
+                await self.app.stop()
+
+        asyncio.run(main())
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """Stop the server and join the thread."""
+        if self._loop is not None and self._done is not None and not self._loop.is_closed():
+            with contextlib.suppress(RuntimeError):
+                self._loop.call_soon_threadsafe(self._done.set)
+        if self._thread is not None:
+            self._thread.join(timeout)

@@ -207,3 +207,27 @@ async def test_no_chassis_at_start_screens_see_the_object_and_lost():
             assert screen.state.mismatched == 0
     finally:
         await app.stop()
+
+
+def test_server_thread_starts_serves_and_stops():
+    from server.app import ServerThread
+
+    async def one_frame(url: str) -> int:
+        async with DisplayProbe(url, "screen") as screen:
+            assert await screen.wait_for(lambda s: len(s.frames) >= 5)
+            return screen.state.frames[-1].frame.frame_id
+
+    server = ServerThread(ServerConfig(listen="127.0.0.1:0")).start()
+    try:
+        assert asyncio.run(one_frame(server.url)) >= 4
+    finally:
+        server.stop()
+    assert not server._thread.is_alive()
+    with pytest.raises(Exception, match="cannot listen"):
+        # the same port again while something holds it
+        import socket
+
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            s.listen()
+            ServerThread(ServerConfig(listen=f"127.0.0.1:{s.getsockname()[1]}")).start()
