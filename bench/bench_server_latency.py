@@ -261,11 +261,13 @@ def run(quick: bool) -> None:
                          int(r["bytes"])])
             print(f"{scene} x{n}: p50 {r['p50']:.2f} p99 {r['p99']:.2f} ms, "
                   f"{r['rate_hz']:.1f} Hz, superseded {r['superseded']}", flush=True)
-    for n in counts:
-        peer = measure_peer(n, duration)
-        rows.append(["peer: bare websockets 1.8 kB", n, 80.0, peer["p50"], peer["p99"],
-                     peer["max"], "", "", "", "", "", "", "", 1800])
-        print(f"peer x{n}: p50 {peer['p50']:.2f} p99 {peer['p99']:.2f} ms", flush=True)
+    for size in (1800, 64000):
+        for n in counts:
+            peer = measure_peer(n, duration, size=size)
+            rows.append([f"peer: bare websockets {size / 1000:.1f} kB", n, 80.0, peer["p50"],
+                         peer["p99"], peer["max"], "", "", "", "", "", "", "", size])
+            print(f"peer {size} B x{n}: p50 {peer['p50']:.2f} p99 {peer['p99']:.2f} ms",
+                  flush=True)
     worst16 = [r for r in results if r["clients"] == max(counts)]
     ok = all(r["p99"] < 5.0 and r["superseded"] == 0 for r in worst16)
     notes = [
@@ -285,8 +287,9 @@ def run(quick: bool) -> None:
         "server and screens run with gc.freeze() after start-up (ServerConfig.gc_freeze): "
         "without it, full collections walking the start-up objects gave p99 25-35 ms with "
         "one screen",
-        "peer rows: a bare websockets server in its own process sending 1.8 kB stamped "
-        "messages at 80 Hz to the same screens: the floor this machine's scheduler allows",
+        "peer rows: a bare websockets server in its own process sending stamped messages of "
+        "a tesseract frame's size (1.8 kB) and of a slice's mesh (64 kB) at 80 Hz to the same "
+        "screens: the floor this machine and websockets allow",
         f"load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores",
     ]
     write_results("server_latency",
