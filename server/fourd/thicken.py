@@ -24,6 +24,7 @@ import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh4
 from server.fourd.normals import bfs_tree, connected_labels, normalize
+from server.fourd.transforms import cross4
 
 _EYE4 = np.eye(4)
 
@@ -296,6 +297,18 @@ _SPLIT_A = np.array([[0, 1, 2, 5], [0, 1, 5, 4], [0, 4, 5, 3]])  # opposite quad
 _SPLIT_B = np.array([[0, 1, 2, 4], [0, 4, 2, 5], [0, 4, 5, 3]])  # opposite quad cut v2-w1
 
 
+def orient_along_normals(vertices: np.ndarray, tets: np.ndarray, normals: np.ndarray
+                         ) -> np.ndarray:
+    """Tetrahedra wound the core's way: cross4(p1-p0, p2-p0, p3-p0) along their vertices' mean
+    exact normal (outward from the thickened object), so slices come out oriented too."""
+    p = vertices[tets]
+    x = cross4(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0])
+    flip = np.einsum("ij,ij->i", x, normals[tets].sum(axis=1)) < 0
+    out = tets.copy()
+    out[flip, 2], out[flip, 3] = tets[flip, 3], tets[flip, 2]
+    return out
+
+
 def split_prisms(prisms: np.ndarray) -> np.ndarray:
     """Tetrahedra (3P, 4) of prisms (P, 6) given as global ids (v0, v1, v2, w0, w1, w2)."""
     first = np.argmin(prisms, axis=1)
@@ -349,10 +362,11 @@ def thicken_surface(
         [ring(tri[:, 0], None, s), ring(tri[:, 1], e_ab, s), ring(tri[:, 2], e_ac, s),
          ring(tri[:, 0], None, s1), ring(tri[:, 1], e_ab, s1), ring(tri[:, 2], e_ac, s1)], -1
     ).reshape(-1, 6)
-    tets = split_prisms(prisms)
+    verts, normals = verts.reshape(-1, 4), normals.reshape(-1, 4)
+    tets = orient_along_normals(verts, split_prisms(prisms), normals)
     scalars = {name: np.repeat(values, k) for name, values in mesh.scalars.items()}
     scalars["theta"] = np.tile(theta, nv)
-    return Mesh4(verts.reshape(-1, 4), tets, scalars, normals.reshape(-1, 4), mesh.name)
+    return Mesh4(verts, tets, scalars, normals, mesh.name)
 
 
 def _sphere2(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
@@ -390,8 +404,9 @@ def thicken_curve(mesh: Mesh4, radius: float, subdivisions: int = 1) -> Mesh4:
         [a[:, None, None] * ns + sf[None], b[:, None, None] * ns + sf[None]], axis=2
     ).reshape(-1, 6)
     scalars = {name: np.repeat(values, ns) for name, values in mesh.scalars.items()}
-    return Mesh4(verts.reshape(-1, 4), split_prisms(prisms), scalars,
-                 normals.reshape(-1, 4), mesh.name)
+    verts, normals = verts.reshape(-1, 4), normals.reshape(-1, 4)
+    tets = orient_along_normals(verts, split_prisms(prisms), normals)
+    return Mesh4(verts, tets, scalars, normals, mesh.name)
 
 
 def sphere3_mesh(resolution: int = 2) -> tuple[np.ndarray, np.ndarray]:
@@ -430,6 +445,7 @@ def thicken_points(mesh: Mesh4, radius: float, resolution: int = 1) -> Mesh4:
     sv, st = sphere3_mesh(resolution)
     n, ns = len(mesh.vertices), len(sv)
     verts = mesh.vertices[:, None, :] + radius * sv[None]
+    st = orient_along_normals(sv, st, sv)
     cells = (np.arange(n)[:, None, None] * ns + st[None]).reshape(-1, 4)
     scalars = {name: np.repeat(values, ns) for name, values in mesh.scalars.items()}
     return Mesh4(verts.reshape(-1, 4), cells, scalars, np.tile(sv, (n, 1)), mesh.name)

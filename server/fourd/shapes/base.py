@@ -32,6 +32,9 @@ class Shape:
     # F(points) -> (values, outward gradients), zero on the exact object (smooth 3-manifolds),
     # for `refine.refine_section`; None where the mesh is the object
     implicit: Callable | None = None
+    # the bare surface of a thickened one (Steiner, flat torus, knotted sphere): for wireframe
+    # and the paper's 3D comparison light; not a part (screens and slices get the tube)
+    surface: Mesh4 | None = None
 
     @property
     def primary(self) -> Mesh4:

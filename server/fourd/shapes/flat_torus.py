@@ -9,11 +9,13 @@ import numpy as np
 
 from server.fourd.shapes.base import Shape, parse_resolution, positive
 from server.fourd.shapes.parametric import parametric_surface
+from server.fourd.shapes.tube import tube_shape
 
 
-def build_flat_torus(resolution: int | None = None, r1: float = 1.0, r2: float = 1.0) -> Shape:
-    """The flat torus (r1 cos u, r1 sin u, r2 cos v, r2 sin v): n x n grid, closed, with
-    parameter scalars 'u' and 'v'."""
+def build_flat_torus(resolution: int | None = None, r1: float = 1.0, r2: float = 1.0,
+                     radius: float = 0.1, segments: int = 0) -> Shape:
+    """The flat torus (r1 cos u, r1 sin u, r2 cos v, r2 sin v), thickened by default into a
+    tube of `radius` (0: the bare surface, an n x n grid, closed, with scalars 'u', 'v')."""
     n = parse_resolution(resolution, default=48, minimum=3, maximum=2048)
     a, b = positive("r1", r1), positive("r2", r2)
 
@@ -22,5 +24,11 @@ def build_flat_torus(resolution: int | None = None, r1: float = 1.0, r2: float =
 
     mesh, error = parametric_surface(point, n, n, (0.0, 2 * math.pi), (0.0, 2 * math.pi),
                                      "flat-torus")
-    return Shape("flat-torus", {"surface": mesh}, error, n, {"r1": a, "r2": b},
-                 error_kind="estimate")
+    def tangents(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        zero = np.zeros_like(u)
+        du = np.stack([-a * np.sin(u), a * np.cos(u), zero, zero], axis=-1)
+        dv = np.stack([zero, zero, -b * np.sin(v), b * np.cos(v)], axis=-1)
+        return np.stack([du, dv], axis=-2)
+
+    return tube_shape("flat-torus", mesh, error, n, {"r1": a, "r2": b}, radius, segments,
+                      tangents)

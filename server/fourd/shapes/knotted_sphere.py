@@ -9,6 +9,7 @@ import numpy as np
 
 from server.fourd.shapes.base import Shape, parse_resolution, positive
 from server.fourd.shapes.parametric import parametric_surface
+from server.fourd.shapes.tube import tube_shape
 
 _GAP = 0.35  # the part of the closed trefoil cut away near its top, in its parameter
 _MARGIN = 0.6  # how far above the knot the spinning plane lies
@@ -42,9 +43,12 @@ def knot_arc(s: np.ndarray) -> np.ndarray:
     return np.stack([p[..., 0], p[..., 2], p[..., 1] - plane_y], axis=-1)
 
 
-def build_knotted_sphere(resolution: int | None = None, scale: float = 1.0) -> Shape:
+def build_knotted_sphere(resolution: int | None = None, scale: float = 1.0,
+                         radius: float = 0.04, segments: int = 0) -> Shape:
     """The spun trefoil: (a, b, h cos theta, h sin theta) / 4 * scale, a closed triangle mesh of
-    a knotted 2-sphere with 'u' (arc) and 'v' (spin angle) scalars; 4n x n grid."""
+    a knotted 2-sphere with 'u' (arc) and 'v' (spin angle) scalars; 4n x n grid. Thickened by
+    default into a tube of `radius` (0: the bare surface); tangents by central differences
+    (the arc has kinks where its legs meet the knot)."""
     n = parse_resolution(resolution, default=32, minimum=4, maximum=1024)
     k = positive("scale", scale) / 4.0
 
@@ -54,5 +58,12 @@ def build_knotted_sphere(resolution: int | None = None, scale: float = 1.0) -> S
 
     mesh, error = parametric_surface(point, 4 * n, n, (0.0, 1.0), (0.0, 2 * math.pi),
                                      "knotted-sphere")
-    return Shape("knotted-sphere", {"surface": mesh}, error, n, {"scale": scale},
-                 error_kind="estimate")
+    def tangents(s: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        h = 1e-6
+        ds = (point(np.minimum(s + h, 1.0), theta) - point(np.maximum(s - h, 0.0), theta))
+        ds /= (np.minimum(s + h, 1.0) - np.maximum(s - h, 0.0))[:, None]
+        dt = (point(s, theta + h) - point(s, theta - h)) / (2 * h)
+        return np.stack([ds, dt], axis=-2)
+
+    return tube_shape("knotted-sphere", mesh, error, n, {"scale": scale}, radius, segments,
+                      tangents)

@@ -29,6 +29,9 @@ class ShapeSpec:
     max_resolution: int = 64
     order: float = 2.0  # error ~ resolution^-order, for the first guess of build_for_error
     help: str = ""
+    # (resolution, **all params) -> the stated error without building the whole object (the
+    # tubes: their surface's error plus the circle's chord error); None: build and read it
+    error_of: Callable[..., float] | None = None
 
 
 def _specs() -> dict[str, ShapeSpec]:
@@ -41,6 +44,7 @@ def _specs() -> dict[str, ShapeSpec]:
     from server.fourd.shapes.superquadric import build_superquadric
     from server.fourd.shapes.tesseract import build_tesseract
     from server.fourd.shapes.timeseries import build_timeseries
+    from server.fourd.shapes.tube import tube_error_of
 
     specs = [
         ShapeSpec("tesseract", build_tesseract, {"size": 2.0}, smooth=False, max_resolution=64,
@@ -56,12 +60,23 @@ def _specs() -> dict[str, ShapeSpec]:
                   help="graph (z, w) = f(x + iy), cut where |f| > cut"),
         ShapeSpec("timeseries", build_timeseries, {"frames": 24, "duration": 2.0, "files": ""},
                   smooth=False, help="3D time series, time as w: walking figure or OBJ files"),
-        ShapeSpec("steiner", build_steiner, {"scale": 1.0}, min_resolution=4,
-                  max_resolution=1024, help="Steiner surface (projective plane in 4D)"),
-        ShapeSpec("flat-torus", build_flat_torus, {"r1": 1.0, "r2": 1.0}, min_resolution=3,
-                  max_resolution=2048, help="flat torus (r1 cos u, r1 sin u, r2 cos v, r2 sin v)"),
-        ShapeSpec("knotted-sphere", build_knotted_sphere, {"scale": 1.0}, min_resolution=4,
-                  max_resolution=1024, help="spun trefoil: a knotted 2-sphere in 4D"),
+        ShapeSpec("steiner", build_steiner, {"scale": 1.0, "radius": 0.05, "segments": 0},
+                  min_resolution=4, max_resolution=1024,
+                  help="Steiner surface (projective plane in 4D) as a tube of the given radius "
+                       "(radius=0: the bare surface)",
+                  error_of=tube_error_of(build_steiner)),
+        ShapeSpec("flat-torus", build_flat_torus,
+                  {"r1": 1.0, "r2": 1.0, "radius": 0.1, "segments": 0}, min_resolution=3,
+                  max_resolution=2048,
+                  help="flat torus (r1 cos u, r1 sin u, r2 cos v, r2 sin v) as a tube of the "
+                       "given radius (radius=0: the bare surface)",
+                  error_of=tube_error_of(build_flat_torus)),
+        ShapeSpec("knotted-sphere", build_knotted_sphere,
+                  {"scale": 1.0, "radius": 0.04, "segments": 0}, min_resolution=4,
+                  max_resolution=1024,
+                  help="spun trefoil, a knotted 2-sphere in 4D, as a tube of the given radius "
+                       "(radius=0: the bare surface)",
+                  error_of=tube_error_of(build_knotted_sphere)),
     ]
     return {s.name: s for s in specs}
 
@@ -115,6 +130,9 @@ def build(name: str, resolution: int | None = None, **params: object) -> Shape:
 
 @lru_cache(maxsize=256)
 def _error_cached(name: str, resolution: int, frozen: tuple) -> float:
+    spec = SPECS.get(name)
+    if spec is not None and spec.error_of is not None:
+        return spec.error_of(resolution, **{**spec.params, **dict(frozen)})
     return build(name, resolution, **dict(frozen)).error
 
 

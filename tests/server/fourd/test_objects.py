@@ -72,7 +72,7 @@ def test_complex_other_functions_and_bad_formulas():
 
 
 def test_steiner_surface_is_a_closed_projective_plane_on_its_equations():
-    m = build("steiner", 32).primary
+    m = build("steiner", 32, radius=0).primary
     assert np.all(edge_counts(m.cells) == 2) and euler(m) == 1
     x, y, z, w = m.vertices.T
     a = np.sqrt(x**2 + 4 * y**2)  # cos^2 v
@@ -83,7 +83,7 @@ def test_steiner_surface_is_a_closed_projective_plane_on_its_equations():
 
 
 def test_flat_torus_is_closed_and_its_slices_are_two_circles():
-    shape = build("flat-torus", 64, r1=1.0, r2=1.0)
+    shape = build("flat-torus", 64, r1=1.0, r2=1.0, radius=0)
     m = shape.primary
     assert np.all(edge_counts(m.cells) == 2) and euler(m) == 0
     assert np.allclose(np.hypot(m.vertices[:, 0], m.vertices[:, 1]), 1)
@@ -98,7 +98,7 @@ def test_flat_torus_is_closed_and_its_slices_are_two_circles():
 
 
 def test_knotted_sphere_is_a_closed_sphere_and_its_section_one_loop():
-    m = build("knotted-sphere", 24).primary
+    m = build("knotted-sphere", 24, radius=0).primary
     assert np.all(edge_counts(m.cells) == 2) and euler(m) == 2
     s = slice_hyperplane(m, [0, 0, 0, 1], 0.0)
     degree = np.bincount(s.cells.ravel(), minlength=len(s.vertices))

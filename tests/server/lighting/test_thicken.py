@@ -167,7 +167,7 @@ def test_registry_surfaces_thicken_into_closed_lightable_tubes(name):
     registry = pytest.importorskip("server.fourd.shapes.registry")
     if name not in registry.names():
         pytest.skip(f"{name} is not registered yet")
-    surface = registry.build(name, 24).primary
+    surface = registry.build(name, 24, radius=0).primary
     thick = thicken(surface, 0.05, segments=8)
     assert np.all(np.isfinite(thick.normals))
     assert np.allclose(np.linalg.norm(thick.normals, axis=1), 1.0, atol=1e-12)
@@ -196,7 +196,7 @@ def test_registry_steiner_with_analytic_tangents_at_its_welded_pole():
     registry = pytest.importorskip("server.fourd.shapes.registry")
     if "steiner" not in registry.names():
         pytest.skip("steiner is not registered yet")
-    surface = registry.build("steiner", 24).primary
+    surface = registry.build("steiner", 24, radius=0).primary
     u, v = surface.scalars["u"], surface.scalars["v"]
     tangents = steiner_tangents(u, v)
     thick = thicken_surface(surface, 0.05, K, tangents=tangents)

@@ -1,0 +1,97 @@
+"""The registry's surfaces come thickened (Hanson & Heng Eq. 7): tubes of a given radius."""
+
+import math
+
+import numpy as np
+import pytest
+
+from server.fourd.lighting import LightingParams, light_mesh4
+from server.fourd.normals import cell_adjacency
+from server.fourd.projection import project
+from server.fourd.shapes import build, build_for_error, error_at
+from server.fourd.slicing import slice_hyperplane
+from server.fourd.transforms import cross4
+from server.fourd.view import View4
+
+TUBES = ["steiner", "flat-torus", "knotted-sphere"]
+
+
+def open_faces(cells: np.ndarray) -> int:
+    a, _, _ = cell_adjacency(cells)
+    return cells.size - 2 * len(a)
+
+
+@pytest.mark.parametrize("name", TUBES)
+def test_tubes_by_default_with_exact_normals_at_the_radius(name):
+    shape = build(name, 12, radius=0.07, segments=10)
+    solid = shape.meshes["solid"]
+    surface = shape.surface
+    assert list(shape.meshes) == ["solid"] and solid.kind == "tetrahedra"
+    assert surface is not None and surface.kind == "triangles"
+    assert len(solid.vertices) == 10 * len(surface.vertices)
+    base = np.repeat(surface.vertices, 10, axis=0)
+    # Eq. 7: X = x + r n, n a unit normal of the surface
+    assert np.allclose(np.linalg.norm(solid.normals, axis=1), 1.0, atol=1e-12)
+    assert np.allclose(solid.vertices - base, 0.07 * solid.normals, atol=1e-12)
+    # every tetrahedron is wound the core's way: cross4(p1-p0, p2-p0, p3-p0) points outward
+    p = solid.vertices[solid.cells]
+    x = cross4(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0])
+    assert np.einsum("ij,ij->i", x, solid.normals[solid.cells].sum(axis=1)).min() > 0
+    assert shape.params["radius"] == 0.07
+
+
+@pytest.mark.parametrize("name", TUBES)
+def test_radius_zero_is_the_bare_surface(name):
+    shape = build(name, 10, radius=0)
+    assert list(shape.meshes) == ["surface"] and shape.primary.kind == "triangles"
+    assert shape.surface is shape.primary
+    assert build(name, 10, radius="0").primary.kind == "triangles"  # from --param radius=0
+    assert build(name, 10).surface.kind == "triangles"
+    with pytest.raises(ValueError, match="radius"):
+        build(name, 10, radius=-1)
+
+
+def test_registry_flat_torus_tube_normals_are_orthogonal_to_both_tangents():
+    shape = build("flat-torus", 24, r1=1.0, r2=0.5, radius=0.1, segments=8)
+    u = np.repeat(shape.surface.scalars["u"], 8)
+    v = np.repeat(shape.surface.scalars["v"], 8)
+    tu = np.stack([-np.sin(u), np.cos(u), 0 * u, 0 * u], 1)
+    tv = np.stack([0 * v, 0 * v, -np.sin(v), np.cos(v)], 1)
+    n = shape.primary.normals
+    assert np.abs(np.einsum("ij,ij->i", n, tu)).max() < 1e-12
+    assert np.abs(np.einsum("ij,ij->i", n, tv)).max() < 1e-12
+    assert open_faces(shape.primary.cells) == 0
+
+
+@pytest.mark.parametrize("name", ["flat-torus", "knotted-sphere"])
+def test_tubes_of_orientable_surfaces_are_watertight(name):
+    assert open_faces(build(name, 16).primary.cells) == 0
+
+
+@pytest.mark.parametrize("name", TUBES)
+def test_level_of_detail_works_on_tubes(name):
+    # error_at is the tube's stated error without building it, and build_for_error meets it
+    for n in (8, 16):
+        assert error_at(name, n) == pytest.approx(build(name, n).error, rel=1e-12)
+    assert error_at(name, 8) > error_at(name, 16)
+    shape = build_for_error(name, 0.03)
+    assert shape.error <= 0.03 and shape.primary.kind == "tetrahedra"
+    assert error_at(name, shape.resolution - 2) > 0.03  # (the Steiner grid is even)
+    # the tube's error counts the circle's chords
+    r, k = 0.3, 6
+    bare = build(name, 8, radius=0).error
+    assert build(name, 8, radius=r, segments=k).error == pytest.approx(
+        bare + r * (1 - math.cos(math.pi / k)))
+
+
+@pytest.mark.parametrize("name", TUBES)
+def test_tubes_light_project_and_slice(name):
+    solid = build(name, 10).primary
+    lit = light_mesh4(solid, View4(), LightingParams(light_dir=(1, 2, 3, 4)))
+    i = lit.scalars["intensity"]
+    assert np.all(np.isfinite(i)) and i.max() > 0.9 and i.min() == 0.0
+    projected = project(lit, View4())
+    assert projected.topology_preserved
+    assert np.array_equal(projected.mesh.scalars["intensity"], i)
+    section = slice_hyperplane(solid, [0.2, 0.1, 0.3, 1.0], 0.05)
+    assert section.kind == "triangles" and len(section.cells) > 0
