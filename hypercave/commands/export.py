@@ -28,6 +28,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     detail.add_argument("--resolution", type=int, metavar="N", help="mesh resolution")
     detail.add_argument("--max-error", type=float, metavar="E",
                         help="coarsest mesh whose geometric error is at most E")
+    parser.add_argument("--light", choices=("4d", "3d", "none"), default="none",
+                        help="write a per-vertex intensity: 4D light (Hanson & Heng Eq. 3 + 6) "
+                             "before projecting / slicing, or 3D light on the 3D result")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--light-dir", metavar="A,B,C,D",
+                       help="direction toward a light at infinity (default 1,1,1,1; 3 numbers "
+                            "for --light 3d)")
+    where.add_argument("--light-pos", metavar="X,Y,Z,W", help="position of a point light")
+    parser.add_argument("--diffuse", type=float, default=1.0, metavar="I0",
+                        help="diffuse coefficient I_0 of Eq. 3 (default 1)")
+    parser.add_argument("--specular", type=float, default=1.0, metavar="I1",
+                        help="specular coefficient I_1 of Eq. 6 (default 1)")
+    parser.add_argument("--shininess", type=float, default=32.0, metavar="K",
+                        help="specular exponent k of Eq. 6 (default 32)")
+    parser.add_argument("--ambient", type=float, default=0.0, metavar="A",
+                        help="ambient term added to every vertex (default 0: the intensity is "
+                             "exactly Eq. 3 + Eq. 6)")
     parser.add_argument("-o", "--output", required=True, metavar="FILE",
                         help="out.obj or out.ply")
 
@@ -37,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from server.fourd.export import export_object, parse_vector, write_mesh_file
+    from server.fourd.lighting import LightingParams
     from server.fourd.mesh import GeometryError
 
     try:
@@ -46,13 +64,21 @@ def run(args: argparse.Namespace) -> int:
             if not sep or not key:
                 raise GeometryError(f"--param {item!r} must look like K=V")
             params[key.strip()] = value.strip()
+        light = None
+        if args.light != "none":
+            light = LightingParams.from_cli(
+                args.light, light_dir=args.light_dir, light_pos=args.light_pos,
+                specular=args.specular, shininess=args.shininess, diffuse=args.diffuse,
+                ambient=args.ambient)
+        elif args.light_dir or args.light_pos:
+            raise GeometryError("--light-dir / --light-pos need --light 4d or --light 3d")
         parts = export_object(
             args.object, params, args.mode,
             normal=parse_vector(args.normal, "--normal") if args.normal else None,
             depth=args.depth,
             eye=parse_vector(args.eye, "--eye") if args.eye else None,
             orthographic=args.orthographic, rotate=args.rotate,
-            resolution=args.resolution, max_error=args.max_error)
+            resolution=args.resolution, max_error=args.max_error, light=light)
         written = write_mesh_file(args.output, parts)
     except (GeometryError, OSError) as exc:
         print(f"hypercave export: {exc}", file=sys.stderr)

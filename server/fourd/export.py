@@ -3,9 +3,17 @@ pipeline behind `hypercave export`.
 
 Writers take Mesh3 parts: triangles become faces, segments become lines (OBJ `l`, PLY `edge`),
 points become bare vertices (OBJ `p`); tetrahedra (a projected solid) are written as their
-faces, each shared face once. A per-vertex intensity (from the lighting, in [0, 1]) is written
-when given or when a mesh carries the scalar "intensity": PLY gets a float `intensity` plus a
-grey vertex colour, OBJ gets the common `v x y z r g b` colour extension.
+faces, each shared face once. A per-vertex intensity (from the lighting) is written when given
+or when a mesh carries the scalar "intensity": PLY gets a float `intensity` (as computed, not
+clipped: Eq. 3 + Eq. 6 can reach I_0 + I_1) plus a grey vertex colour (clipped to [0, 1]), OBJ
+gets the common `v x y z r g b` colour extension (clipped).
+
+Light (`export_object(..., light=LightingParams)`, `hypercave export --light 4d|3d|none`):
+'4d' lights the object in 4D before projecting (its 3-manifold parts, thickened first where the
+object has none) or lights each section vertex with the 4D normal interpolated to the cut
+point; '3d' projects (or slices) first and lights the 3D result with 3D light (the bare surface
+of a tube, the paper's comparison). The camera is the 4D eye (projection) or the 4D eye of the
+default view, (0, 0, 0, 4) in the slice's frame (slices).
 """
 
 from __future__ import annotations
@@ -16,12 +24,17 @@ from pathlib import Path
 
 import numpy as np
 
-from server.fourd.mesh import GeometryError, Mesh3
+from server.fourd.lighting import INTENSITY, LightingParams, light_mesh3, light_mesh4, shade
+from server.fourd.mesh import GeometryError, Mesh3, Mesh4
+from server.fourd.normals import mesh_normals
 from server.fourd.projection import project
 from server.fourd.shapes import build, build_for_error
 from server.fourd.slicing import slice_hyperplane
+from server.fourd.thicken import thicken
 from server.fourd.transforms import frame_from_normal, parse_rotations, transform_mesh
 from server.fourd.view import View4
+
+_NORMAL_SCALARS = ("_n0", "_n1", "_n2", "_n3")
 
 
 @dataclass(frozen=True)
@@ -67,7 +80,9 @@ def combine(meshes: Sequence[Mesh3], intensity: Sequence[np.ndarray | None] | No
             if value.shape != (len(m.vertices),):
                 raise GeometryError(f"intensity for part {i} must have shape "
                                     f"({len(m.vertices)},), got {value.shape}")
-            light.append(np.clip(value, 0.0, 1.0))
+            if not np.all(np.isfinite(value)):
+                raise GeometryError(f"intensity for part {i} has non-finite values")
+            light.append(value)
         offset += len(m.vertices)
 
     def cat(parts: list, width: int) -> np.ndarray:
@@ -90,7 +105,7 @@ def write_obj(path: str | Path, meshes: Sequence[Mesh3],
         if c.intensity is None:
             np.savetxt(out, c.vertices, fmt="v %.9g %.9g %.9g")
         else:
-            grey = np.repeat(c.intensity[:, None], 3, axis=1)
+            grey = np.repeat(np.clip(c.intensity, 0.0, 1.0)[:, None], 3, axis=1)
             np.savetxt(out, np.hstack([c.vertices, grey]), fmt="v %.9g %.9g %.9g %.6g %.6g %.6g")
         if len(c.triangles):
             np.savetxt(out, c.triangles + 1, fmt="f %d %d %d")
@@ -121,7 +136,7 @@ def write_ply(path: str | Path, meshes: Sequence[Mesh3],
     vert["x"], vert["y"], vert["z"] = c.vertices.T
     if c.intensity is not None:
         vert["intensity"] = c.intensity
-        grey = np.round(c.intensity * 255).astype(np.uint8)
+        grey = np.round(np.clip(c.intensity, 0.0, 1.0) * 255).astype(np.uint8)
         vert["red"] = vert["green"] = vert["blue"] = grey
     face = np.zeros(len(c.triangles), dtype=[("n", "u1"), ("i", "<i4", (3,))])
     face["n"] = 3
@@ -157,22 +172,79 @@ def parse_vector(text: str, what: str) -> np.ndarray:
     return np.array(values)
 
 
+def _lit_solids(parts: dict[str, Mesh4]) -> dict[str, Mesh4]:
+    """The object's 3-manifold parts, or its other parts thickened when it has none."""
+    solids = {k: m for k, m in parts.items() if m.kind == "tetrahedra"}
+    return solids or {k: thicken(m) for k, m in parts.items()}
+
+
+def _shares_vertices(a: Mesh4, b: Mesh4) -> bool:
+    return a.vertices.shape == b.vertices.shape and (
+        np.shares_memory(a.vertices, b.vertices) or np.array_equal(a.vertices, b.vertices))
+
+
+def _project_4d_lit(parts: dict[str, Mesh4], view: View4, light: LightingParams,
+                    orthographic: bool) -> list[Mesh3]:
+    """4D light first, then projection: intensities ride along as a scalar (Eq. 3 + Eq. 6)."""
+    lit = {k: light_mesh4(m, view, light) for k, m in _lit_solids(parts).items()}
+    # A polytope is drawn by its faces and edges: they take the intensity of the lit solid
+    # on the same vertices (the tesseract), else the lit solid itself is drawn
+    drawn = []
+    for key in ("faces", "edges"):
+        m = parts.get(key)
+        source = next((s for s in lit.values() if _shares_vertices(s, m)), None) \
+            if m is not None else None
+        if source is not None:
+            scalars = dict(m.scalars, **{INTENSITY: source.scalars[INTENSITY]})
+            drawn.append(Mesh4(m.vertices, m.cells, scalars, None, m.name))
+    drawn = drawn or list(lit.values())
+    return [project(m, view, orthographic=orthographic).mesh for m in drawn]
+
+
+def _slice_4d_lit(parts: dict[str, Mesh4], normal: np.ndarray, depth: float,
+                  light: LightingParams) -> list[Mesh3]:
+    """Sections lit at their cut points with the 4D normal interpolated there (renormalised)."""
+    frame = frame_from_normal(normal)
+    eye = 4.0 * frame[3]
+    out = []
+    for m in _lit_solids(parts).values():
+        normals = mesh_normals(m)
+        scalars = dict(m.scalars, **{k: normals[:, i] for i, k in enumerate(_NORMAL_SCALARS)})
+        section = slice_hyperplane(Mesh4(m.vertices, m.cells, scalars, None, m.name), normal,
+                                   depth, frame)
+        if not len(section.cells):
+            continue
+        n4 = np.stack([section.scalars.pop(k) for k in _NORMAL_SCALARS], axis=1)
+        length = np.linalg.norm(n4, axis=1, keepdims=True)
+        n4 = n4 / np.where(length > 0, length, 1.0)
+        p4 = section.vertices @ frame[:3] + depth * frame[3]
+        scalars = dict(section.scalars, **{INTENSITY: shade(p4, n4, eye, light)})
+        out.append(Mesh3(section.vertices, section.cells, scalars, None, section.name))
+    return out
+
+
 def export_object(name: str, params: dict, mode: str, *, normal: np.ndarray | None = None,
                   depth: float = 0.0, eye: np.ndarray | None = None, orthographic: bool = False,
                   rotate: str = "", resolution: int | None = None,
-                  max_error: float | None = None) -> list[Mesh3]:
+                  max_error: float | None = None, light: LightingParams | None = None
+                  ) -> list[Mesh3]:
     """Build an object, rotate it in 4D, then project it (eye, default (0, 0, 0, 4)) or slice it
     (unit normal, default (0, 0, 0, 1), at `depth` along it): the 3D parts to write.
 
     Projection draws an object's faces and edges where it has them (the tesseract), else its
     main part; slicing cuts every part (cells -> faces, faces -> lines, lines -> points).
+    `light` (mode '4d' or '3d') adds the scalar "intensity" (see the module docstring).
     """
     if max_error is not None:
         shape = build_for_error(name, max_error, **params)
     else:
         shape = build(name, resolution, **params)
+    mode_light = "none" if light is None else light.mode
     transform = parse_rotations(rotate) if rotate else None
-    parts = {k: transform_mesh(m, transform) if transform else m for k, m in shape.meshes.items()}
+    meshes = dict(shape.meshes)
+    if mode_light == "3d" and shape.surface is not None:
+        meshes = {"surface": shape.surface}  # the paper's comparison lights the bare surface
+    parts = {k: transform_mesh(m, transform) if transform else m for k, m in meshes.items()}
     out: list[Mesh3] = []
     if mode == "project":
         e = np.array([0.0, 0, 0, 4]) if eye is None else np.asarray(eye, dtype=np.float64)
@@ -180,6 +252,8 @@ def export_object(name: str, params: dict, mode: str, *, normal: np.ndarray | No
         if distance < 1e-9:
             raise GeometryError("the eye cannot be at the origin")
         view = View4(frame=frame_from_normal(e / distance), eye_distance=distance)
+        if mode_light == "4d":
+            return _project_4d_lit(parts, view, light, orthographic)
         chosen = [parts[k] for k in ("faces", "edges") if k in parts]
         chosen = chosen or [next(iter(parts.values()))]
         for m in chosen:
@@ -189,10 +263,32 @@ def export_object(name: str, params: dict, mode: str, *, normal: np.ndarray | No
         length = float(np.linalg.norm(n))
         if length < 1e-12:
             raise GeometryError("the slicing normal cannot be zero")
+        if mode_light == "4d":
+            out = _slice_4d_lit(parts, n / length, depth, light)
+            if all(m.kind == "tetrahedra" for m in _lit_solids(parts).values()):
+                # the other parts' sections (the tesseract's wireframe) come unlit: intensity 1
+                for m in parts.values():
+                    if m.kind != "tetrahedra":
+                        section = slice_hyperplane(m, n / length, depth)
+                        if len(section.cells):
+                            out.append(section)
+            return out
+        view = View4(frame=frame_from_normal(n / length), mode="slice", slice_depth=depth)
         for m in parts.values():
             section = slice_hyperplane(m, n / length, depth)
             if len(section.cells):
                 out.append(section)
     else:
         raise GeometryError(f"mode must be 'project' or 'slice', got {mode!r}")
+    if mode_light == "3d":
+        out = [_light3(m, view, light) for m in out]
     return out
+
+
+def _light3(mesh3: Mesh3, view: View4, light: LightingParams) -> Mesh3:
+    """3D light on a drawable result; curves and points (no 3D normal) keep intensity 0."""
+    if mesh3.cell_size in (3, 4):
+        return light_mesh3(mesh3, view, light)
+    return Mesh3(mesh3.vertices, mesh3.cells, dict(mesh3.scalars,
+                                                    **{INTENSITY: np.zeros(len(mesh3.vertices))}),
+                 None, mesh3.name)
