@@ -158,6 +158,8 @@ class ServerApp:
             host=host, port=port, control_token=cfg.control_token, sync=cfg.sync,
             sync_timeout_s=cfg.sync_timeout_s, tracker_rate_hz=cfg.rate_hz,
             scene=cfg.object_name, mode=cfg.mode, room=cfg.room(),
+            allowed_origins=tuple(cfg.allowed_origins),
+            max_connections_per_address=cfg.max_connections_per_address,
         ))
         self.mapper = Mapper(mapping_config(cfg))
         self.scene = Scene(scene_config(cfg))

@@ -19,6 +19,11 @@ Incoming messages come in one at a time per connection: malformed ones get an `e
 one log line (rate-limited per client), and a count; the connection stays open. Control
 messages need the token (compared in constant time) or, without a configured token, a loopback
 peer; accepted ones wait in a queue the pipeline drains with `take_controls()`.
+
+Browsers send an `Origin` header: a connection that carries one is accepted only when it is in
+`allowed_origins` (HTTP 403 otherwise); tools without the header are accepted. More than
+`max_connections_per_address` connections from one address are closed at once with code 1008
+and a reason that says so.
 """
 
 from __future__ import annotations
@@ -83,6 +88,8 @@ class BroadcastConfig:
     ping_interval_s: float | None = 20.0
     close_timeout_s: float = 1.0
     max_pending_controls: int = 256
+    allowed_origins: tuple[str, ...] = ()  # browser origins accepted; no Origin header: always
+    max_connections_per_address: int = 32
 
 
 @dataclass
@@ -103,6 +110,7 @@ class BroadcastCounters:
     controls_dropped: int = 0  # accepted but the queue was full: the oldest went
     barrier_timeouts: int = 0
     barrier_rejoins: int = 0
+    refused_connections: int = 0  # over max_connections_per_address
     errors: dict[str, int] = field(default_factory=dict)
 
     @property
@@ -210,6 +218,7 @@ class Broadcaster:
         self._release_timer: asyncio.TimerHandle | None = None
         self._swap_timer: asyncio.TimerHandle | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
+        self._per_address: dict[str, int] = {}
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -230,6 +239,8 @@ class Broadcaster:
                 write_limit=self.config.write_limit,
                 ping_interval=self.config.ping_interval_s,
                 close_timeout=self.config.close_timeout_s,
+                # None: a client that sends no Origin (not a browser) is always accepted.
+                origins=[None, *self.config.allowed_origins],
             )
         except OSError as exc:
             raise BroadcastError(
@@ -447,6 +458,14 @@ class Broadcaster:
         from websockets.exceptions import ConnectionClosed
 
         peer_host = str(ws.remote_address[0]) if ws.remote_address else ""
+        limit = self.config.max_connections_per_address
+        if self._per_address.get(peer_host, 0) >= limit:
+            self.counters.refused_connections += 1
+            log.warning("refused a connection from %s: already %d from that address",
+                        peer_host, limit)
+            await ws.close(1008, f"too many connections from {peer_host} (limit {limit})")
+            return
+        self._per_address[peer_host] = self._per_address.get(peer_host, 0) + 1
         client = ClientState(
             id=self._next_id, peer=f"{peer_host}:{ws.remote_address[1] if peer_host else ''}",
             loopback=_is_loopback(peer_host), ws=ws,
@@ -463,6 +482,11 @@ class Broadcaster:
         finally:
             self._clients.pop(client.id, None)
             self.counters.disconnects += 1
+            left = self._per_address.get(peer_host, 1) - 1
+            if left > 0:
+                self._per_address[peer_host] = left
+            else:
+                self._per_address.pop(peer_host, None)
             writer.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await writer

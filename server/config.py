@@ -11,6 +11,8 @@ pixel size, `[render]` is the client's and ignored here).
     sync = false
     sync_timeout_s = 0.1
     control_token = "change me"
+    origins = ["https://cave.example.org"]  # browser origins accepted (default: none)
+    max_connections_per_address = 32
 
     [scene]
     object = "tesseract"
@@ -58,7 +60,7 @@ DESK_WALLS = {
 }
 
 _SERVER_KEYS = {"listen", "tracker", "sync", "sync_timeout_s", "control_token", "rate_hz",
-                "status_interval_s", "lost_after_s"}
+                "status_interval_s", "lost_after_s", "origins", "max_connections_per_address"}
 _SCENE_KEYS = {"object", "mode", "params", "resolution", "max_error_px", "max_cells",
                "positions", "size_m", "center_m"}
 _WALL_KEYS = {"lower_left", "lower_right", "upper_left", "size", "monitor", "fullscreen",
@@ -79,6 +81,8 @@ class ServerConfig:
     sync: bool = False
     sync_timeout_s: float = 0.1
     control_token: str | None = None
+    allowed_origins: tuple[str, ...] = ()
+    max_connections_per_address: int = 32
     object_name: str = "tesseract"
     mode: str = "projection"
     params: dict[str, Any] = field(default_factory=dict)
@@ -231,6 +235,16 @@ def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerCon
         if not isinstance(token, str) or not token:
             raise ConfigError(f"{src} [server] control_token must be a non-empty string")
         cfg.control_token = token
+    if "origins" in server:
+        origins = server["origins"]
+        if not isinstance(origins, list) or not all(isinstance(o, str) and o for o in origins):
+            raise ConfigError(f"{src} [server] origins must be a list of strings such as "
+                              f"\"https://host\"")
+        cfg.allowed_origins = tuple(origins)
+    if "max_connections_per_address" in server:
+        cfg.max_connections_per_address = int(_number(
+            server["max_connections_per_address"], f"{src} [server] max_connections_per_address",
+            1))
     for key in ("rate_hz", "status_interval_s", "lost_after_s"):
         if key in server:
             setattr(cfg, key, _number(server[key], f"{src} [server] {key}", positive=True))
