@@ -14,8 +14,13 @@ along a breadth-first tree, and every mesh edge records how the circle samples a
 line up (a shift and possibly a reversal), so frames need not be globally consistent: the
 normal bundles of the Steiner surface and of other one-sided surfaces are handled without a
 double cover, since the circle bundle of a surface in 4D is a closed 3-manifold whichever side
-is which. Where the rounding of those shifts disagrees around a triangle (only along the seam
-of the transport tree), the tube has a crack of at most one circle step there.
+is which. Where the rounded shifts do not close up around a triangle (a twist of d steps: the
+Steiner surface's twisted normal bundle, along the seam of the transport tree), that triangle's
+bundle is not a stack of prisms but of k slabs, each a cone from a new vertex over its sides
+(the three edge strips, cut like the neighbours' prisms, and two polygons shared with the next
+slabs), so every tube is closed: each face in exactly two tetrahedra. Tetrahedra are wound the
+core's way, outward, and coherently; a few slivers of those slabs lean over (about 0.2 % of
+the Steiner tube's tetrahedra, 1e-4 of its volume).
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh4
-from server.fourd.normals import bfs_tree, connected_labels, normalize
+from server.fourd.normals import bfs_tree, connected_labels, normalize, orient_cells
 from server.fourd.transforms import cross4
 
 _EYE4 = np.eye(4)
@@ -358,15 +363,120 @@ def thicken_surface(
             return vertex[:, None] * k + samples[None, :]
         return vertex[:, None] * k + (shift[e][:, None] + sign[e][:, None] * samples) % k
 
+    e_bc = np.searchsorted(keys, tri[:, 1] * nv + tri[:, 2])
+    # The ring at c reached through b is the ring reached directly from a, turned by d steps:
+    # d = 0 but where the rounded circle maps disagree around the triangle (a discrete twist)
+    via_b = shift[e_bc] + sign[e_bc] * shift[e_ab]
+    twist = (via_b - shift[e_ac]) % k
+    twist = np.where(twist > k // 2, twist - k, twist) * sign[e_ac]
+    flat = (twist == 0) | (sign[e_ab] * sign[e_bc] != sign[e_ac])
+    good = tri[flat]
     prisms = np.stack(
-        [ring(tri[:, 0], None, s), ring(tri[:, 1], e_ab, s), ring(tri[:, 2], e_ac, s),
-         ring(tri[:, 0], None, s1), ring(tri[:, 1], e_ab, s1), ring(tri[:, 2], e_ac, s1)], -1
+        [ring(good[:, 0], None, s), ring(good[:, 1], e_ab[flat], s),
+         ring(good[:, 2], e_ac[flat], s), ring(good[:, 0], None, s1),
+         ring(good[:, 1], e_ab[flat], s1), ring(good[:, 2], e_ac[flat], s1)], -1
     ).reshape(-1, 6)
     verts, normals = verts.reshape(-1, 4), normals.reshape(-1, 4)
-    tets = orient_along_normals(verts, split_prisms(prisms), normals)
+    tets = [split_prisms(prisms)]
     scalars = {name: np.repeat(values, k) for name, values in mesh.scalars.items()}
     scalars["theta"] = np.tile(theta, nv)
+    if not flat.all():
+        rows = np.flatnonzero(~flat)
+        a_ring = ring(tri[rows, 0], None, s)
+        b_ring = ring(tri[rows, 1], e_ab[rows], s)
+        c_ring = ring(tri[rows, 2], e_ac[rows], s)
+        slab_tets, apex_ring, centre_ring = _twisted_slabs(a_ring, b_ring, c_ring, twist[rows],
+                                                           len(verts))
+        # apices and centres sit on the tube over the triangle's centroid (Eq. 7 holds there
+        # too), each normal the mean of its ring vertices' made orthogonal to the triangle
+        corners = mesh.vertices[tri[rows]]
+        base = np.repeat(corners.mean(axis=1), k, axis=0)
+        proj, _ = _span_projector(np.repeat(corners[:, 1:] - corners[:, :1], k, axis=0))
+        new_n = []
+        for ring_ids in (apex_ring, centre_ring):
+            n_mean = normals[ring_ids].mean(axis=1)
+            new_n.append(normalize(n_mean - np.einsum("mab,mb->ma", proj, n_mean)))
+        new_n = np.concatenate(new_n)
+        tets.append(slab_tets)
+        verts = np.concatenate([verts, np.tile(base, (2, 1)) + radius * new_n])
+        normals = np.concatenate([normals, new_n])
+        for name, values in mesh.scalars.items():
+            mean = np.repeat(values[tri[rows]].mean(axis=1), k)
+            scalars[name] = np.concatenate([scalars[name], mean, mean])
+        angles = []
+        for ring_ids in (apex_ring, centre_ring):
+            t = scalars["theta"][ring_ids]
+            angles.append(np.arctan2(np.sin(t).mean(axis=1), np.cos(t).mean(axis=1)))
+        scalars["theta"] = np.concatenate([scalars["theta"], *angles]) % (2 * np.pi)
+    # Wound by their shape first, then made coherent by their neighbours (combinatorially):
+    # a sliver closing a twist, or a prism where the tube folds (radius above the local
+    # curvature radius), may lean over; coherence is what slicing needs
+    tets = orient_cells(verts, orient_along_normals(verts, np.concatenate(tets), normals))
     return Mesh4(verts, tets, scalars, normals, mesh.name)
+
+
+def _split_quads(q: np.ndarray) -> np.ndarray:
+    """Quads (M, 4) in cyclic order as two triangles each (M, 2, 3), cut along the diagonal
+    through the smallest id: the rule of `split_prisms`, so they match the neighbours' prisms."""
+    through_02 = np.minimum(q[:, 0], q[:, 2]) < np.minimum(q[:, 1], q[:, 3])
+    t02 = np.stack([q[:, [0, 1, 2]], q[:, [0, 2, 3]]], axis=1)
+    t13 = np.stack([q[:, [1, 2, 3]], q[:, [1, 3, 0]]], axis=1)
+    return np.where(through_02[:, None, None], t02, t13)
+
+
+def _twisted_slabs(a: np.ndarray, b: np.ndarray, c: np.ndarray, twist: np.ndarray,
+                   first_apex: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fill the bundle over triangles whose circle maps do not close up (a twist of d steps).
+
+    Rings a, b, c are (T, k) vertex ids, b and c as reached from a; in the neighbours' strips
+    b_s pairs with c_(s+d). Slab s lies between the polygons Q_s = (a_s, b_s, c_(s+d), ...,
+    c_s) and Q_(s+1); its sides are the strips a-b, a-c and b-c (each with its own edge's
+    pairing, cut like the neighbours' prisms), and it is filled as a cone from one new apex
+    vertex (ids first_apex + t k + s; Q_s is a fan from a centre vertex, ids after the
+    apices), so the tube closes without a crack. Returns the tetrahedra and, per apex (T k, 8)
+    and per centre (T k, 4), the ring vertices around it (for its normal).
+    """
+    n_tri, k = a.shape
+    apex_id = first_apex + np.arange(n_tri * k).reshape(n_tri, k)
+    centre_id = apex_id + n_tri * k
+    members = np.empty((n_tri, k, 8), dtype=np.int64)
+    q_members = np.empty((n_tri, k, 4), dtype=np.int64)
+    s = np.arange(k)
+    tets = []
+    for d in np.unique(twist):
+        rows = np.flatnonzero(twist == d)
+        ar, br, cr = a[rows], b[rows], c[rows]
+
+        def at(ring_ids: np.ndarray, offset: int) -> np.ndarray:
+            return ring_ids[:, (s + offset) % k]  # (R, k): sample s + offset for every s
+
+        faces = []
+        for lo, hi, shift in ((ar, br, 0), (ar, cr, 0), (br, cr, int(d))):
+            quad = np.stack([at(lo, 0), at(hi, shift), at(hi, shift + 1), at(lo, 1)], -1)
+            faces.append(_split_quads(quad.reshape(-1, 4)).reshape(len(rows), k, 2, 3))
+        # Q_s as a fan from its own centre vertex m_s (a fan from a corner would put a
+        # triangle of two c's and a into the a-c wall, where a twisted neighbour could put
+        # the same one: a face of four tetrahedra)
+        sign = 1 if d > 0 else -1
+        for offset in (0, 1):
+            loop = [at(ar, offset), at(br, offset)]
+            loop += [at(cr, offset + int(d) - j * sign) for j in range(abs(int(d)) + 1)]
+            centre = at(centre_id[rows], offset)
+            faces.append(np.stack([np.stack([centre, loop[j], loop[(j + 1) % len(loop)]], -1)
+                                   for j in range(len(loop))], axis=2))
+        boundary = np.concatenate(faces, axis=2)  # (R, k, F, 3)
+        apex = np.broadcast_to(apex_id[rows][:, :, None, None], boundary.shape[:3] + (1,))
+        cone = np.concatenate([apex, boundary], axis=3).reshape(-1, 4)
+        # Where two side strips are cut so that they share a triangle, the pair cancels as a
+        # boundary mod 2 (it would be a doubled face inside the slab)
+        key = np.sort(cone, axis=1)
+        _, inverse, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        tets.append(cone[count[inverse.reshape(-1)] == 1])
+        members[rows] = np.stack([at(ar, 0), at(ar, 1), at(br, 0), at(br, 1), at(cr, 0),
+                                  at(cr, 1), at(cr, int(d)), at(cr, int(d) + 1)], -1)
+        q_members[rows] = np.stack([at(ar, 0), at(br, 0), at(cr, 0), at(cr, int(d))], -1)
+    return (np.concatenate(tets), members.reshape(n_tri * k, 8),
+            q_members.reshape(n_tri * k, 4))
 
 
 def _sphere2(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:

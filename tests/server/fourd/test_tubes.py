@@ -28,15 +28,20 @@ def test_tubes_by_default_with_exact_normals_at_the_radius(name):
     surface = shape.surface
     assert list(shape.meshes) == ["solid"] and solid.kind == "tetrahedra"
     assert surface is not None and surface.kind == "triangles"
-    assert len(solid.vertices) == 10 * len(surface.vertices)
+    ring = 10 * len(surface.vertices)  # vertex i, sample s at 10 i + s; then twist closers
+    assert len(solid.vertices) >= ring
     base = np.repeat(surface.vertices, 10, axis=0)
     # Eq. 7: X = x + r n, n a unit normal of the surface
     assert np.allclose(np.linalg.norm(solid.normals, axis=1), 1.0, atol=1e-12)
-    assert np.allclose(solid.vertices - base, 0.07 * solid.normals, atol=1e-12)
+    assert np.allclose(solid.vertices[:ring] - base, 0.07 * solid.normals[:ring], atol=1e-12)
     # every tetrahedron is wound the core's way: cross4(p1-p0, p2-p0, p3-p0) points outward
     p = solid.vertices[solid.cells]
     x = cross4(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0])
-    assert np.einsum("ij,ij->i", x, solid.normals[solid.cells].sum(axis=1)).min() > 0
+    outward = np.einsum("ij,ij->i", x, solid.normals[solid.cells].sum(axis=1)) > 0
+    if name == "flat-torus":  # its circle maps close up everywhere: plain prisms only
+        assert outward.all() and len(solid.vertices) == ring
+    else:  # coherent with the prisms; a few slivers closing a twist may lean over
+        assert outward.mean() > 0.95
     assert shape.params["radius"] == 0.07
 
 
@@ -63,9 +68,18 @@ def test_registry_flat_torus_tube_normals_are_orthogonal_to_both_tangents():
     assert open_faces(shape.primary.cells) == 0
 
 
-@pytest.mark.parametrize("name", ["flat-torus", "knotted-sphere"])
-def test_tubes_of_orientable_surfaces_are_watertight(name):
-    assert open_faces(build(name, 16).primary.cells) == 0
+@pytest.mark.parametrize("name", TUBES)
+@pytest.mark.parametrize("res, segments", [(8, 0), (16, 0), (24, 9), (32, 0), (20, 16)])
+def test_tubes_are_closed_coherent_3_manifolds(name, res, segments):
+    # The Steiner surface's normal bundle is twisted: its rounded circle maps do not close
+    # up around some triangles; those are filled by cone slabs instead of prisms.
+    solid = build(name, res, segments=segments).primary
+    a, b, flip = cell_adjacency(solid.cells)
+    assert open_faces(solid.cells) == 0 and not flip.any()
+    # outward as a whole: the enclosed 4-volume (flux of x through the tube) is positive
+    p = solid.vertices[solid.cells]
+    x = cross4(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0])
+    assert np.einsum("ij,ij->i", x, p.mean(axis=1)).sum() > 0
 
 
 @pytest.mark.parametrize("name", TUBES)

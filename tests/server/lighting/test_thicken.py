@@ -64,7 +64,8 @@ def test_thickening_at_the_steiner_surface_singular_points_gives_finite_unit_nor
     assert np.abs(mesh.vertices[singular]).max() < 1e-15
     assert np.linalg.norm(tangents[singular, 0], axis=1).max() < 1e-15
     thick = thicken_surface(mesh, 0.05, K, tangents=tangents if analytic else None)
-    n = thick.normals.reshape(-1, K, 4)
+    # ring vertices first (vertex i, sample s at i K + s), then any closing the tube's twists
+    n = thick.normals[: K * len(mesh.vertices)].reshape(-1, K, 4)
     assert np.all(np.isfinite(thick.vertices)) and np.all(np.isfinite(thick.normals))
     assert np.allclose(np.linalg.norm(n, axis=2), 1.0, atol=1e-12)
     # At the origin the surface's tangent plane is (z, w): the circles lie in the (x, y) plane.
@@ -76,7 +77,8 @@ def test_thickening_at_the_steiner_surface_singular_points_gives_finite_unit_nor
             assert np.abs(np.einsum("nsk,nk->ns", n[regular], t)).max() < 1e-12
     lit = light_4d(thick, np.array([0, 0, 0, 4.0]), LightingParams(light_pos=(1, 1, 1, 2)))
     assert np.all(np.isfinite(lit)) and lit.max() > 0.5
-    assert np.allclose(u.size * K, len(thick.vertices))
+    assert u.size * K <= len(thick.vertices)
+    assert np.allclose(np.linalg.norm(thick.normals, axis=1), 1.0, atol=1e-12)
 
 
 def test_vertex_without_usable_triangles_takes_the_normal_plane_of_its_neighbours():
@@ -173,8 +175,8 @@ def test_registry_surfaces_thicken_into_closed_lightable_tubes(name):
     assert np.allclose(np.linalg.norm(thick.normals, axis=1), 1.0, atol=1e-12)
     a, _, _ = cell_adjacency(thick.cells)
     open_faces = thick.cells.shape[0] * 4 - 2 * len(a)
-    # Only the transport seam of a twisted normal bundle (the Steiner surface's) may crack.
-    assert open_faces <= 0.01 * thick.cells.shape[0] * 4
+    # Twists of the rounded circle maps (the Steiner surface's seam) are filled: no crack.
+    assert open_faces == 0
 
 
 def test_closed_knotted_curve_tube_has_no_seam_twist():
@@ -200,7 +202,7 @@ def test_registry_steiner_with_analytic_tangents_at_its_welded_pole():
     u, v = surface.scalars["u"], surface.scalars["v"]
     tangents = steiner_tangents(u, v)
     thick = thicken_surface(surface, 0.05, K, tangents=tangents)
-    n = thick.normals.reshape(-1, K, 4)
+    n = thick.normals[: K * len(surface.vertices)].reshape(-1, K, 4)
     pole = np.linalg.norm(surface.vertices, axis=1) < 1e-12
     assert pole.sum() == 1 and np.linalg.norm(tangents[pole, 0]) < 1e-12
     assert np.all(np.isfinite(n)) and np.allclose(np.linalg.norm(n, axis=2), 1.0, atol=1e-12)
