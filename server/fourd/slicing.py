@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 import weakref
 
 import numpy as np
@@ -99,6 +100,12 @@ TET_TABLE, TET_COUNT = _tet_table()
 TET_TABLE6 = np.where(TET_TABLE < 0, 0, TET_TABLE).reshape(16, 6)
 TET_PRESENT = np.stack([TET_COUNT >= 1, TET_COUNT == 2], axis=1)
 TRI_TABLE = _tri_table()
+TET_COUNT_U8 = TET_COUNT.astype(np.uint8)
+# the fast path's tables, per winding (0: as built, 1: mirrored for a left-handed frame): the
+# local edges of a two-triangle case as one row of 6, of a one-triangle case as a row of 3
+_FLIP = [0, 2, 1, 3, 5, 4]
+TET_PAIR6 = np.stack([TET_TABLE6, TET_TABLE6[:, _FLIP]])
+TET_ONE3 = np.stack([TET_TABLE6[:, :3], TET_TABLE6[:, [0, 2, 1]]])
 
 
 def _morton(points: np.ndarray, bits: int = 8) -> np.ndarray:
@@ -136,6 +143,8 @@ class SliceIndex:
         inverse = np.empty_like(self.perm)
         inverse[self.perm] = np.arange(len(self.perm))
         verts = self.verts = np.ascontiguousarray(mesh.vertices[self.perm])
+        # coordinate-major copy: n @ verts_t is a contiguous gemv, (V, 4) @ n a strided one
+        self.verts_t = np.ascontiguousarray(verts.T)
         self.scalars = {name: v[self.perm] for name, v in mesh.scalars.items()}
         self.normals = None if mesh.normals is None else mesh.normals[self.perm]
         cells = inverse[cells] if len(cells) else cells
@@ -183,22 +192,23 @@ class SliceIndex:
         else:
             self.edges = np.zeros((0, 2), dtype=np.int64)
             self.cell_edges = np.zeros((m, 0), dtype=np.int64)
+        # each end as its own contiguous array: the fast path gathers them whole
+        self.edge_a = np.ascontiguousarray(self.edges[:, 0])
+        self.edge_b = np.ascontiguousarray(self.edges[:, 1])
 
-    def take_scratch(self) -> np.ndarray:
-        """The weld table (one slot per vertex and edge), reused between slices.
+    def take_scratch(self) -> _Scratch:
+        """Work buffers (the weld table and the fast path's temporaries), reused between slices.
 
-        A fresh table would cost a page fault for every page the scatter touches; stale values
-        are harmless because every slot is written before it is read. A concurrent slice of the
-        same mesh finds none here and allocates its own.
+        Fresh buffers would cost a page fault for every page they touch, which is most of the
+        cost of a large slice; stale values are harmless because every slot is written before it
+        is read. A concurrent slice of the same mesh finds none here and allocates its own.
         """
-        table = self.__dict__.pop("_scratch", None)
-        if table is None:
-            table = np.empty(len(self.verts) + len(self.edges), dtype=np.int64)
-        return table
+        scratch = self.__dict__.pop("_scratch", None)
+        return _Scratch() if scratch is None else scratch
 
-    def give_scratch(self, table: np.ndarray) -> None:
-        """Return the weld table for the next slice."""
-        self.__dict__["_scratch"] = table
+    def give_scratch(self, scratch: _Scratch) -> None:
+        """Return the work buffers for the next slice."""
+        self.__dict__["_scratch"] = scratch
 
     def candidate_cells(self, normal: np.ndarray, depth: float) -> np.ndarray | None:
         """Cell rows whose block the hyperplane can reach (None: every block).
@@ -208,9 +218,10 @@ class SliceIndex:
         if not len(self.cells):
             return np.zeros(0, dtype=np.int64)
         tol = 1e-9 * (abs(depth) + self.scale)
-        supers = self.supers.reached(normal, depth, tol)
-        n_blocks = len(self.blocks.aabb_center)
-        if len(supers) == len(self.supers.aabb_center):
+        n_blocks = self.blocks.count
+        # few blocks: test them all at once (contiguous), skipping the super-block gathers
+        supers = self.supers.reached(normal, depth, tol) if n_blocks > 4096 else None
+        if supers is None or len(supers) == self.supers.count:
             blocks = self.blocks.reached(normal, depth, tol)
         else:
             blocks = (supers[:, None] * SUPER + np.arange(SUPER)).ravel()
@@ -219,8 +230,25 @@ class SliceIndex:
         if len(blocks) == n_blocks:
             return None
         rows = (blocks[:, None] * self.block + np.arange(self.block)).ravel()
-        return rows[rows < len(self.cells)] if len(blocks) and blocks[-1] == n_blocks - 1 \
-            else rows
+        if len(blocks) and blocks[-1] == n_blocks - 1:
+            rows = rows[rows < len(self.cells)]
+        return rows
+
+
+class _Scratch:
+    """Named work buffers that grow to the largest size asked for and are then reused."""
+
+    def __init__(self) -> None:
+        self.buffers: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, shape: tuple[int, ...], dtype: type) -> np.ndarray:
+        """An uninitialised C-contiguous array of `shape` and `dtype` (a view of the buffer)."""
+        size = math.prod(shape)
+        buf = self.buffers.get(name)
+        if buf is None or buf.size < size or buf.dtype != np.dtype(dtype):
+            buf = np.empty(size, dtype=dtype)
+            self.buffers[name] = buf
+        return buf[:size].reshape(shape)
 
 
 class _Boxes:
@@ -228,17 +256,17 @@ class _Boxes:
 
     The oriented boxes use each group's principal axes: a patch of a curved 3-manifold is thin
     across itself, which an axis-aligned box does not see. Both are conservative, so a group is
-    reachable only if both boxes' support intervals along n contain the depth.
+    reachable only if both boxes' support intervals along n contain the depth. The per-group
+    vectors (AABB centre, OBB centre, the OBB's four half-axes) are stored coordinate-major,
+    (4, 6, groups), so one matrix product gives every support value as contiguous rows.
     """
 
     def __init__(self, verts: np.ndarray, cells: np.ndarray, size: int) -> None:
         m = len(cells)
         nb = -(-m // size)
-        self.aabb_center = np.empty((nb, 4))
-        self.aabb_half = np.empty((nb, 4))
-        self.obb_axes = np.empty((nb, 4, 4))
-        self.obb_center = np.empty((nb, 4))
-        self.obb_half = np.empty((nb, 4))
+        self.count = nb
+        self.vectors = np.empty((4, 6, nb))
+        self.aabb_half = np.empty((4, nb))
         per_chunk = max(1, (1 << 18) // size)  # groups per pass: bounded temporary memory
         for g0 in range(0, nb, per_chunk):
             g1 = min(nb, g0 + per_chunk)
@@ -250,30 +278,37 @@ class _Boxes:
 
     def _fill(self, sel: slice, pts: np.ndarray) -> None:
         bmin, bmax = pts.min(axis=1), pts.max(axis=1)
-        self.aabb_center[sel] = (bmin + bmax) / 2
-        self.aabb_half[sel] = (bmax - bmin) / 2
+        self.vectors[:, 0, sel] = ((bmin + bmax) / 2).T
+        self.aabb_half[:, sel] = ((bmax - bmin) / 2).T
         mean = pts.mean(axis=1)
         centred = pts - mean[:, None]
         _, axes = np.linalg.eigh(np.einsum("bpi,bpj->bij", centred, centred))
         local = np.einsum("bpi,bij->bpj", centred, axes)
         lo, hi = local.min(axis=1), local.max(axis=1)
-        rows = np.swapaxes(axes, 1, 2)  # rows are the axes
-        self.obb_axes[sel] = rows
-        self.obb_center[sel] = mean + np.einsum("bj,bjd->bd", (lo + hi) / 2, rows)
-        self.obb_half[sel] = (hi - lo) / 2
+        axis_rows = np.swapaxes(axes, 1, 2)  # rows are the axes
+        self.vectors[:, 1, sel] = (mean + np.einsum("bj,bjd->bd", (lo + hi) / 2, axis_rows)).T
+        half_axes = axis_rows * ((hi - lo) / 2)[:, :, None]  # (groups, axis, coordinate)
+        self.vectors[:, 2:, sel] = np.transpose(half_axes, (2, 1, 0))
 
     def reached(self, normal: np.ndarray, depth: float, tol: float,
                 subset: np.ndarray | None = None) -> np.ndarray:
         """Indices (into `subset` when given, else all groups) of the groups n . x = depth can
         reach."""
-        sel = slice(None) if subset is None else subset
-        mid = self.aabb_center[sel] @ normal - depth
-        reach = self.aabb_half[sel] @ np.abs(normal) + tol
-        ok = np.abs(mid) <= reach
-        omid = self.obb_center[sel] @ normal - depth
-        oreach = np.einsum("bj,bj->b", self.obb_half[sel],
-                           np.abs(self.obb_axes[sel] @ normal)) + tol
-        ok &= np.abs(omid) <= oreach
+        vectors, half = self.vectors, self.aabb_half
+        if subset is not None:
+            vectors = np.take(vectors, subset, axis=2, mode="clip")
+            half = np.take(half, subset, axis=1, mode="clip")
+        support = (normal @ vectors.reshape(4, -1)).reshape(6, -1)
+        support[:2] -= depth
+        np.abs(support, out=support)
+        reach = np.abs(normal) @ half
+        reach += tol
+        ok = support[0] <= reach
+        oreach = support[2] + support[3]
+        oreach += support[4]
+        oreach += support[5]
+        oreach += tol
+        ok &= support[1] <= oreach
         return np.flatnonzero(ok)
 
 
@@ -295,6 +330,20 @@ def _signed_distance(points: np.ndarray, normal: np.ndarray, depth: float, snap:
         exact[np.abs(exact) <= snap] = 0.0
         s[close] = exact
     return s.reshape(points.shape[:-1])
+
+
+def _signed_distance_all(index: SliceIndex, normal: np.ndarray, depth: float, snap: float
+                        ) -> np.ndarray:
+    """`_signed_distance` of every vertex of the index (the same snapped zeros, same signs)."""
+    s = normal @ index.verts_t
+    s -= depth
+    # one reduction says whether any value is near the threshold (rarely): only then find them
+    if np.abs(s).min(initial=np.inf) < 4 * snap:
+        close = np.flatnonzero(np.abs(s) < 4 * snap)
+        exact = np.einsum("ij,j->i", np.take(index.verts, close, axis=0), normal) - depth
+        exact[np.abs(exact) <= snap] = 0.0
+        s[close] = exact
+    return s
 
 
 _INDEXES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -332,8 +381,10 @@ def slice_hyperplane(mesh: Mesh4, normal: np.ndarray, depth: float,
     """Slice by n . x = depth (n normalised first); output in `frame` (default
     frame_from_normal(n): x, y, z for n = w)."""
     n = np.asarray(normal, dtype=np.float64)
+    left_handed = None
     if frame is None:
-        f = frame_from_normal(n)
+        f = _default_frame(n)
+        left_handed = False  # frame_from_normal's frames are positively oriented
     else:
         f = check_orthonormal(frame)
         length = float(np.linalg.norm(n))
@@ -341,7 +392,24 @@ def slice_hyperplane(mesh: Mesh4, normal: np.ndarray, depth: float,
             raise GeometryError("frame[3] must be the (normalised) slicing normal")
     if not np.isfinite(depth):
         raise GeometryError(f"slice depth must be finite, got {depth}")
-    return _slice(mesh, f, float(depth), index)
+    return _slice(mesh, f, float(depth), index, left_handed)
+
+
+_FRAMES: dict[bytes, np.ndarray] = {}
+
+
+def _default_frame(n: np.ndarray) -> np.ndarray:
+    """frame_from_normal(n), remembered for the last few normals (a per-call fixed cost that
+    dominates small slices: a slider moves the depth, not the normal)."""
+    key = n.tobytes()
+    frame = _FRAMES.get(key)
+    if frame is None:
+        frame = frame_from_normal(n)
+        frame.flags.writeable = False
+        if len(_FRAMES) >= 64:
+            _FRAMES.clear()
+        _FRAMES[key] = frame
+    return frame
 
 
 def _empty(mesh: Mesh4, k_out: int) -> Mesh3:
@@ -349,8 +417,11 @@ def _empty(mesh: Mesh4, k_out: int) -> Mesh3:
                  {name: np.zeros(0) for name in mesh.scalars}, name=f"{mesh.name} slice")
 
 
-def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | None) -> Mesh3:
+def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | None,
+           left_handed: bool | None = None) -> Mesh3:
     k = mesh.cell_size
+    if left_handed is None:
+        left_handed = bool(np.linalg.det(frame) < 0)
     normal = frame[3]
     verts = mesh.vertices
     if k == 1:
@@ -370,6 +441,11 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     # |s| below the rounding error of the dot product means "on the hyperplane": snapping it
     # to 0 welds the cut at the vertex instead of leaving a cut point an ulp away from it
     snap = _SNAP * (abs(depth) + index.scale)
+    if k == 4:
+        fast = _slice_tets(mesh, index, frame, depth, snap, rows, int(left_handed))
+        if fast is not None:
+            return fast
+    # the general path: any cell size, vertices on the hyperplane
     # np.take: row gathers several times faster than fancy indexing
     cells = index.cells if rows is None else np.take(index.cells, rows, axis=0)
     cell_edges = index.cell_edges if rows is None else np.take(index.cell_edges, rows, axis=0)
@@ -421,7 +497,8 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     # weld: a scatter table over all vertex and edge keys (np.empty: only touched slots are
     # ever read, so it needs no clearing), first occurrence of each key is its output vertex
     flat = key.ravel()
-    slots = index.take_scratch()
+    scratch = index.take_scratch()
+    slots = scratch.get("weld", (n_vert + len(index.edges),), np.int64)
     order = np.arange(len(flat))
     slots[flat] = order
     rep = np.take(slots, flat)
@@ -430,7 +507,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     compact[first] = np.arange(len(first))
     out_cells = np.take(compact, rep).reshape(key.shape)
     ukeys = np.take(flat, first)
-    index.give_scratch(slots)
+    index.give_scratch(scratch)
 
     on_edge = ukeys >= n_vert
     a = ukeys.copy()
@@ -463,7 +540,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     if k == 2:
         out_cells = np.arange(len(ukeys)).reshape(-1, 1)
     else:
-        if np.linalg.det(frame) < 0 and k == 4:
+        if left_handed and k == 4:
             out_cells = out_cells[:, [0, 2, 1]]
         if touching:
             out_cells = _drop_degenerate(out_cells, ukeys, n_vert)
@@ -477,6 +554,144 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
                 normals = None if normals is None else normals[used]
     # valid by construction (finite: |t| <= 1 between finite vertices; indices compacted)
     return Mesh3.trusted(out_v, out_cells, scalars, normals, name=f"{mesh.name} slice")
+
+
+def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float, snap: float,
+                rows: np.ndarray | None, flip: int) -> Mesh3 | None:
+    """Tetrahedra in generic position: the fast path (None if a candidate cell has a vertex on
+    the hyperplane, which the general path handles exactly).
+
+    With no vertex on the hyperplane every cut point lies inside a cut edge, so the welded
+    output vertices are the cut edges themselves. When every cell is a candidate they are
+    numbered in edge order by one pass over the mesh's edge table; for a subset of candidate
+    cells, by a scatter table over the edges they name (first occurrence wins). Triangles come
+    from each cell's sign pattern through tables of local edges, the two-triangle and
+    one-triangle cases apart (no compaction pass). Temporaries live in reused scratch buffers
+    and gathers are clipped np.takes (indices are valid by construction), which skips numpy's
+    bounds check and output buffering: large slices are dominated by page faults otherwise.
+    """
+    scratch = index.take_scratch()
+    try:
+        verts, normal = index.verts, frame[3]
+        n_edges = len(index.edge_a)
+        s_all = None
+        if rows is None or 4 * len(rows) > len(verts):
+            s_all = _signed_distance_all(index, normal, depth, snap)
+            pos_v = (s_all > 0).view(np.uint8)
+            on_plane = not s_all.all()  # any vertex at all: cheap, the cells' test only if so
+            if rows is None:
+                if on_plane:
+                    return None
+                corner_ids = index.cells
+            else:
+                corner_ids = np.take(index.cells, rows, axis=0, mode="clip")
+                if on_plane and not np.take(s_all, corner_ids, mode="clip").all():
+                    return None
+            m = len(corner_ids)
+            corner = np.take(pos_v, corner_ids, mode="clip",
+                             out=scratch.get("corner", (m, 4), np.uint8))
+        else:  # few cells: only their corners, not every vertex of the mesh
+            corner_ids = np.take(index.cells, rows, axis=0, mode="clip")
+            sc = _signed_distance(np.take(verts, corner_ids, axis=0, mode="clip"), normal, depth,
+                                  snap)
+            if not sc.all():
+                return None
+            m = len(corner_ids)
+            corner = np.greater(sc, 0, out=scratch.get("corner", (m, 4), bool)).view(np.uint8)
+        # four 0/1 bytes read as one little-endian uint32; the multiply gathers bit i of the
+        # sign pattern into bit 24 + i without carries
+        code = np.multiply(corner.view(np.uint32).reshape(m), np.uint32(0x01020408),
+                           out=scratch.get("code", (m,), np.uint32))
+        code >>= np.uint32(24)
+        count = np.take(TET_COUNT_U8, code, out=scratch.get("count", (m,), np.uint8),
+                        mode="clip")
+        mixed = np.flatnonzero(count)
+        if len(mixed) == m:
+            two = np.flatnonzero(count == 2)
+            one = np.flatnonzero(count == 1)
+        else:  # split the (usually few) mixed cells only
+            is_two = np.take(count, mixed, mode="clip") == 2
+            two, one = mixed[is_two], mixed[~is_two]
+        n2, n1 = len(two), len(one)
+        if not n2 and not n1:
+            return _empty(mesh, 3)
+        flat_edges = index.cell_edges.reshape(-1)
+        corners = scratch.get("edge", (3 * (2 * n2 + n1),), np.int64)
+        for sel, table, width, lo in ((two, TET_PAIR6[flip], 6, 0),
+                                      (one, TET_ONE3[flip], 3, 6 * n2)):
+            if not len(sel):
+                continue
+            # flat positions in cell_edges: 6 * row + the case's local edge
+            local = np.take(table, np.take(code, sel, mode="clip"), axis=0, mode="clip",
+                            out=scratch.get("local", (len(sel), width), np.int64))
+            cell_row = sel if rows is None else np.take(rows, sel, mode="clip")
+            cell_row *= 6
+            local += cell_row[:, None]  # same dtypes, in place: no casting buffers
+            np.take(flat_edges, local, mode="clip",
+                    out=corners[lo:lo + width * len(sel)].reshape(len(sel), width))
+        # only the slots of cut edges are ever read, so the table needs no clearing
+        vertex_of_edge = scratch.get("vertex_of_edge", (n_edges,), np.int64)
+        if rows is None:  # every cut edge of the mesh is used: number them in edge order
+            cut = np.not_equal(
+                np.take(pos_v, index.edge_a, out=scratch.get("pa", (n_edges,), np.uint8),
+                        mode="clip"),
+                np.take(pos_v, index.edge_b, out=scratch.get("pb", (n_edges,), np.uint8),
+                        mode="clip"),
+                out=scratch.get("cut", (n_edges,), bool))
+            cut_ids = np.flatnonzero(cut)
+        else:  # the first occurrence of each edge among the corners
+            order = np.arange(len(corners))
+            vertex_of_edge[corners] = order
+            first = np.flatnonzero(np.take(vertex_of_edge, corners, mode="clip") == order)
+            cut_ids = np.take(corners, first, mode="clip")
+        n_out = len(cut_ids)
+        vertex_of_edge[cut_ids] = np.arange(n_out)
+        out_cells = np.take(vertex_of_edge, corners, mode="clip").reshape(-1, 3)
+
+        a = np.take(index.edge_a, cut_ids, mode="clip")
+        b = np.take(index.edge_b, cut_ids, mode="clip")
+        if s_all is not None:
+            sa = np.take(s_all, a, mode="clip")
+            t = np.take(s_all, b, mode="clip")
+        else:
+            sa = _signed_distance(np.take(verts, a, axis=0, mode="clip"), normal, depth, snap)
+            t = _signed_distance(np.take(verts, b, axis=0, mode="clip"), normal, depth, snap)
+        np.subtract(sa, t, out=t)
+        np.divide(sa, t, out=t)  # sa / (sa - sb), in [0, 1]: the ends have opposite signs
+        f3 = np.ascontiguousarray(frame[:3].T)
+        if rows is None and 2 * len(verts) < n_out:
+            coords = np.matmul(verts, f3, out=scratch.get("coords", (len(verts), 3), np.float64))
+            ya = np.take(coords, a, axis=0, mode="clip",
+                         out=scratch.get("ya", (n_out, 3), np.float64))
+            out_v = np.take(coords, b, axis=0, mode="clip")
+        else:
+            ya = np.take(verts, a, axis=0, mode="clip") @ f3
+            out_v = np.take(verts, b, axis=0, mode="clip") @ f3
+        out_v -= ya
+        out_v *= t[:, None]
+        out_v += ya
+        scalars = {}
+        for name, v in index.scalars.items():
+            va = np.take(v, a, mode="clip")
+            vb = np.take(v, b, mode="clip")
+            vb -= va
+            vb *= t
+            vb += va
+            scalars[name] = vb
+        normals = None
+        if index.normals is not None:
+            n3a = np.take(index.normals, a, axis=0, mode="clip") @ f3
+            n3 = np.take(index.normals, b, axis=0, mode="clip") @ f3
+            n3 -= n3a
+            n3 *= t[:, None]
+            n3 += n3a
+            length = np.sqrt(np.einsum("ij,ij->i", n3, n3))[:, None]
+            normals = n3 / np.where(length > 0, length, 1.0)
+        # valid by construction (finite: t in [0, 1] between finite vertices; every output
+        # vertex is a cut edge of some mixed cell, so every vertex is used)
+        return Mesh3.trusted(out_v, out_cells, scalars, normals, name=f"{mesh.name} slice")
+    finally:
+        index.give_scratch(scratch)
 
 
 def _drop_degenerate(cells: np.ndarray, ukeys: np.ndarray, n_vert: int) -> np.ndarray:
