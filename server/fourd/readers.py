@@ -115,6 +115,12 @@ def parse_off(text: str, source: str = "<text>") -> Shape:
     n_vert, n_face = counts[0], counts[1]
     n_cell = counts[3] if len(counts) == 4 else 0
     extra = (3 if normal else 0) + (4 if colour else 0) + (2 if st else 0)
+    # Every vertex, face and cell takes a line: a count beyond the lines left is a bad header,
+    # caught before anything is allocated for it (a declared 10^12 vertices must not be tried).
+    left = len(lines) - cursor
+    if n_vert > left:
+        raise MeshFileError(f"{where}: file ends after {left} of {n_vert} vertices (the counts "
+                            "line declares more than the file holds)")
 
     verts = np.empty((n_vert, 4))
     for i in range(n_vert):
