@@ -14,7 +14,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="tesseract, 3-sphere, superquadric, gaussian, complex, timeseries, "
                              "steiner, flat-torus, knotted-sphere, or file:PATH")
     parser.add_argument("--param", action="append", default=[], metavar="K=V",
-                        help="object parameter, repeatable (e.g. --param f=1/z --param cut=4)")
+                        help="object parameter, repeatable (e.g. --param f=1/z --param cut=4; "
+                             "steiner, flat-torus, knotted-sphere are tubes: --param radius=R, "
+                             "radius=0 for the bare surface)")
     parser.add_argument("--mode", choices=("project", "slice"), default="project")
     parser.add_argument("--normal", metavar="A,B,C,D",
                         help="slicing normal (normalised first), default 0,0,0,1")
