@@ -334,8 +334,10 @@ def thicken_surface(
 ) -> Mesh4:
     """A triangle Mesh4 swept by a circle of `radius` in its normal plane (Eq. 7): tetrahedra.
 
-    Vertex i, sample s sits at x_i + r (cos t_s N1_i + sin t_s N2_i), t_s = 2 pi s / segments,
-    with that unit vector as its exact normal. Scalars are carried over and 'theta' is added.
+    Vertex i, sample s (index i * segments + s) sits at x_i + r (cos t_s N1_i + sin t_s N2_i),
+    t_s = 2 pi s / segments, with that unit vector as its exact normal. Triangles whose circle
+    maps twist (see the module docstring) add 2 * segments vertices each after those, on the
+    tube over their centroid. Scalars are carried over and 'theta' is added.
     """
     _check_input(mesh, 3, "thicken_surface", radius)
     if segments < 3:
