@@ -37,22 +37,13 @@ def _rotation(*planes: tuple[int, int, float]) -> np.ndarray:
     return r
 
 
-def _shape(names: tuple[str, ...], builder: tuple[str, str], resolution: int, **params):
-    """An object from the geometry engineer's registry (or its builder), or None if absent."""
-    try:
-        from server.fourd.shapes import registry
-    except Exception:  # the shapes package may not be there yet; the picture is then skipped
-        return None, "server.fourd.shapes not importable"
-    for name in names:
-        if name in registry.names():
-            return registry.build(name, resolution, **params).primary, name
-    try:
-        import importlib
+def _shape(name: str, resolution: int, **params) -> Mesh4:
+    """The registry's object; for the thickened surfaces, the bare surface (the picture
+    thickens it itself, as the paper's 3D-lit comparison uses the surface)."""
+    from server.fourd.shapes import registry
 
-        module = importlib.import_module(f"server.fourd.shapes.{builder[0]}")
-        return getattr(module, builder[1])(resolution, **params).primary, builder[1]
-    except Exception as exc:
-        return None, f"{names[0]}: {exc}"
+    shape = registry.build(name, resolution, **params)
+    return shape.surface if shape.surface is not None else shape.primary
 
 
 def _unit_scale(mesh: Mesh4) -> Mesh4:
@@ -186,32 +177,24 @@ def picture_pair(name: str, mesh: Mesh4, view: View4, res: int, radius: float) -
     return path.name
 
 
-def bench_pictures(quick: bool) -> tuple[list[list], list[str]]:
+def bench_pictures(quick: bool) -> list[list]:
     """The paper's comparison pictures (Figs. 6, 8-10) for four objects."""
     res = 64 if quick else 128
     view = View4(frame=_rotation((0, 3, 0.6), (1, 3, 0.4), (1, 2, 0.3)), eye_distance=4.0)
-    rows, notes = [], []
-    objects = [
-        ("superquadric", ("superquadric",), ("superquadric", "build_superquadric"), 6, 0.0,
-         {"g": 4.0}),
-        ("steiner", ("steiner", "steiner-surface"), ("steiner", "build_steiner"), 48, 0.06, {}),
-        ("flat torus", ("flat-torus", "flat_torus", "torus"), ("flat_torus", "build_flat_torus"),
-         48, 0.08, {}),
-        ("knotted sphere", ("knotted-sphere", "knotted_sphere"),
-         ("knotted_sphere", "build_knotted_sphere"), 48, 0.05, {}),
+    rows = []
+    objects = [  # label, registry name, resolution, tube radius (0: a solid already), params
+        ("superquadric", "superquadric", 6, 0.0, {"g": 4.0}),
+        ("steiner", "steiner", 48, 0.06, {}),
+        ("flat torus", "flat-torus", 48, 0.08, {}),
+        ("knotted sphere", "knotted-sphere", 48, 0.05, {}),
     ]
-    for label, names, builder, resolution, radius, params in objects:
-        mesh, source = _shape(names, builder, resolution if not quick else resolution // 2,
-                              **params)
-        if mesh is None:
-            notes.append(f"{label}: picture skipped ({source})")
-            continue
-        mesh = _unit_scale(mesh)
+    for label, name, resolution, radius, params in objects:
+        mesh = _unit_scale(_shape(name, resolution if not quick else resolution // 2, **params))
         start = time.perf_counter()
         png = picture_pair(label, mesh, view, res, radius)
         rows.append([f"picture {label}", len(mesh.vertices), time.perf_counter() - start, png,
-                     f"from {source}"])
-    return rows, notes
+                     name])
+    return rows
 
 
 def run(quick: bool) -> None:
@@ -228,6 +211,5 @@ def run(quick: bool) -> None:
                "after a first call (shown separately: it pays for fresh memory pages)",
                "numpy on the CPU; no GPU was lent to this task"],
     )
-    pic_rows, notes = bench_pictures(quick)
-    write_results("lighting_pictures", ["case", "vertices", "seconds", "png", "source"],
-                  pic_rows, title="3D-lit against 4D-lit pictures", notes=notes)
+    write_results("lighting_pictures", ["case", "vertices", "seconds", "png", "object"],
+                  bench_pictures(quick), title="3D-lit against 4D-lit pictures")
