@@ -69,7 +69,14 @@ def room_poses(records: Sequence[Record], transform: TrackerToRoom,
     if fmt == Format.POS_QUAT or fmt == Format.QUATERNION:
         # The hot path: wire words -> room quaternion is one 4x4 matrix and a normalisation.
         start = 3 if fmt == Format.POS_QUAT else 0
-        quat = quat_normalise(words[:, start:start + 4] @ transform.wire_quat_to_room_matrix.T)
+        raw = words[:, start:start + 4]
+        quat = quat_normalise(raw @ transform.wire_quat_to_room_matrix.T)
+        # A chassis sends unit quaternions (|q| = 1 within the words' rounding); one far from
+        # unit length (all zero words: a record of nothing) is no orientation at all: NaN, so
+        # the mapping rejects and counts it instead of taking quat_normalise's identity.
+        short = np.einsum("ij,ij->i", raw, raw) < (0.5 * WORD_DIVISOR) ** 2
+        if short.any():
+            quat[short] = np.nan
         return pos, quat
     q = _sensor_quats(words, Format(fmt))
     if q is None:
