@@ -124,6 +124,26 @@ def mapping_config(config: ServerConfig) -> Any:
     return MappingConfig(object_name=config.object_name, mode=config.mode, **config.mapping)
 
 
+def orientation_controls(normal: Any) -> list:
+    """Rotations in the xw, yw, zw planes (in that order) that turn the unit `normal` onto
+    (0, 0, 0, 1): applied to the object, the home view meets it along `normal`."""
+    from server.mapping import Control
+
+    u = np.asarray(normal, dtype=np.float64).reshape(4)
+    length = float(np.linalg.norm(u))
+    if not (math.isfinite(length) and length > 0):
+        raise ValueError(f"slice normal must be a non-zero 4D vector, got {normal!r}")
+    x, y, z, w = u / length
+    controls = []
+    for plane, a in (("xw", x), ("yw", y), ("zw", z)):
+        # In the (a, w) plane a rotation by atan2(a, w) sends a to 0 and w to hypot(a, w).
+        angle = math.atan2(a, w)
+        if angle != 0.0:
+            controls.append(Control("rotate", plane=plane, amount=angle))
+        w = math.hypot(a, w)
+    return controls
+
+
 def scene_config(config: ServerConfig) -> SceneConfig:
     """The SceneConfig this server configuration asks for (placement and LOD from the walls)."""
     center, size = config.placement()
@@ -162,6 +182,9 @@ class ServerApp:
             max_connections_per_address=cfg.max_connections_per_address,
         ))
         self.mapper = Mapper(mapping_config(cfg))
+        if cfg.slice_normal is not None:
+            for control in orientation_controls(cfg.slice_normal):
+                self.mapper.apply(control)
         self.scene = Scene(scene_config(cfg))
         self.counters = AppCounters()
         self.status_out = status_out
@@ -190,7 +213,13 @@ class ServerApp:
     def _open_source(self) -> Any:
         from server.tracking import open_source
 
-        return open_source(self.config.tracker, rate_hz=self.config.rate_hz)
+        transform = None
+        if self.config.tracker_to_room:
+            from protocol.motionstar import TrackerToRoom
+
+            transform = TrackerToRoom.from_config(self.config.tracker_to_room)
+        return open_source(self.config.tracker, rate_hz=self.config.rate_hz,
+                           transform=transform)
 
     # ------------------------------------------------------------------ lifecycle
 

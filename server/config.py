@@ -22,6 +22,12 @@ pixel size, `[render]` is the client's and ignored here).
     positions = "float32"           # or "float16"
     size_m = 0.05                   # room metres per object unit (default: from the walls)
     center_m = [0.0, 1.17, -0.6]    # where the object sits (default: from the walls)
+    slice_normal = [1, 1, 1, 1]     # the object turned so the home view meets it along this
+
+    [tracker]                       # a real chassis: transmitter frame and units -> room
+    rotation = [[0, 1, 0], [0, 0, -1], [-1, 0, 0]]    # rows; transmitter axes to room axes
+    translation_m = [0.0, 1.5, -1.0]                   # transmitter origin in the room
+    metres_per_unit = 0.0254                           # inches
 
     [mapping]
     radius_m = 0.955
@@ -62,7 +68,8 @@ DESK_WALLS = {
 _SERVER_KEYS = {"listen", "tracker", "sync", "sync_timeout_s", "control_token", "rate_hz",
                 "status_interval_s", "lost_after_s", "origins", "max_connections_per_address"}
 _SCENE_KEYS = {"object", "mode", "params", "resolution", "max_error_px", "max_cells",
-               "positions", "size_m", "center_m"}
+               "positions", "size_m", "center_m", "slice_normal"}
+_TRACKER_KEYS = {"rotation", "translation_m", "metres_per_unit", "body_rotation"}
 _WALL_KEYS = {"lower_left", "lower_right", "upper_left", "size", "monitor", "fullscreen",
               "stereo"}
 _MAPPING_SCALARS = {"radius_m", "hold_s", "ease_s", "max_speed_mps", "ipd_m", "lead_s",
@@ -92,6 +99,12 @@ class ServerConfig:
     positions_dtype: str = "float32"
     size_m: float | None = None
     center_m: tuple[float, float, float] | None = None
+    # The object turned at start so that the home view (normal (0, 0, 0, 1)) meets it along
+    # this 4D direction: the slice normal at home (Murata's (1, 1, 1, 1) cut), or the line of
+    # sight of the projection. None: the object as built.
+    slice_normal: tuple[float, float, float, float] | None = None
+    # [tracker] of a file: TrackerToRoom.from_config keys, for a tcp:// chassis.
+    tracker_to_room: dict[str, Any] = field(default_factory=dict)
     walls: dict[str, dict[str, Any]] = field(default_factory=lambda: dict(DESK_WALLS))
     mapping: dict[str, Any] = field(default_factory=dict)
     status_interval_s: float = 1.0
@@ -174,6 +187,15 @@ def _vec3(value: Any, where: str) -> list[float]:
                        and math.isfinite(x) for x in value)):
         raise ConfigError(f"{where} must be a list of 3 finite numbers, got {value!r}")
     return [float(x) for x in value]
+
+
+def _normal4(value: Any, where: str) -> tuple[float, float, float, float]:
+    if (not isinstance(value, list) or len(value) != 4
+            or not all(isinstance(x, int | float) and not isinstance(x, bool)
+                       and math.isfinite(x) for x in value)
+            or math.hypot(*value) < 1e-9):
+        raise ConfigError(f"{where} must be a list of 4 finite numbers, not all 0, got {value!r}")
+    return tuple(float(x) for x in value)  # type: ignore[return-value]
 
 
 def _number(value: Any, where: str, lo: float = -math.inf, positive: bool = False) -> float:
@@ -278,6 +300,19 @@ def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerCon
         cfg.size_m = _number(scene["size_m"], f"{src} [scene] size_m", positive=True)
     if "center_m" in scene:
         cfg.center_m = tuple(_vec3(scene["center_m"], f"{src} [scene] center_m"))
+    if "slice_normal" in scene:
+        cfg.slice_normal = _normal4(scene["slice_normal"], f"{src} [scene] slice_normal")
+
+    tracker = _table(data, "tracker", src)
+    _check_keys(tracker, _TRACKER_KEYS, f"{src} [tracker]")
+    if tracker:
+        from protocol.motionstar import TrackerToRoom
+
+        try:
+            TrackerToRoom.from_config(tracker)
+        except ValueError as exc:
+            raise ConfigError(f"{src} [tracker]: {exc}") from None
+        cfg.tracker_to_room = dict(tracker)
 
     client = data.get("client", {})
     default_size = client.get("size", [1280, 720]) if isinstance(client, dict) else [1280, 720]

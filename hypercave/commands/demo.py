@@ -1,23 +1,47 @@
-"""`hypercave demo`: the simulated chassis and the tracker client in one process, live status."""
+"""`hypercave demo`: the simulated walk, the server and a viewer touring both papers' scenes.
+
+Where there is a display (DISPLAY set and glfw opens a window) the tour runs in a window;
+elsewhere (or with --headless) offscreen through EGL, writing a labelled contact sheet and an
+animated GIF of the walk to --out. --tracker-only runs the simulated chassis and the tracker
+client alone, with a live status line.
+"""
 
 from __future__ import annotations
 
 import argparse
 
-HELP = "the main job on the embedded default: simulated tracker (and, later, server and viewer)"
+HELP = ("the main job: simulated walk -> server -> viewer touring the scenes of both papers "
+        "(a window, or headless pictures)")
 ORDER = 10
+DEFAULT_HEADLESS_S = 36.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the demo options."""
     parser.add_argument("--duration", type=float, default=None, metavar="S",
-                        help="stop after S seconds (default: run until interrupted)")
+                        help="seconds for the whole tour, split across the scenes (headless "
+                        f"default {DEFAULT_HEADLESS_S:g}; in a window: until it is closed)")
     parser.add_argument("--headless", action="store_true",
-                        help="no window: status line only")
-    parser.add_argument("--script", default="walk", help="motion script: still, walk, orbit")
-    parser.add_argument("--rate", type=float, default=80.0, help="tracker rate in Hz")
+                        help="no window even where there is a display: write pictures")
+    parser.add_argument("--out", default="demo-output", metavar="DIR",
+                        help="where the headless tour writes contact-sheet.png, walk.gif and "
+                        "summary.json (default ./demo-output)")
+    parser.add_argument("--scenes", default=None, metavar="A,B,...",
+                        help="only these scenes, in this order (default: all; see --list)")
+    parser.add_argument("--list", action="store_true", help="list the scenes and exit")
+    parser.add_argument("--size", default=None, metavar="WxH",
+                        help="picture size (headless default 640x360, window 1280x720)")
+    parser.add_argument("--docs", metavar="DIR", default=None,
+                        help="also write each scene's labelled picture to DIR/SCENE.png")
+    parser.add_argument("--tracker-only", action="store_true",
+                        help="only the simulated chassis over TCP and the tracker client, "
+                        "with a live status line")
+    parser.add_argument("--script", default="walk",
+                        help="--tracker-only motion script: still, walk, orbit")
+    parser.add_argument("--rate", type=float, default=80.0, help="--tracker-only rate in Hz")
     parser.add_argument("--faults", default="", metavar="SPEC",
-                        help="simulator faults, e.g. 'garbage=40@3~10,disconnect@7~10'")
+                        help="--tracker-only simulator faults, e.g. "
+                        "'garbage=40@3~10,disconnect@7~10'")
 
 
 async def run_tracker_demo(duration: float | None, *, script: str = "walk", rate: float = 80.0,
@@ -72,10 +96,85 @@ async def run_tracker_demo(duration: float | None, *, script: str = "walk", rate
     return client.counters.samples
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the tracker demo; 0 when samples flowed."""
-    import asyncio
+def parse_size(text: str | None, default: tuple[int, int]) -> tuple[int, int]:
+    """'WxH' -> (W, H); ValueError with what is expected."""
+    if text is None:
+        return default
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 640x360") from None
+    if not (64 <= w <= 8192 and 64 <= h <= 8192):
+        raise ValueError(f"--size {text!r}: width and height must be 64..8192")
+    return w, h
 
-    samples = asyncio.run(run_tracker_demo(args.duration, script=args.script, rate=args.rate,
-                                           faults=args.faults))
-    return 0 if samples > 0 else 1
+
+def display_available() -> bool:
+    """True where a window can be opened: DISPLAY (or WAYLAND_DISPLAY) set and glfw starts."""
+    import os
+
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return False
+    try:
+        import glfw
+    except ImportError:
+        return False
+    try:
+        if not glfw.init():
+            return False
+        glfw.terminate()
+    except Exception:  # noqa: BLE001 - any failure means: no window here
+        return False
+    return True
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the tour (or the tracker alone); 0 when it showed every scene."""
+    import asyncio
+    import sys
+    from pathlib import Path
+
+    if args.tracker_only:
+        samples = asyncio.run(run_tracker_demo(args.duration, script=args.script,
+                                               rate=args.rate, faults=args.faults))
+        return 0 if samples > 0 else 1
+
+    from hypercave.demo.scenes import SCENES, select
+
+    if args.list:
+        for scene in SCENES:
+            print(f"{scene.key:22s} {scene.label}  ({scene.source})")
+        return 0
+    try:
+        scenes = select(args.scenes.split(",") if args.scenes else None)
+        if args.duration is not None and not args.duration > 0:
+            raise ValueError(f"--duration must be > 0, got {args.duration}")
+        windowed = not args.headless and display_available()
+        size = parse_size(args.size, (1280, 720) if windowed else (640, 360))
+    except ValueError as exc:
+        print(f"hypercave demo: {exc}", file=sys.stderr)
+        return 2
+
+    from hypercave.demo.tour import DemoError, run_headless_tour, run_window_tour
+
+    try:
+        if windowed:
+            print("demo: a window on this display (close it or press Esc to end; "
+                  "--headless for pictures instead)", flush=True)
+            return run_window_tour(scenes, args.duration, size=size)
+        duration = args.duration if args.duration is not None else DEFAULT_HEADLESS_S
+        out_dir = Path(args.out)
+        print(f"demo: headless tour of {len(scenes)} scenes, about {duration:g} s "
+              f"(plus shape builds); pictures go to {out_dir}/", flush=True)
+        result = run_headless_tour(scenes, duration, out_dir, size=size,
+                                   tiles_dir=Path(args.docs) if args.docs else None)
+    except DemoError as exc:
+        print(f"hypercave demo: {exc}", file=sys.stderr)
+        return 1
+    for line in result.summary_lines():
+        print(line)
+    blank = [s.stop.label for s in result.stops if s.tile is None]
+    if blank:
+        print(f"hypercave demo: no picture for {', '.join(blank)}", file=sys.stderr)
+        return 1
+    return 0

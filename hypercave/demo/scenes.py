@@ -1,0 +1,144 @@
+"""The demo's tour: the scenes of both papers, each a server configuration, and its timing.
+
+Every scene is a `ServerConfig` (object, mode, parameters, the slice normal, the slice-depth
+range the hands sweep), served by its own short-lived server on the simulated `walk` script,
+so every scene starts at the home point of the walk (the identity view) and the hands, the
+head and the 4D light do the rest. The superquadric's exponent g cannot change while a server
+runs, so its scene is a sweep of steps, one server per g.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+#: A virtual screen for the walking head: 4 m x 2.25 m (16:9), 6 m in front of the room origin,
+#: centred at head height. The walk goes 3.6 m along -z and loops 1 m to the side, so the head
+#: always stays in front of it; the object floats 1 m before it.
+DEMO_WALL = {
+    "lower_left": [-2.0, 0.475, -6.0],
+    "lower_right": [2.0, 0.475, -6.0],
+    "upper_left": [-2.0, 2.725, -6.0],
+}
+OBJECT_CENTER_M = (0.0, 1.6, -5.0)
+OBJECT_SIZE_M = 0.3  # room metres per object unit: the tesseract [-1, 1]^4 is 0.6 m across
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One stop of the tour: what the server shows, and its label on the pictures."""
+
+    key: str  # short name, used in file names
+    label: str  # what the contact sheet says
+    source: str  # where the scene comes from in the papers
+    object_name: str
+    mode: str = "projection"
+    params: dict[str, Any] = field(default_factory=dict)
+    slice_normal: tuple[float, float, float, float] | None = None
+    slice_depth: tuple[float, float, float] | None = None  # (at_low, neutral, at_high)
+    lit: bool = True  # 4D light (tetrahedral objects); the others are coloured by 4D depth
+    zoom: float = 1.0  # object size relative to OBJECT_SIZE_M (the objects differ in extent)
+    tile_at_s: float = 1.0  # the moment of the walk the contact sheet shows
+    steps: tuple[dict[str, Any], ...] = ()  # a parameter sweep: one server per step
+
+    def step_params(self) -> list[dict[str, Any]]:
+        """The parameters of each server of this scene (one unless it sweeps)."""
+        if not self.steps:
+            return [dict(self.params)]
+        return [{**self.params, **step} for step in self.steps]
+
+
+SCENES: tuple[Scene, ...] = (
+    Scene("tesseract-projection", "Tesseract, 4D perspective projection",
+          "Murata Fig. 7, Hanson Eq. 1-2", "tesseract"),
+    Scene("tesseract-slice", "Tesseract sliced along (1, 1, 1, 1)", "Murata Fig. 11",
+          "tesseract", mode="slice", slice_normal=(1.0, 1.0, 1.0, 1.0),
+          slice_depth=(-1.3, 0.0, 1.3)),
+    Scene("gaussian", "3D Gaussian graph w = exp(-|x|^2), 4D light", "Murata Fig. 8",
+          "gaussian", zoom=0.45, tile_at_s=2.0),
+    Scene("complex", "Complex function 1/z, projection", "Murata Fig. 9", "complex",
+          lit=False, zoom=0.6),
+    Scene("timeseries", "Time series: a walking figure sliced in time", "Murata Fig. 14",
+          "timeseries", mode="slice", slice_depth=(-0.9, 0.0, 0.9), zoom=2.2),
+    Scene("superquadric", "Superquadric, 3-sphere (g = 2) to tesseract", "Hanson Fig. 6",
+          "superquadric", steps=({"g": 2.0}, {"g": 3.0}, {"g": 5.0}, {"g": 10.0}), zoom=1.6),
+    Scene("steiner", "Steiner surface, thickened, 4D light", "Hanson Figs. 4, 8", "steiner",
+          zoom=2.0, tile_at_s=1.5),
+    Scene("flat-torus", "Flat torus, thickened, 4D light", "Hanson Figs. 5, 9", "flat-torus",
+          zoom=1.0, tile_at_s=1.5),
+    Scene("knotted-sphere", "Knotted sphere (spun trefoil), 4D light", "Hanson Fig. 10",
+          "knotted-sphere", zoom=1.3, tile_at_s=1.5),
+)
+
+
+def scene_names() -> list[str]:
+    """The keys of every scene, in tour order."""
+    return [s.key for s in SCENES]
+
+
+def select(keys: list[str] | None) -> list[Scene]:
+    """The scenes named (all when None); ValueError naming the unknown ones."""
+    if not keys:
+        return list(SCENES)
+    by_key = {s.key: s for s in SCENES}
+    unknown = [k for k in keys if k not in by_key]
+    if unknown:
+        raise ValueError(f"unknown scene(s) {', '.join(unknown)}; known: "
+                         f"{', '.join(scene_names())}")
+    return [by_key[k] for k in keys]
+
+
+def server_config(scene: Scene, params: dict[str, Any], *, listen: str = "127.0.0.1:0",
+                  size: tuple[int, int] = (1280, 720), rate_hz: float = 80.0,
+                  script: str = "walk") -> Any:
+    """The ServerConfig of one step of a scene, on the simulated walk and the demo wall."""
+    from server.config import ServerConfig
+    from server.mapping.hands import DistanceMap
+
+    mapping: dict[str, Any] = {
+        # The walk presses the mode button every 8 s: the tour chooses the mode per scene.
+        "mode_button_mask": 0,
+        "lighting": "diffuse" if scene.lit else "off",
+    }
+    if scene.slice_depth is not None:
+        low, neutral, high = scene.slice_depth
+        mapping["slice_depth"] = DistanceMap(at_low=low, neutral=neutral, at_high=high)
+    return ServerConfig(
+        listen=listen, tracker=f"sim:{script}", rate_hz=rate_hz,
+        object_name=scene.object_name, mode=scene.mode, params=dict(params),
+        slice_normal=scene.slice_normal, size_m=OBJECT_SIZE_M * scene.zoom,
+        center_m=OBJECT_CENTER_M,
+        walls={"demo": {**DEMO_WALL, "size": [int(size[0]), int(size[1])]}},
+        mapping=mapping, status_interval_s=0.5,
+    )
+
+
+@dataclass(frozen=True)
+class Stop:
+    """One server's stretch of the tour: the scene, its step's parameters, seconds."""
+
+    scene: Scene
+    step: int
+    params: dict[str, Any]
+    seconds: float
+
+    @property
+    def label(self) -> str:
+        """The scene label, with the swept parameter where it sweeps."""
+        if not self.scene.steps:
+            return self.scene.label
+        swept = ", ".join(f"{k} = {v:g}" for k, v in self.scene.steps[self.step].items())
+        return f"{self.scene.label}: {swept}"
+
+
+def plan(scenes: list[Scene], duration_s: float) -> list[Stop]:
+    """Split `duration_s` evenly across the scenes (and a sweep's steps within its scene)."""
+    if not duration_s > 0:
+        raise ValueError(f"duration must be > 0 s, got {duration_s}")
+    per_scene = duration_s / len(scenes)
+    stops = []
+    for scene in scenes:
+        steps = scene.step_params()
+        for i, params in enumerate(steps):
+            stops.append(Stop(scene, i, params, per_scene / len(steps)))
+    return stops

@@ -1,0 +1,133 @@
+"""Every file in deploy/ parses and validates; a broken copy of each is refused, naming the key."""
+
+from __future__ import annotations
+
+import re
+import shlex
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from client.config import ConfigError as ClientConfigError
+from client.config import load_config as load_client_config
+from hypercave.cli import build_parser
+from server.config import ConfigError as ServerConfigError
+from server.config import load_config as load_server_config
+
+DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
+TOMLS = sorted(DEPLOY.glob("*.toml"))
+SERVER_TABLES = {"server", "scene", "mapping", "tracker"}
+
+
+def is_server_file(path: Path) -> bool:
+    """Server files carry a [server] / [scene] / [mapping] / [tracker] table; viewers do not."""
+    return bool(SERVER_TABLES & set(tomllib.loads(path.read_text())))
+
+
+def test_deploy_has_every_installation() -> None:
+    names = {p.name for p in TOMLS}
+    assert {"desk.toml", "murata-screen.toml", "murata-server.toml", "cave-4wall.toml",
+            "cave-4wall-passive.toml", "cave-server.toml"} <= names
+
+
+@pytest.mark.parametrize("path", TOMLS, ids=lambda p: p.name)
+def test_file_validates(path: Path) -> None:
+    server = load_server_config(path)  # the server reads viewer files for their walls, too
+    assert server.walls
+    if is_server_file(path):
+        assert server.tracker.startswith("tcp://")
+        assert server.tracker_to_room, "a chassis needs its tracker-to-room calibration"
+        # The range check of the mapping and the transform must put the transmitter at the
+        # same place.
+        assert list(server.mapping["transmitter_m"]) == server.tracker_to_room["translation_m"]
+        return
+    client = load_client_config(path)
+    assert client.walls
+    for name, settings in client.walls.items():
+        wall = settings.wall
+        # The server's copy of the walls is the same room.
+        assert list(wall.lower_left) == server.walls[name]["lower_left"]
+
+
+def test_server_files_describe_the_viewers_walls() -> None:
+    pairs = [("murata-server.toml", "murata-screen.toml"), ("cave-server.toml", "cave-4wall.toml"),
+             ("cave-server.toml", "cave-4wall-passive.toml")]
+    for server_name, viewer_name in pairs:
+        server = load_server_config(DEPLOY / server_name)
+        viewer = load_client_config(DEPLOY / viewer_name)
+        assert set(server.walls) == set(viewer.walls), (server_name, viewer_name)
+        for name, settings in viewer.walls.items():
+            for key in ("lower_left", "lower_right", "upper_left"):
+                assert list(getattr(settings.wall, key)) == server.walls[name][key]
+
+
+def _broken_copies(path: Path) -> list[tuple[str, str, str]]:
+    """(description, broken text, the key the error must name) for one file."""
+    text = path.read_text()
+    out = []
+    # A corner that is not three numbers.
+    m = re.search(r"^lower_left = .*$", text, re.M)
+    assert m, path
+    out.append(("corner", text[:m.start()] + 'lower_left = [1.0, "two"]' + text[m.end():],
+                "lower_left"))
+    # A key nobody knows.
+    table = "[server]" if "[server]" in text else "[render]"
+    out.append(("unknown key", text.replace(table, f"{table}\nbrightnes = 3", 1), "brightnes"))
+    # Not TOML at all.
+    out.append(("syntax", text + "\n[walls.front\n", "TOML"))
+    if "[tracker]" in text:
+        out.append(("tracker rotation", re.sub(r"^rotation = .*$",
+                                               "rotation = [[1.0, 0.0], [0.0, 1.0]]", text,
+                                               flags=re.M), "rotation"))
+        out.append(("sensor address", re.sub(r"^head = 2", 'head = "two"', text, flags=re.M),
+                    "head"))
+        out.append(("listen", re.sub(r'^listen = .*$', 'listen = "0.0.0.0:http"', text,
+                                     flags=re.M), "listen"))
+    else:
+        out.append(("stereo", re.sub(r'^stereo = .*$', 'stereo = "holographic"', text, count=1,
+                                     flags=re.M), "stereo"))
+    return out
+
+
+@pytest.mark.parametrize("path", TOMLS, ids=lambda p: p.name)
+def test_broken_copy_is_refused(path: Path, tmp_path: Path) -> None:
+    loader = load_server_config if is_server_file(path) else load_client_config
+    error = ServerConfigError if is_server_file(path) else ClientConfigError
+    for what, text, key in _broken_copies(path):
+        broken = tmp_path / f"broken-{what.replace(' ', '-')}-{path.name}"
+        broken.write_text(text)
+        with pytest.raises(error) as info:
+            loader(broken)
+        message = str(info.value)
+        assert str(broken) in message, (what, message)
+        assert key in message, (what, message)
+
+
+def _unit_commands(path: Path) -> list[list[str]]:
+    commands = []
+    for line in path.read_text().splitlines():
+        if line.startswith("ExecStart="):
+            argv = shlex.split(line.removeprefix("ExecStart="))
+            commands.append(argv)
+    return commands
+
+
+def test_systemd_units_run_valid_commands() -> None:
+    units = sorted((DEPLOY / "systemd").glob("*.service"))
+    assert {u.name for u in units} >= {"hypercave-server.service", "hypercave-view@.service"}
+    env = dict(line.split("=", 1) for line in (DEPLOY / "systemd" / "view-front-left.env")
+               .read_text().splitlines() if line and not line.startswith("#"))
+    env["HYPERCAVE_CONFIG"] = str(DEPLOY / "cave-4wall-passive.toml")
+    parser = build_parser()
+    for unit in units:
+        text = unit.read_text()
+        assert "[Service]" in text and "[Install]" in text, unit
+        for argv in _unit_commands(unit):
+            assert argv[0].endswith("/hypercave"), argv
+            args = [re.sub(r"\$\{(\w+)\}", lambda m: env[m.group(1)], a)
+                    .replace("%i", "front-left").replace("%H", "node1") for a in argv[1:]]
+            ns = parser.parse_args(args)  # exits (SystemExit) on an option that does not exist
+            if ns.command == "view":
+                config = load_client_config(ns.config)
+                assert ns.wall in config.walls
