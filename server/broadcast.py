@@ -86,6 +86,7 @@ class BroadcastConfig:
     max_incoming_bytes: int = MAX_CLIENT_MESSAGE_BYTES
     write_limit: int = 1 << 16
     ping_interval_s: float | None = 20.0
+    ping_timeout_s: float | None = 20.0  # a client that answers no ping for this long is dropped
     close_timeout_s: float = 1.0
     max_pending_controls: int = 256
     allowed_origins: tuple[str, ...] = ()  # browser origins accepted; no Origin header: always
@@ -238,6 +239,7 @@ class Broadcaster:
                 max_queue=64,
                 write_limit=self.config.write_limit,
                 ping_interval=self.config.ping_interval_s,
+                ping_timeout=self.config.ping_timeout_s,
                 close_timeout=self.config.close_timeout_s,
                 # None: a client that sends no Origin (not a browser) is always accepted.
                 origins=[None, *self.config.allowed_origins],
