@@ -75,6 +75,10 @@ _WALL_KEYS = {"lower_left", "lower_right", "upper_left", "size", "monitor", "ful
 _MAPPING_SCALARS = {"radius_m", "hold_s", "ease_s", "max_speed_mps", "ipd_m", "lead_s",
                     "head", "left", "right"}
 _MAPPING_VECTORS = {"home_m", "transmitter_m", "eye_offset_m"}
+# Hand distance -> eye distance / 3D scale / slice depth, as [mapping.slice_depth] tables.
+_MAPPING_TABLES = {"eye_distance", "scale", "slice_depth"}
+_DISTANCE_MAP_KEYS = {"at_low", "neutral", "at_high", "low_m", "neutral_m", "high_m",
+                      "dead_zone_m"}
 
 
 @dataclass
@@ -187,6 +191,23 @@ def _vec3(value: Any, where: str) -> list[float]:
                        and math.isfinite(x) for x in value)):
         raise ConfigError(f"{where} must be a list of 3 finite numbers, got {value!r}")
     return [float(x) for x in value]
+
+
+def _distance_map(value: Any, where: str) -> Any:
+    from server.mapping.hands import DistanceMap
+
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where} must be a table")
+    _check_keys(value, _DISTANCE_MAP_KEYS, where)
+    numbers = {k: _number(v, f"{where} {k}") for k, v in value.items()}
+    missing = sorted({"at_low", "neutral", "at_high"} - set(numbers))
+    if missing:
+        raise ConfigError(f"{where} needs {', '.join(missing)} (the values at hands together, "
+                          "shoulder-wide and arms wide)")
+    try:
+        return DistanceMap(**numbers)
+    except ValueError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 def _normal4(value: Any, where: str) -> tuple[float, float, float, float]:
@@ -340,10 +361,13 @@ def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerCon
             cfg.walls[name] = {**corners, "size": list(size)}
 
     mapping = _table(data, "mapping", src)
-    _check_keys(mapping, _MAPPING_SCALARS | _MAPPING_VECTORS, f"{src} [mapping]")
+    _check_keys(mapping, _MAPPING_SCALARS | _MAPPING_VECTORS | _MAPPING_TABLES,
+                f"{src} [mapping]")
     for key, value in mapping.items():
         where = f"{src} [mapping] {key}"
-        if key in _MAPPING_VECTORS:
+        if key in _MAPPING_TABLES:
+            cfg.mapping[key] = _distance_map(value, f"{src} [mapping.{key}]")
+        elif key in _MAPPING_VECTORS:
             cfg.mapping[key] = tuple(_vec3(value, where))
         elif key in ("head", "left", "right"):
             cfg.mapping[key] = int(_number(value, where, 1))
