@@ -298,10 +298,10 @@ class _Boxes:
         if subset is not None:
             vectors = np.take(vectors, subset, axis=2, mode="clip")
             half = np.take(half, subset, axis=1, mode="clip")
-        support = (normal @ vectors.reshape(4, -1)).reshape(6, -1)
+        support = _dot(normal, vectors.reshape(4, -1)).reshape(6, -1)
         support[:2] -= depth
         np.abs(support, out=support)
-        reach = np.abs(normal) @ half
+        reach = _dot(np.abs(normal), half)
         reach += tol
         ok = support[0] <= reach
         oreach = support[2] + support[3]
@@ -310,6 +310,28 @@ class _Boxes:
         oreach += tol
         ok &= support[1] <= oreach
         return np.flatnonzero(ok)
+
+
+def _dot(vector: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """vector @ columns ((k,) by (k, N)) on one core.
+
+    OpenBLAS splits a large gemv over threads; on a shared two-core machine the hand-off costs
+    more than it saves (and the wait is erratic), einsum's own loop does not.
+    """
+    return np.einsum("i,ij->j", vector, columns)
+
+
+_FRAME_ROWS = 16384  # below OpenBLAS's threading threshold for a (rows, 4) @ (4, 3) product
+
+
+def _in_frame(points: np.ndarray, f3: np.ndarray, out: np.ndarray | None = None
+              ) -> np.ndarray:
+    """points (N, 4) @ f3 (4, 3), in single-threaded chunks (see `_dot`)."""
+    if out is None:
+        out = np.empty((len(points), 3))
+    for i in range(0, len(points), _FRAME_ROWS):
+        np.matmul(points[i:i + _FRAME_ROWS], f3, out=out[i:i + _FRAME_ROWS])
+    return out
 
 
 def _signed_distance(points: np.ndarray, normal: np.ndarray, depth: float, snap: float
@@ -322,7 +344,7 @@ def _signed_distance(points: np.ndarray, normal: np.ndarray, depth: float, snap:
     whichever array a vertex sits in, so the snap decision is the same everywhere too.
     """
     flat = points.reshape(-1, 4)
-    s = flat @ normal
+    s = np.einsum("ij,j->i", flat, normal)
     s -= depth
     close = np.flatnonzero(np.abs(s) < 4 * snap)
     if len(close):
@@ -335,7 +357,7 @@ def _signed_distance(points: np.ndarray, normal: np.ndarray, depth: float, snap:
 def _signed_distance_all(index: SliceIndex, normal: np.ndarray, depth: float, snap: float
                         ) -> np.ndarray:
     """`_signed_distance` of every vertex of the index (the same snapped zeros, same signs)."""
-    s = normal @ index.verts_t
+    s = _dot(normal, index.verts_t)
     s -= depth
     # one reduction says whether any value is near the threshold (rarely): only then find them
     if np.abs(s).min(initial=np.inf) < 4 * snap:
@@ -521,10 +543,10 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     t[on_edge] = sa / (sa - sb)
     f3 = np.ascontiguousarray(frame[:3].T)
     if rows is None and 2 * len(verts) < len(ukeys):
-        frame_coords = verts @ f3  # every vertex once, then 3D rows gathered
+        frame_coords = _in_frame(verts, f3)  # every vertex once, then 3D rows gathered
         ya, yb = np.take(frame_coords, a, axis=0), np.take(frame_coords, b, axis=0)
     else:
-        ya, yb = np.take(verts, a, axis=0) @ f3, np.take(verts, b, axis=0) @ f3
+        ya, yb = _in_frame(np.take(verts, a, axis=0), f3), _in_frame(np.take(verts, b, axis=0), f3)
     out_v = ya + t[:, None] * (yb - ya)
     scalars = {}
     for name, v in index.scalars.items():
@@ -532,7 +554,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
         scalars[name] = va + t * (vb - va)
     normals = None
     if index.normals is not None and k == 4:
-        n3a, n3b = index.normals[a] @ f3, index.normals[b] @ f3
+        n3a, n3b = _in_frame(index.normals[a], f3), _in_frame(index.normals[b], f3)
         n3 = n3a + t[:, None] * (n3b - n3a)
         length = np.linalg.norm(n3, axis=1, keepdims=True)
         normals = n3 / np.where(length > 0, length, 1.0)
@@ -575,7 +597,9 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
         verts, normal = index.verts, frame[3]
         n_edges = len(index.edge_a)
         s_all = None
-        if rows is None or 4 * len(rows) > len(verts):
+        # every vertex by one contiguous product (about 1 ns each) unless the candidate cells'
+        # corners are far fewer (gathered rows and a strided product cost several times that)
+        if rows is None or 16 * len(rows) > len(verts):
             s_all = _signed_distance_all(index, normal, depth, snap)
             pos_v = (s_all > 0).view(np.uint8)
             on_plane = not s_all.all()  # any vertex at all: cheap, the cells' test only if so
@@ -660,13 +684,13 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
         np.divide(sa, t, out=t)  # sa / (sa - sb), in [0, 1]: the ends have opposite signs
         f3 = np.ascontiguousarray(frame[:3].T)
         if rows is None and 2 * len(verts) < n_out:
-            coords = np.matmul(verts, f3, out=scratch.get("coords", (len(verts), 3), np.float64))
+            coords = _in_frame(verts, f3, scratch.get("coords", (len(verts), 3), np.float64))
             ya = np.take(coords, a, axis=0, mode="clip",
                          out=scratch.get("ya", (n_out, 3), np.float64))
             out_v = np.take(coords, b, axis=0, mode="clip")
         else:
-            ya = np.take(verts, a, axis=0, mode="clip") @ f3
-            out_v = np.take(verts, b, axis=0, mode="clip") @ f3
+            ya = _in_frame(np.take(verts, a, axis=0, mode="clip"), f3)
+            out_v = _in_frame(np.take(verts, b, axis=0, mode="clip"), f3)
         out_v -= ya
         out_v *= t[:, None]
         out_v += ya
@@ -680,8 +704,8 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
             scalars[name] = vb
         normals = None
         if index.normals is not None:
-            n3a = np.take(index.normals, a, axis=0, mode="clip") @ f3
-            n3 = np.take(index.normals, b, axis=0, mode="clip") @ f3
+            n3a = _in_frame(np.take(index.normals, a, axis=0, mode="clip"), f3)
+            n3 = _in_frame(np.take(index.normals, b, axis=0, mode="clip"), f3)
             n3 -= n3a
             n3 *= t[:, None]
             n3 += n3a
