@@ -1,5 +1,14 @@
 """The graph w = f(x, y, z) of a 3D scalar field (Murata & Hashimoto Fig. 8), by default the
-Gaussian exp(-(x^2 + y^2 + z^2)): a 3-manifold of Kuhn tetrahedra over a cube grid."""
+Gaussian exp(-(x^2 + y^2 + z^2)): a 3-manifold of body-centred cubic (BCC) tetrahedra over a
+cube grid.
+
+Why BCC and not the Kuhn split of each cube: a slice cuts edges and places each cut point by
+linear interpolation along its edge, with an error that grows as the edge length squared. Kuhn
+tetrahedra have face and body diagonals (up to sqrt(3) h long); the BCC lattice (grid corners
+plus cube centres) has edges of h and sqrt(3)/2 h only and near-regular cells, so at the same
+grid its sections have about a third of the vertex error of Kuhn's (that of marching cubes on
+the same grid) and many more, better-shaped triangles, for twice the samples.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +20,7 @@ from server.fourd.mesh import GeometryError, Mesh4
 from server.fourd.refine import graph_implicit
 from server.fourd.shapes.base import Shape, parse_resolution, positive
 from server.fourd.shapes.expressions import compile_expression
+from server.fourd.transforms import cross4
 
 DEFAULT_FIELD = "exp(-(x^2 + y^2 + z^2))"
 _CHUNK = 1 << 20
@@ -36,22 +46,108 @@ def kuhn_graph_tets(n: int) -> np.ndarray:
     return out.reshape(-1, 4)
 
 
-def build_gaussian(resolution: int | None = None, f: str = DEFAULT_FIELD, extent: float = 2.0
-                   ) -> Shape:
-    """The graph of f over [-extent, extent]^3 on an n^3 grid (6 n^3 tetrahedra), oriented so
-    that each cell's 4D normal has w > 0 (a slice w = c is then wound outward around the region
-    where f > c). Scalars: 'value' (= w). The error is estimated: the largest |f - linear
-    interpolation| at each tetrahedron's edge midpoints and centroid."""
+def _w_sign() -> int:
+    """Sign relating the 3D determinant of a graph cell's xyz edges to its normal's w."""
+    e = np.eye(4)
+    return 1 if cross4(e[0], e[1], e[2])[3] > 0 else -1
+
+
+def bcc_graph_tets(n: int) -> np.ndarray:
+    """(12 n^3 + 12 n^2, 4) tetrahedra of the BCC lattice of an n^3 cube grid: vertices are the
+    (n + 1)^3 corners (x-major) and then the n^3 cube centres (x-major), each cell wound so that
+    the graph's 4D normal cross4(p1-p0, p2-p0, p3-p0) has w > 0.
+
+    Every grid edge PQ and every two cubes adjacent around it give a cell (P, Q, C1, C2); where
+    the box's faces cut that ring open, each boundary square abcd and its cube's centre C close
+    the mesh with (C, a, b, c) and (C, a, c, d). Orientation is decided exactly on the doubled
+    integer lattice (corners at even, centres at odd coordinates).
+    """
+    side = n + 1
+    n_corner = side**3
+
+    def corner(ijk: list[np.ndarray]) -> np.ndarray:
+        return (ijk[0] * side + ijk[1]) * side + ijk[2]
+
+    def centre(ijk: list[np.ndarray]) -> np.ndarray:
+        return n_corner + (ijk[0] * n + ijk[1]) * n + ijk[2]
+
+    pieces = []
+    ring = ((-1, -1), (0, -1), (0, 0), (-1, 0))  # the four cubes around an edge, in order
+    for a in range(3):
+        b, c = (d for d in range(3) if d != a)
+        s, pb, pc = (x.ravel() for x in np.meshgrid(np.arange(n), np.arange(side),
+                                                    np.arange(side), indexing="ij"))
+
+        def at(sa: np.ndarray, sb: np.ndarray, sc: np.ndarray, a=a, b=b, c=c) -> list:
+            out = [sa, sa, sa]
+            out[a], out[b], out[c] = sa, sb, sc
+            return out
+
+        p, q = corner(at(s, pb, pc)), corner(at(s + 1, pb, pc))
+        for r in range(4):
+            (db1, dc1), (db2, dc2) = ring[r], ring[(r + 1) % 4]
+            b1, c1, b2, c2 = pb + db1, pc + dc1, pb + db2, pc + dc2
+            ok = np.flatnonzero((b1 >= 0) & (b1 < n) & (c1 >= 0) & (c1 < n)
+                                & (b2 >= 0) & (b2 < n) & (c2 >= 0) & (c2 < n))
+            pieces.append(np.stack([p[ok], q[ok], centre(at(s[ok], b1[ok], c1[ok])),
+                                    centre(at(s[ok], b2[ok], c2[ok]))], axis=1))
+    i, j = (x.ravel() for x in np.meshgrid(np.arange(n), np.arange(n), indexing="ij"))
+    for a in range(3):
+        b, c = (d for d in range(3) if d != a)
+        for face, cube in ((0, 0), (n, n - 1)):
+            def at3(va, vb, vc, a=a, b=b, c=c) -> list:
+                out = [va, va, va]
+                out[a], out[b], out[c] = va, vb, vc
+                return out
+
+            fixed = np.full_like(i, face)
+            sq = [corner(at3(fixed, i + di, j + dj)) for di, dj in ((0, 0), (1, 0), (1, 1), (0, 1))]
+            ctr = centre(at3(np.full_like(i, cube), i, j))
+            pieces.append(np.stack([ctr, sq[0], sq[1], sq[2]], axis=1))
+            pieces.append(np.stack([ctr, sq[0], sq[2], sq[3]], axis=1))
+    tets = np.concatenate(pieces)
+    # doubled integer lattice coordinates of every vertex: an exact orientation test
+    g = np.arange(side) * 2
+    lat_corner = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    h = np.arange(n) * 2 + 1
+    lat_centre = np.stack(np.meshgrid(h, h, h, indexing="ij"), axis=-1).reshape(-1, 3)
+    lat = np.concatenate([lat_corner, lat_centre])
+    for start in range(0, len(tets), _CHUNK):
+        part = tets[start:start + _CHUNK]
+        p = lat[part]
+        e1, e2, e3 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
+        det = np.einsum("ij,ij->i", e1, np.cross(e2, e3)) * _w_sign()
+        flip = det < 0
+        part[flip] = part[flip][:, [0, 1, 3, 2]]
+    return tets
+
+
+def build_gaussian(resolution: int | None = None, f: str = DEFAULT_FIELD, extent: float = 2.0,
+                   lattice: str = "bcc") -> Shape:
+    """The graph of f over [-extent, extent]^3 on an n^3 cube grid: BCC tetrahedra (12 n^3 +
+    12 n^2 cells on the corners and cube centres) or, with lattice='kuhn', Kuhn tetrahedra
+    (6 n^3 on the corners), oriented so that each cell's 4D normal has w > 0 (a slice w = c is
+    then wound outward around the region where f > c). Scalars: 'value' (= w). The error is
+    estimated: the largest |f - linear interpolation| at each cell's edge midpoints and
+    centroid."""
     n = parse_resolution(resolution, default=32, minimum=1, maximum=128)
     half = positive("extent", extent)
+    if lattice not in ("bcc", "kuhn"):
+        raise GeometryError(f"lattice must be 'bcc' or 'kuhn', got {lattice!r}")
     field = compile_expression(f, ("x", "y", "z"))
     axis = np.linspace(-half, half, n + 1)
-    x, y, z = np.meshgrid(axis, axis, axis, indexing="ij")
-    w = np.asarray(field(x, y, z), dtype=np.complex128)
+    grids = [np.meshgrid(axis, axis, axis, indexing="ij")]
+    if lattice == "bcc":
+        mid = (axis[:-1] + axis[1:]) / 2
+        grids.append(np.meshgrid(mid, mid, mid, indexing="ij"))
+    xyz = np.concatenate([np.stack([g.ravel() for g in grid], axis=1) for grid in grids])
+    w = np.asarray(field(xyz[:, 0], xyz[:, 1], xyz[:, 2]), dtype=np.complex128)
+    if w.shape != (len(xyz),):
+        w = np.broadcast_to(w, (len(xyz),))
     if np.abs(w.imag).max() > 0 or not np.all(np.isfinite(w.real)):
         raise GeometryError(f"field {f!r} must be real and finite on [-{half}, {half}]^3")
-    vertices = np.stack([x.ravel(), y.ravel(), z.ravel(), w.real.ravel()], axis=1)
-    tets = kuhn_graph_tets(n)
+    vertices = np.column_stack([xyz, w.real])
+    tets = bcc_graph_tets(n) if lattice == "bcc" else kuhn_graph_tets(n)
     error = 0.0
     for start in range(0, len(tets), _CHUNK):  # in chunks: the corners of 10^7 cells are GBs
         corners = vertices[tets[start:start + _CHUNK]]
