@@ -30,7 +30,7 @@ def main() -> int:
                                    tiles_dir=tiles)
         sheet = Image.open(result.sheet).convert("RGB")
         sheet.thumbnail((1200, 1200))
-        sheet.quantize(colors=192).save(IMAGES / "contact-sheet.png", optimize=True)
+        sheet.quantize(colors=256).save(IMAGES / "contact-sheet.png", optimize=True)
         for key in KEPT:
             Image.open(tiles / f"{key}.png").convert("RGB").quantize(colors=160).save(
                 IMAGES / f"{key}.png", optimize=True)

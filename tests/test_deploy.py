@@ -7,6 +7,7 @@ import shlex
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from client.config import ConfigError as ClientConfigError
@@ -131,3 +132,55 @@ def test_systemd_units_run_valid_commands() -> None:
             if ns.command == "view":
                 config = load_client_config(ns.config)
                 assert ns.wall in config.walls
+
+
+def test_chassis_calibration_reaches_the_tracker_client() -> None:
+    from server.app import ServerApp
+
+    cfg = load_server_config(DEPLOY / "cave-server.toml")
+    cfg.tracker = "tcp://127.0.0.1:9"  # never connected: the app is only constructed
+    app = ServerApp(cfg)
+    transform = app.source.transform
+    # The transmitter origin lands where [tracker] translation_m says; 10 inches along the
+    # transmitter's x (Ascension: forward) is 0.254 m toward the front wall (-z).
+    assert np.allclose(transform.position_to_room(np.zeros(3)), [0.0, 2.4, -1.2])
+    assert np.allclose(transform.position_to_room(np.array([10.0, 0.0, 0.0])),
+                       [0.0, 2.4, -1.2 - 0.254])
+
+
+def test_slice_normal_cuts_the_tesseract_along_the_diagonal(tmp_path: Path) -> None:
+    from server.app import ServerApp
+
+    path = tmp_path / "diagonal.toml"
+    path.write_text('[scene]\nobject = "tesseract"\nmode = "slice"\n'
+                    'slice_normal = [1, 1, 1, 1]\n')
+    app = ServerApp(load_server_config(path))
+    out = app.mapper.output()  # home: the identity view, depth 0
+    app.scene.update(out)
+    solid = app.scene.geometry["solid"]
+    frame = np.asarray(out.view.frame)
+    world = solid.vertices @ frame[:3] + float(out.view.slice_depth) * frame[3]
+    points = world @ np.asarray(out.object_rotation)  # back in the tesseract's own axes
+    # The cut at depth 0 perpendicular to (1, 1, 1, 1) is the regular octahedron whose six
+    # vertices are the tesseract's vertices with two +1 and two -1 coordinates.
+    assert np.allclose(points.sum(axis=1), 0.0, atol=1e-9)
+    assert np.all(np.abs(points) <= 1.0 + 1e-9)
+    radii = np.linalg.norm(points, axis=1)
+    assert np.isclose(radii.max(), 2.0)
+    corners = points[np.isclose(radii, 2.0)]
+    assert len(np.unique(np.round(corners, 9), axis=0)) == 6
+
+
+def test_bad_slice_normal_and_tracker_table_are_refused(tmp_path: Path) -> None:
+    for text, key in (('[scene]\nslice_normal = [0, 0, 0, 0]\n', "slice_normal"),
+                      ('[scene]\nslice_normal = [1, 1, 1]\n', "slice_normal"),
+                      ('[tracker]\nmetres_per_unit = -1.0\n', "metres_per_unit"),
+                      ('[tracker]\nrotaton = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n', "rotaton"),
+                      ('[mapping.slice_depth]\nat_low = 1.0\n', "neutral"),
+                      ('[mapping.slice_depth]\nat_low = -1\nneutral = 0\nat_high = 1\n'
+                       'low_m = 0.9\n', "slice_depth")):
+        path = tmp_path / "bad.toml"
+        path.write_text(text)
+        with pytest.raises(ServerConfigError) as info:
+            load_server_config(path)
+        assert str(path) in str(info.value) and key in str(info.value), str(info.value)
