@@ -9,7 +9,7 @@ import numpy as np
 
 from bench.results import results_dir, write_results
 from server.fourd.refine import refine_section
-from server.fourd.shapes import build
+from server.fourd.shapes.gaussian import build_gaussian
 from server.fourd.slicing import slice_hyperplane, slice_index
 
 LEVEL = 0.5
@@ -52,54 +52,85 @@ def run(quick: bool) -> None:
     """Measure, tabulate and chart."""
     from skimage.measure import marching_cubes
 
-    grids = (16, 24, 32) if quick else (16, 24, 32, 48, 64, 80, 96)
-    repeats = 3 if quick else 7
+    ours_grids = (8, 12, 16, 24, 32) if quick else (8, 12, 16, 24, 32, 48, 64)
+    mc_grids = (8, 12, 16, 24, 32) if quick else (8, 12, 16, 24, 32, 48, 64, 96)
+    repeats = 5 if quick else 15
     frame = np.eye(4)
-    results: dict[str, list[tuple]] = {"slice": [], "slice + refine": [], "marching_cubes": []}
-    for n in grids:
-        shape = build("gaussian", n, extent=EXTENT)
-        mesh = shape.primary
-        slice_index(mesh)
-        ms, section = best_ms(lambda m=mesh: slice_hyperplane(m, [0, 0, 0, 1], LEVEL), repeats)
-        results["slice"].append((n, *errors(section.vertices, section.cells), ms,
-                                 len(section.cells)))
-        ms_r, refined = best_ms(lambda m=mesh, s=shape: refine_section(
-            slice_hyperplane(m, [0, 0, 0, 1], LEVEL), s.implicit, frame, LEVEL), repeats)
-        results["slice + refine"].append((n, *errors(refined.vertices, refined.cells), ms_r,
-                                          len(refined.cells)))
+    results: dict[str, list[tuple]] = {"slice (BCC)": [], "slice (BCC) + refine": [],
+                                       "slice (Kuhn)": [], "marching_cubes": []}
+    for n in ours_grids:
+        for method, lattice in (("slice (BCC)", "bcc"), ("slice (Kuhn)", "kuhn")):
+            # the builder itself: the registry does not expose `lattice` (BCC is its default)
+            shape = build_gaussian(n, extent=EXTENT, lattice=lattice)
+            mesh = shape.primary
+            slice_index(mesh)  # built once per mesh, reused by every depth
+            ms, section = best_ms(lambda m=mesh: slice_hyperplane(m, [0, 0, 0, 1], LEVEL),
+                                  repeats)
+            results[method].append((n, *errors(section.vertices, section.cells), ms,
+                                    len(section.cells), len(mesh.vertices), len(mesh.cells)))
+            if lattice == "bcc":
+                ms_r, refined = best_ms(lambda m=mesh, s=shape: refine_section(
+                    slice_hyperplane(m, [0, 0, 0, 1], LEVEL), s.implicit, frame, LEVEL),
+                    repeats)
+                results["slice (BCC) + refine"].append(
+                    (n, *errors(refined.vertices, refined.cells), ms_r, len(refined.cells),
+                     len(mesh.vertices), len(mesh.cells)))
+    for n in mc_grids:
         axis = np.linspace(-EXTENT, EXTENT, n + 1)
         x, y, z = np.meshgrid(axis, axis, axis, indexing="ij")
         volume = np.exp(-(x**2 + y**2 + z**2))
         h = 2 * EXTENT / n
         ms_mc, (verts, faces, _, _) = best_ms(
             lambda v=volume, h=h: marching_cubes(v, LEVEL, spacing=(h, h, h)), repeats)
-        results["marching_cubes"].append((n, *errors(verts - EXTENT, faces), ms_mc, len(faces)))
+        results["marching_cubes"].append((n, *errors(verts - EXTENT, faces), ms_mc, len(faces),
+                                          volume.size, n**3))
     rows = []
     for method, data in results.items():
-        for n, e_v, e_s, ms, tris in data:
-            rows.append([method, n, e_v, e_s, ms, tris])
-    notes = ["target: at equal error, the slice faster than marching_cubes",
-             "slice: the graph's Kuhn tetrahedra (6 per grid cube) cut at w = 0.5, per-mesh "
-             "index built beforehand; refine: Newton steps of the section vertices onto the "
-             "exact level set (refine.refine_section); marching_cubes: the same (n+1)^3 samples",
-             "vertex error: max |radius - sqrt(ln 2)| over vertices; surface error: also over "
-             "edge midpoints and centroids (includes the flat triangles' chord error)"]
-    for method in ("slice", "slice + refine"):
-        for kind, col in (("vertex", 1), ("surface", 2)):
-            ours = results[method]
+        for n, e_v, e_s, ms, tris, samples, cells in data:
+            rows.append([method, n, samples, cells, e_v, e_s, ms, tris])
+    notes = [
+        "target: at equal error, the slice faster than marching_cubes",
+        "error (both methods, the same function): the largest |distance from the origin - "
+        "sqrt(ln 2)|, i.e. radial distance from the exact sphere f = 0.5, over the output "
+        "vertices ('vertex error') and over the vertices, every triangle's three edge "
+        "midpoints and its centroid ('surface error': includes the flat triangles' chord "
+        "error, so it measures the surface, not just its vertices)",
+        "slice: the graph w = f(x, y, z) over [-2, 2]^3 on an n^3 cube grid cut at w = 0.5 "
+        "(server.fourd.slicing, per-mesh index built once beforehand and reused for every "
+        "depth); BCC: the default body-centred cubic tetrahedra (corners + cube centres, "
+        "12 n^3 + 12 n^2 cells); Kuhn: 6 tetrahedra per cube on the corners only; refine: "
+        "Newton steps of the section vertices onto the exact level set (refine.refine_section)",
+        "marching_cubes: skimage.measure.marching_cubes on the (n+1)^3 samples of the same "
+        "field and box (sampling not timed, as the mesh build is not timed for the slice)",
+        "ms: best of repeats on a shared 2-core machine, one process",
+    ]
+    summary = []
+    for method in ("slice (BCC)", "slice (BCC) + refine", "slice (Kuhn)"):
+        ours = results[method]
+        for kind, col in (("surface", 2), ("vertex", 1)):
+            if kind == "vertex" and "refine" in method:
+                continue  # refined vertices sit at machine precision: no equal-error point
             for n, *mc_vals in results["marching_cubes"]:
                 target = mc_vals[col - 1]
                 t = interpolate_time([o[col] for o in ours], [o[3] for o in ours], target)
                 if t == t:
-                    notes.append(f"{method}, equal {kind} error {target:.2e} (MC grid {n}): "
-                                 f"{t:.3g} ms vs MC {mc_vals[2]:.3g} ms -> MC/ours = "
-                                 f"{mc_vals[2] / t:.2f}")
+                    summary.append([method, kind, n, target, mc_vals[2], t, mc_vals[2] / t])
     write_results(
         "gaussian_vs_marching_cubes",
-        ["method", "grid n", "vertex error", "surface error", "ms", "triangles"],
+        ["method", "grid n", "samples", "cells", "vertex error", "surface error", "ms",
+         "triangles"],
         rows,
         title="Gaussian graph slice w = 0.5 vs skimage marching_cubes, grid [-2, 2]^3",
         notes=notes)
+    write_results(
+        "gaussian_vs_marching_cubes_equal_error",
+        ["ours", "error kind", "MC grid n", "MC error", "MC ms", "ours ms at that error",
+         "MC ms / ours ms"],
+        summary,
+        title="At equal error: our time (log-log interpolated along our error-time curve) "
+              "against marching_cubes at each of its grids",
+        notes=["> 1: the slice is faster than marching_cubes at the same error",
+               "errors as in gaussian_vs_marching_cubes (the same measurement for both)"])
     import matplotlib
 
     matplotlib.use("Agg")
@@ -108,7 +139,7 @@ def run(quick: bool) -> None:
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for label, data in results.items():
         # refined vertices sit at machine precision (in the table); plotting them hides the rest
-        for col, style in ((2, "o-"),) if label == "slice + refine" else ((2, "o-"), (1, "x:")):
+        for col, style in ((2, "o-"),) if "refine" in label else ((2, "o-"), (1, "x:")):
             ax.loglog([d[3] for d in data], [d[col] for d in data], style,
                       label=f"{label} ({'surface' if col == 2 else 'vertex'} error)")
         for d in data:

@@ -271,10 +271,11 @@ class _Boxes:
         for g0 in range(0, nb, per_chunk):
             g1 = min(nb, g0 + per_chunk)
             corners = verts[cells[g0 * size:g1 * size]]
-            pad = (g1 - g0) * size - len(corners)
-            if pad:
-                corners = np.concatenate([corners, np.repeat(corners[-1:], pad, axis=0)])
-            self._fill(slice(g0, g1), corners.reshape(g1 - g0, -1, 4))
+            full = len(corners) // size
+            if full:
+                self._fill(slice(g0, g0 + full), corners[:full * size].reshape(full, -1, 4))
+            if g0 + full < g1:  # the last group, short (never padded: a block may exceed m)
+                self._fill(slice(g0 + full, g1), corners[full * size:].reshape(1, -1, 4))
 
     def _fill(self, sel: slice, pts: np.ndarray) -> None:
         bmin, bmax = pts.min(axis=1), pts.max(axis=1)

@@ -1,0 +1,136 @@
+"""The vectorised, welded slicer against a plain per-cell reference (in this file) on random
+hyperplanes in generic position: the same oriented triangles at the same points, the same
+interpolated scalars and normals, whichever path (every cell, candidate blocks, corners only)
+and frame handedness the slice takes."""
+
+import numpy as np
+import pytest
+
+from server.fourd import View4
+from server.fourd.shapes import build
+from server.fourd.slicing import SliceIndex, slice_hyperplane, slice_mesh
+from server.fourd.transforms import cross4, frame_from_normal
+from tests.server.fourd.checks import assert_clean_closed_surface
+
+
+def reference_slice(mesh, frame, depth):
+    """Per cell, the textbook cut: points where the hyperplane crosses the cell's edges; one
+    triangle with a lone vertex on one side, else the quad of the two-two split divided along
+    the diagonal from edge (first inside, first outside) to edge (second inside, second
+    outside) in the cell's own corner order; each triangle wound so that its 3D normal points
+    along the cell's 4D normal projected on the hyperplane. Returns oriented triangles as
+    (T, 3, 3) points, and per corner the interpolated scalars and normals."""
+    n = frame[3]
+    f3 = frame[:3]
+    tris, scal, nrm = [], [], []
+    names = list(mesh.scalars)
+    for cell in mesh.cells:
+        p = mesh.vertices[cell]
+        s = p @ n - depth
+        assert np.all(s != 0), "reference is for generic position only"
+        inside = [i for i in range(4) if s[i] > 0]
+        outside = [i for i in range(4) if s[i] <= 0]
+        if len(inside) in (0, 4):
+            continue
+
+        def cut(a, b, cell=cell, p=p, s=s):
+            t = s[a] / (s[a] - s[b])
+            point = (p[a] + t * (p[b] - p[a])) @ f3.T
+            values = [mesh.scalars[k][cell[a]] + t * (mesh.scalars[k][cell[b]]
+                                                     - mesh.scalars[k][cell[a]]) for k in names]
+            normal = None
+            if mesh.normals is not None:
+                na, nb = mesh.normals[cell[a]] @ f3.T, mesh.normals[cell[b]] @ f3.T
+                normal = na + t * (nb - na)
+                normal = normal / np.linalg.norm(normal)
+            return point, values, normal
+
+        if len(inside) in (1, 3):
+            lone = inside[0] if len(inside) == 1 else outside[0]
+            polys = [[(lone, o) for o in range(4) if o != lone]]
+        else:
+            (i, j), (k, m) = inside, outside
+            polys = [[(i, k), (i, m), (j, m)], [(i, k), (j, m), (j, k)]]
+        m4 = cross4(p[1] - p[0], p[2] - p[0], p[3] - p[0])
+        m3 = f3 @ m4
+        for poly in polys:
+            pts = [cut(a, b) for a, b in poly]
+            xyz = np.array([q[0] for q in pts])
+            if np.cross(xyz[1] - xyz[0], xyz[2] - xyz[0]) @ m3 < 0:
+                pts = [pts[0], pts[2], pts[1]]
+            tris.append([q[0] for q in pts])
+            scal.append([q[1] for q in pts])
+            nrm.append([q[2] for q in pts])
+    return np.array(tris), np.array(scal), nrm
+
+
+def canonical(tris: np.ndarray) -> list:
+    """Oriented triangles as rounded point triples, rotated to start at the smallest point."""
+    out = []
+    for t in np.round(tris, 9):
+        keys = [tuple(q) for q in t]
+        r = keys.index(min(keys))
+        out.append(tuple(keys[r:] + keys[:r]))
+    return sorted(out)
+
+
+def check_against_reference(mesh, section, frame, depth):
+    tris, scal, nrm = reference_slice(mesh, frame, depth)
+    got = section.vertices[section.cells]
+    assert len(got) == len(tris) > 0
+    assert canonical(got) == canonical(tris)
+    # welded: one output vertex per distinct cut point, every one used
+    assert len(section.vertices) == len(np.unique(np.round(tris.reshape(-1, 3), 9), axis=0))
+    assert len(np.unique(section.cells)) == len(section.vertices)
+    # scalars and normals travel with their points
+    ref_by_point = {}
+    for t, sv, nv in zip(tris, scal, nrm, strict=True):
+        for q, values, normal in zip(t, sv, nv, strict=True):
+            ref_by_point[tuple(np.round(q, 9))] = (values, normal)
+    for v, point in enumerate(section.vertices):
+        values, normal = ref_by_point[tuple(np.round(point, 9))]
+        for name, expected in zip(mesh.scalars, values, strict=True):
+            assert section.scalars[name][v] == pytest.approx(expected, abs=1e-12)
+        if normal is not None:
+            assert np.allclose(section.normals[v], normal, atol=1e-9)
+
+
+def random_unit(rng, size=4):
+    v = rng.normal(size=size)
+    return v / np.linalg.norm(v)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_slices_of_the_3sphere_match_the_reference(seed):
+    rng = np.random.default_rng(seed)
+    mesh = build("3-sphere", 5).primary
+    normal = random_unit(rng)
+    for depth in (rng.uniform(-0.3, 0.3), rng.uniform(0.75, 0.95)):  # every cell / a cap
+        frame = frame_from_normal(normal)
+        section = slice_hyperplane(mesh, normal, depth)
+        assert_clean_closed_surface(section)
+        check_against_reference(mesh, section, frame, depth)
+
+
+def test_left_handed_frames_keep_the_winding_outward():
+    rng = np.random.default_rng(11)
+    mesh = build("3-sphere", 4).primary
+    frame = frame_from_normal(random_unit(rng))
+    frame[[0, 1]] = frame[[1, 0]]  # det -1
+    section = slice_mesh(mesh, View4(frame=frame, mode="slice", slice_depth=0.2))
+    assert_clean_closed_surface(section)
+    check_against_reference(mesh, section, frame, 0.2)
+
+
+@pytest.mark.parametrize("block", [4, 32, 10**9])
+def test_every_candidate_path_matches_the_reference(block):
+    """Tiny blocks make a cap cut visit few cells (corners gathered, not every vertex); one
+    huge block makes every cell a candidate; the default sits between."""
+    rng = np.random.default_rng(block % 1000)
+    mesh = build("gaussian", 8, extent=1.5).primary
+    index = SliceIndex(mesh, block=block)
+    for normal, depth in ((np.array([0, 0, 0, 1.0]), 0.9 + 0.05 * rng.random()),
+                          (random_unit(rng), rng.uniform(-0.2, 0.4))):
+        frame = frame_from_normal(normal)
+        section = slice_hyperplane(mesh, normal, depth, index=index)
+        check_against_reference(mesh, section, frame, depth)
