@@ -348,6 +348,7 @@ def run_window_tour(scenes: list[Scene], duration_s: float | None, *,
     the scenes' servers take turns on one loopback port, round and round, until the window
     closes (or `duration_s` passes). Returns the window's exit status."""
     from client.app import ViewerSettings
+    from client.errors import ClientError
     from client.window import run_window
     from server.app import ServerThread
 
@@ -378,6 +379,8 @@ def run_window_tour(scenes: list[Scene], duration_s: float | None, *,
     settings = ViewerSettings(server=url, wall=demo_wall(), size=size, name="demo-window")
     try:
         return run_window(settings, timeout_s=duration_s, out=out)
+    except ClientError as exc:
+        raise DemoError(f"{exc}; run `hypercave demo --headless` for pictures instead") from exc
     finally:
         done.set()
         thread.join(10.0)
