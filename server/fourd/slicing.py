@@ -322,6 +322,7 @@ def _dot(vector: np.ndarray, columns: np.ndarray) -> np.ndarray:
     return np.einsum("i,ij->j", vector, columns)
 
 
+_FEW = 1 << 15  # cut cells up to which the fast path builds triangles in one table pass
 _FRAME_ROWS = 16384  # below OpenBLAS's threading threshold for a (rows, 4) @ (4, 3) product
 
 
@@ -631,29 +632,41 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
         count = np.take(TET_COUNT_U8, code, out=scratch.get("count", (m,), np.uint8),
                         mode="clip")
         mixed = np.flatnonzero(count)
-        if len(mixed) == m:
-            two = np.flatnonzero(count == 2)
-            one = np.flatnonzero(count == 1)
-        else:  # split the (usually few) mixed cells only
-            is_two = np.take(count, mixed, mode="clip") == 2
-            two, one = mixed[is_two], mixed[~is_two]
-        n2, n1 = len(two), len(one)
-        if not n2 and not n1:
+        if not len(mixed):
             return _empty(mesh, 3)
         flat_edges = index.cell_edges.reshape(-1)
-        corners = scratch.get("edge", (3 * (2 * n2 + n1),), np.int64)
-        for sel, table, width, lo in ((two, TET_PAIR6[flip], 6, 0),
-                                      (one, TET_ONE3[flip], 3, 6 * n2)):
-            if not len(sel):
-                continue
-            # flat positions in cell_edges: 6 * row + the case's local edge
-            local = np.take(table, np.take(code, sel, mode="clip"), axis=0, mode="clip",
-                            out=scratch.get("local", (len(sel), width), np.int64))
-            cell_row = sel if rows is None else np.take(rows, sel, mode="clip")
+        if len(mixed) <= _FEW:
+            # few cut cells: one table pass for both cases and one compaction, which beats two
+            # passes on per-call overhead (for many, the compaction pass costs more)
+            code_m = np.take(code, mixed, mode="clip")
+            local = np.take(TET_PAIR6[flip], code_m, axis=0, mode="clip")
+            cell_row = mixed if rows is None else np.take(rows, mixed, mode="clip")
             cell_row *= 6
-            local += cell_row[:, None]  # same dtypes, in place: no casting buffers
-            np.take(flat_edges, local, mode="clip",
-                    out=corners[lo:lo + width * len(sel)].reshape(len(sel), width))
+            local += cell_row[:, None]
+            present = np.take(TET_PRESENT, code_m, axis=0, mode="clip").reshape(-1)
+            corners = np.compress(present, np.take(flat_edges, local, mode="clip").reshape(-1, 3),
+                                  axis=0).reshape(-1)
+        else:
+            if len(mixed) == m:
+                two = np.flatnonzero(count == 2)
+                one = np.flatnonzero(count == 1)
+            else:  # split the mixed cells only
+                is_two = np.take(count, mixed, mode="clip") == 2
+                two, one = mixed[is_two], mixed[~is_two]
+            n2, n1 = len(two), len(one)
+            corners = scratch.get("edge", (3 * (2 * n2 + n1),), np.int64)
+            for sel, table, width, lo in ((two, TET_PAIR6[flip], 6, 0),
+                                          (one, TET_ONE3[flip], 3, 6 * n2)):
+                if not len(sel):
+                    continue
+                # flat positions in cell_edges: 6 * row + the case's local edge
+                local = np.take(table, np.take(code, sel, mode="clip"), axis=0, mode="clip",
+                                out=scratch.get("local", (len(sel), width), np.int64))
+                cell_row = sel if rows is None else np.take(rows, sel, mode="clip")
+                cell_row *= 6
+                local += cell_row[:, None]  # same dtypes, in place: no casting buffers
+                np.take(flat_edges, local, mode="clip",
+                        out=corners[lo:lo + width * len(sel)].reshape(len(sel), width))
         # only the slots of cut edges are ever read, so the table needs no clearing
         vertex_of_edge = scratch.get("vertex_of_edge", (n_edges,), np.int64)
         if rows is None:  # every cut edge of the mesh is used: number them in edge order
@@ -673,43 +686,57 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
         vertex_of_edge[cut_ids] = np.arange(n_out)
         out_cells = np.take(vertex_of_edge, corners, mode="clip").reshape(-1, 3)
 
-        a = np.take(index.edge_a, cut_ids, mode="clip")
-        b = np.take(index.edge_b, cut_ids, mode="clip")
-        if s_all is not None:
-            sa = np.take(s_all, a, mode="clip")
-            t = np.take(s_all, b, mode="clip")
-        else:
-            sa = _signed_distance(np.take(verts, a, axis=0, mode="clip"), normal, depth, snap)
-            t = _signed_distance(np.take(verts, b, axis=0, mode="clip"), normal, depth, snap)
-        np.subtract(sa, t, out=t)
-        np.divide(sa, t, out=t)  # sa / (sa - sb), in [0, 1]: the ends have opposite signs
         f3 = np.ascontiguousarray(frame[:3].T)
         if rows is None and 2 * len(verts) < n_out:
+            # many cut points: every vertex to frame coordinates once, ends gathered as rows
+            a = np.take(index.edge_a, cut_ids, mode="clip")
+            b = np.take(index.edge_b, cut_ids, mode="clip")
+            sa = np.take(s_all, a, mode="clip")
+            t = np.take(s_all, b, mode="clip")
+            np.subtract(sa, t, out=t)
+            np.divide(sa, t, out=t)  # sa / (sa - sb), in [0, 1]: the ends have opposite signs
             coords = _in_frame(verts, f3, scratch.get("coords", (len(verts), 3), np.float64))
             ya = np.take(coords, a, axis=0, mode="clip",
                          out=scratch.get("ya", (n_out, 3), np.float64))
             out_v = np.take(coords, b, axis=0, mode="clip")
-        else:
-            ya = _in_frame(np.take(verts, a, axis=0, mode="clip"), f3)
-            out_v = _in_frame(np.take(verts, b, axis=0, mode="clip"), f3)
-        out_v -= ya
-        out_v *= t[:, None]
-        out_v += ya
-        scalars = {}
-        for name, v in index.scalars.items():
-            va = np.take(v, a, mode="clip")
-            vb = np.take(v, b, mode="clip")
-            vb -= va
-            vb *= t
-            vb += va
-            scalars[name] = vb
+            out_v -= ya
+            out_v *= t[:, None]
+            out_v += ya
+
+            def at_cuts(values: np.ndarray) -> np.ndarray:
+                lo, hi = np.take(values, a, axis=0, mode="clip"), np.take(values, b, axis=0,
+                                                                         mode="clip")
+                hi -= lo
+                hi *= t if hi.ndim == 1 else t[:, None]
+                hi += lo
+                return hi
+        else:  # few: both ends of every cut edge in one gather per quantity
+            ends = np.take(index.edges, cut_ids, axis=0, mode="clip")  # (n_out, 2)
+            if s_all is not None:
+                s_ends = np.take(s_all, ends, mode="clip")
+            else:
+                s_ends = _signed_distance(np.take(verts, ends, axis=0, mode="clip"), normal,
+                                          depth, snap)
+            t = s_ends[:, 0] / (s_ends[:, 0] - s_ends[:, 1])
+            flat_ends = ends.reshape(-1)
+
+            def at_cuts(values: np.ndarray) -> np.ndarray:
+                pair = np.take(values, flat_ends, axis=0, mode="clip").reshape(
+                    (n_out, 2) + values.shape[1:])
+                out = pair[:, 1] - pair[:, 0]
+                out *= t if out.ndim == 1 else t[:, None]
+                out += pair[:, 0]
+                return out
+
+            pair = _in_frame(np.take(verts, flat_ends, axis=0, mode="clip"), f3).reshape(
+                n_out, 2, 3)
+            out_v = pair[:, 1] - pair[:, 0]
+            out_v *= t[:, None]
+            out_v += pair[:, 0]
+        scalars = {name: at_cuts(v) for name, v in index.scalars.items()}
         normals = None
         if index.normals is not None:
-            n3a = _in_frame(np.take(index.normals, a, axis=0, mode="clip"), f3)
-            n3 = _in_frame(np.take(index.normals, b, axis=0, mode="clip"), f3)
-            n3 -= n3a
-            n3 *= t[:, None]
-            n3 += n3a
+            n3 = _in_frame(at_cuts(index.normals), f3)  # linear: interpolate, then rotate
             length = np.sqrt(np.einsum("ij,ij->i", n3, n3))[:, None]
             normals = n3 / np.where(length > 0, length, 1.0)
         # valid by construction (finite: t in [0, 1] between finite vertices; every output
