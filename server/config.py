@@ -33,6 +33,11 @@ pixel size, `[render]` is the client's and ignored here).
     radius_m = 0.955
     home_m = [0.0, 1.6, 0.0]
 
+    [mapping.slice_depth]           # hand distance -> depth (also eye_distance, scale)
+    at_low = -2.0                   # hands together (low_m, default 0.15 m)
+    neutral = 0.0                   # shoulder-wide (neutral_m +- dead_zone_m)
+    at_high = 2.0                   # arms wide (high_m)
+
     [walls.desk]
     lower_left = [-0.30, 1.00, -0.60]
     lower_right = [0.30, 1.00, -0.60]

@@ -110,7 +110,8 @@ def parse_size(text: str | None, default: tuple[int, int]) -> tuple[int, int]:
 
 
 def display_available() -> bool:
-    """True where a window can be opened: DISPLAY (or WAYLAND_DISPLAY) set and glfw starts."""
+    """True where a window can be opened: DISPLAY (or WAYLAND_DISPLAY) set and glfw opens a
+    (hidden, 1 x 1) OpenGL 3.3 window there."""
     import os
 
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
@@ -122,10 +123,22 @@ def display_available() -> bool:
     try:
         if not glfw.init():
             return False
-        glfw.terminate()
+        try:
+            glfw.default_window_hints()
+            glfw.window_hint(glfw.VISIBLE, False)
+            glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
+            glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
+            glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+            glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+            window = glfw.create_window(1, 1, "hypercave probe", None, None)
+            if not window:
+                return False
+            glfw.destroy_window(window)
+            return True
+        finally:
+            glfw.terminate()
     except Exception:  # noqa: BLE001 - any failure means: no window here
         return False
-    return True
 
 
 def run(args: argparse.Namespace) -> int:

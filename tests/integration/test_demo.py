@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -36,7 +37,7 @@ def test_headless_demo(tmp_path: Path) -> None:
     stops = summary["stops"]
     assert {s["scene"] for s in stops} == {s.key for s in SCENES}
     for stop in stops:
-        assert 0.003 < stop["tile_coverage"] < 0.8, stop
+        assert 0.005 < stop["tile_coverage"] < 0.8, stop
     # The sheet is a real picture: every tile of the 3 x 3 grid has content.
     image = np.asarray(Image.open(sheet).convert("RGB"))
     h, w, _ = image.shape
@@ -46,3 +47,20 @@ def test_headless_demo(tmp_path: Path) -> None:
         anim.seek(anim.n_frames // 2)
         middle = np.asarray(anim.convert("RGB"))
     assert coverage(middle) > 0.01
+
+
+@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run is not installed")
+def test_demo_opens_a_window_where_there_is_a_display(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        ["xvfb-run", "-a", "-s", "-screen 0 800x600x24", sys.executable, "-m", "hypercave",
+         "demo", "--duration", "3", "--size", "320x180",
+         "--scenes", "tesseract-projection,tesseract-slice", "--out", str(tmp_path / "x")],
+        capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "a window on this display" in proc.stdout, proc.stdout
+    assert "Tesseract sliced along (1, 1, 1, 1)" in proc.stdout, proc.stdout
+    # The window ran the tour: its viewer presented frames from the servers.
+    frames = [int(line.split()[1]) for line in proc.stdout.splitlines()
+              if line.startswith("frames ")]
+    assert frames and frames[-1] > 0, proc.stdout
+    assert not (tmp_path / "x").exists()  # no pictures: a window instead
