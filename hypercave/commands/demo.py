@@ -13,7 +13,7 @@ import argparse
 HELP = ("the main job: simulated walk -> server -> viewer touring the scenes of both papers "
         "(a window, or headless pictures)")
 ORDER = 10
-DEFAULT_HEADLESS_S = 36.0
+DEFAULT_HEADLESS_S = 30.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

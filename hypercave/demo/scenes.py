@@ -62,7 +62,7 @@ SCENES: tuple[Scene, ...] = (
           "timeseries", mode="slice", slice_depth=(-0.6, 0.0, 0.6), zoom=2.2,
           tile_at_s=0.3),
     Scene("superquadric", "Superquadric, 3-sphere (g = 2) to tesseract", "Hanson Fig. 6",
-          "superquadric", steps=({"g": 2.0}, {"g": 3.0}, {"g": 5.0}, {"g": 10.0}), zoom=1.6),
+          "superquadric", steps=({"g": 2.0}, {"g": 3.0}, {"g": 5.0}, {"g": 10.0}), zoom=1.2),
     Scene("steiner", "Steiner surface, thickened, 4D light", "Hanson Figs. 4, 8", "steiner",
           zoom=2.0, tile_at_s=1.5),
     Scene("flat-torus", "Flat torus, thickened, 4D light", "Hanson Figs. 5, 9", "flat-torus",
