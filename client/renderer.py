@@ -240,6 +240,8 @@ class Renderer:
             if obj is None or obj is not self._gpu[oid].source:
                 self._gpu.pop(oid).release()
         for oid, obj in scene.objects.items():
+            if len(obj.positions) == 0:
+                continue  # a slice that misses the object: nothing to draw, GL has no empty buffers
             gpu = self._gpu.get(oid)
             if gpu is None:
                 self._gpu[oid] = gpu = _GpuObject(self.ctx, obj)

@@ -233,3 +233,11 @@ def test_help_overlay_and_an_eye_behind_the_wall(gl):
     finally:
         off.release()
         r.release()
+
+
+def test_an_empty_mesh_draws_nothing_and_its_neighbours_still_draw(gl):
+    empty = DrawObject("slice", 1, np.zeros((0, 3), np.float32), np.zeros((0, 3), int),
+                       np.zeros((0, 2)), np.zeros(0))
+    img = render(gl, scene_of(empty, quad("q", -0.5, 0.3, 0.8, 1.9, -0.6)))
+    assert (img.sum(axis=2) > 600).any(), "the quad beside the empty section must be drawn"
+    assert not render(gl, scene_of(empty)).any(), "an empty section leaves the background"
