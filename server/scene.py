@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -69,11 +69,17 @@ class SceneConfig:
     max_cells: int = 120_000
     positions_dtype: str = "float32"  # or "float16" (see bench_frame_bytes for its error)
     light: LightingParams = field(default_factory=LightingParams)
+    # "view": the light's direction/position are in the view frame (e1, e2, e3, n), so it rides
+    # with the walker round the 4D sphere and the side facing them stays lit; "world": fixed in
+    # the object's space, as in Hanson & Heng's figures (walk to the antipode and it is dark).
+    light_frame: str = "view"
     hysteresis: float = 4.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.max_error_px) and self.max_error_px > 0):
             raise SceneError(f"max_error_px must be > 0, got {self.max_error_px}")
+        if self.light_frame not in ("view", "world"):
+            raise SceneError(f"light_frame must be 'view' or 'world', got {self.light_frame!r}")
         if not (math.isfinite(self.px_per_m) and self.px_per_m > 0):
             raise SceneError(f"px_per_m must be > 0, got {self.px_per_m}")
         if not (math.isfinite(self.size_m) and self.size_m > 0):
@@ -366,10 +372,16 @@ class Scene:
             return "3d"
         return "4d"
 
-    def _params(self, light: str) -> LightingParams:
+    def _params(self, light: str, view: View4) -> LightingParams:
         p = self.config.light
         if light == "4d" and p.mode != "4d":
-            return LightingParams(mode="4d")
+            p = LightingParams(mode="4d")
+        if self.config.light_frame == "view":
+            frame = np.asarray(view.frame, dtype=np.float64)  # rows e1, e2, e3, n: view -> world
+            if p.light_pos is not None:
+                p = replace(p, light_pos=tuple(np.asarray(p.light_pos) @ frame))
+            else:
+                p = replace(p, light_dir=tuple(np.asarray(p.light_dir) @ frame))
         return p
 
     def _project_part(self, part: _Part, view: View4, rotation: np.ndarray,
@@ -390,7 +402,7 @@ class Scene:
                 cells = _unique_faces(mesh3.cells)
             if part.normals is not None and light == "4d" and projected.topology_preserved:
                 normals = part.normals @ rotation.T
-                scalars["intensity"] = shade(world, normals, view.eye_4d, self._params(light))
+                scalars["intensity"] = shade(world, normals, view.eye_4d, self._params(light, view))
         return Mesh3.trusted(mesh3.vertices, cells, scalars, None, mesh3.name)
 
     def _slice_part(self, part: _Part, view: View4, rotation: np.ndarray,
@@ -411,7 +423,7 @@ class Scene:
             n_world /= np.maximum(np.linalg.norm(n_world, axis=1, keepdims=True), 1e-300)
             # The cut points in 4D: frame rows e1, e2, e3 span the section, n at depth d.
             p4 = vertices @ frame[:3] + float(view.slice_depth) * frame[3]
-            scalars["intensity"] = shade(p4, n_world, view.eye_4d, self._params(light))
+            scalars["intensity"] = shade(p4, n_world, view.eye_4d, self._params(light, view))
         return Mesh3.trusted(vertices, mesh3.cells, scalars, None, mesh3.name)
 
     # ------------------------------------------------------------------ protocol objects

@@ -59,7 +59,7 @@ def test_tesseract_projection_equals_the_core(seed):
 
 def test_lit_projection_equals_the_core_with_an_object_transform():
     shape = registry.build("3-sphere", 3)
-    scene = Scene(SceneConfig(object_name="3-sphere", resolution=3))
+    scene = Scene(SceneConfig(object_name="3-sphere", resolution=3, light_frame="world"))
     rot = rotation("xw", 0.7).matrix5()[:4, :4] @ rotation("yz", -0.3).matrix5()[:4, :4]
     trans = np.array([0.1, -0.2, 0.05, 0.3])
     view = View4(frame=random_frame(7), eye_distance=4.0)
@@ -75,6 +75,26 @@ def test_lit_projection_equals_the_core_with_an_object_transform():
                                atol=1e-9)
     # Triangles: every face of the tetrahedra once (a screen draws triangles).
     assert mine.cell_size == 3 and len(mine.cells) < 4 * len(shape.primary.cells)
+
+
+def test_view_light_rides_with_the_walker_to_the_antipode():
+    # Lit in the view frame, the side of the 3-sphere that faces the eye is lit the same at
+    # home and at the antipode; a world-fixed light leaves the antipode's view dark there.
+    home = View4(frame=np.eye(4), eye_distance=4.0)
+    antipode = View4(frame=np.diag([1.0, -1.0, 1.0, -1.0]), eye_distance=4.0)  # n = -w
+    light = LightingParams(light_dir=(0.0, 0.0, 0.0, 1.0), specular=0.0)
+    facing = {}
+    for frame_kind in ("view", "world"):
+        for name, view in (("home", home), ("antipode", antipode)):
+            scene = Scene(SceneConfig(object_name="3-sphere", resolution=3, light=light,
+                                      light_frame=frame_kind))
+            scene.update(output(view, name="3-sphere"))
+            mesh = scene.geometry["solid"]
+            nearest = np.argmax(mesh.scalars["depth"] == mesh.scalars["depth"].min())
+            facing[frame_kind, name] = mesh.scalars["intensity"][nearest]
+    assert facing["view", "home"] > 0.8  # the coarse mesh's vertex nearest the eye
+    assert facing["view", "antipode"] == pytest.approx(facing["view", "home"], abs=1e-9)
+    assert facing["world", "antipode"] == 0.0
 
 
 @pytest.mark.parametrize("depth", [0.0, 0.37, -0.6])
