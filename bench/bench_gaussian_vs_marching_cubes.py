@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -102,7 +103,8 @@ def run(quick: bool) -> None:
         "Newton steps of the section vertices onto the exact level set (refine.refine_section)",
         "marching_cubes: skimage.measure.marching_cubes on the (n+1)^3 samples of the same "
         "field and box (sampling not timed, as the mesh build is not timed for the slice)",
-        "ms: best of repeats on a shared 2-core machine, one process",
+        "ms: best of repeats on a shared 2-core machine, one process; load average at the "
+        f"end of the run: {os.getloadavg()[0]:.2f}",
     ]
     summary = []
     for method in ("slice (BCC)", "slice (BCC) + refine", "slice (Kuhn)"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
 
@@ -101,4 +102,5 @@ def run(quick: bool) -> None:
                "whose block it can reach (the rest are skipped unvisited)",
                "'x faster' compares time per mesh cell with the full cut of the same size",
                "tets/s = mesh tetrahedra / best time; the index is built once per mesh",
-               "shared 2-core machine: best of repeats is the figure to compare"])
+               "shared 2-core machine: best of repeats is the figure to compare; load average "
+               f"at the end of the run: {os.getloadavg()[0]:.2f}"])

@@ -108,22 +108,42 @@ TET_PAIR6 = np.stack([TET_TABLE6, TET_TABLE6[:, _FLIP]])
 TET_ONE3 = np.stack([TET_TABLE6[:, :3], TET_TABLE6[:, [0, 2, 1]]])
 
 
+def _spread_table(bits: int) -> np.ndarray:
+    """v -> v's bits spread 4 apart (bit i to bit 4 i), for interleaving four coordinates."""
+    v = np.arange(1 << bits, dtype=np.int64)
+    out = np.zeros_like(v)
+    for bit in range(bits):
+        out |= ((v >> bit) & 1) << (4 * bit)
+    return out
+
+
+_SPREAD8 = _spread_table(8)
+
+
 def _morton(points: np.ndarray, bits: int = 8) -> np.ndarray:
     """Morton (Z-order) keys of (M, 4) points, so nearby cells get nearby positions."""
     lo = points.min(axis=0)
     span = np.maximum(points.max(axis=0) - lo, 1e-300)
     q = np.minimum(((points - lo) / span * (1 << bits)).astype(np.int64), (1 << bits) - 1)
-    key = np.zeros(len(points), dtype=np.int64)
-    for bit in range(bits):
-        for axis in range(4):
-            key |= ((q[:, axis] >> bit) & 1) << (4 * bit + axis)
+    spread = _SPREAD8 if bits == 8 else _spread_table(bits)
+    key = np.take(spread, q[:, 0])
+    for axis in range(1, 4):  # one table lookup per axis, not one pass per bit
+        key |= np.take(spread, q[:, axis]) << axis
     return key
 
 
 def _cell_measure_sq(p: np.ndarray) -> np.ndarray:
     """Squared (k-1)-volume (up to a constant) of simplices p (M, k, 4), by the Gram determinant."""
     e = p[:, 1:] - p[:, :1]
-    return np.linalg.det(np.einsum("mid,mjd->mij", e, e))
+    if e.shape[1] != 3:
+        return np.linalg.det(np.einsum("mid,mjd->mij", e, e))
+    # tetrahedra: the 3 x 3 determinant written out (a batched LAPACK call costs several times
+    # more per cell)
+    def g(i: int, j: int) -> np.ndarray:
+        return np.einsum("md,md->m", e[:, i], e[:, j])
+    g00, g11, g22, g01, g02, g12 = g(0, 0), g(1, 1), g(2, 2), g(0, 1), g(0, 2), g(1, 2)
+    return (g00 * (g11 * g22 - g12 * g12) - g01 * (g01 * g22 - g12 * g02)
+            + g02 * (g01 * g12 - g11 * g02))
 
 
 class SliceIndex:
