@@ -1,0 +1,127 @@
+"""Capacity: the largest scene per object and mode whose server frame still holds 80 Hz."""
+
+from __future__ import annotations
+
+import gc
+import math
+import time
+
+import numpy as np
+
+RATE = 80.0
+BUDGET_MS = 1000.0 / RATE
+QUANTILE = 95  # "holds 80 Hz": 95 % of the frames within the 12.5 ms period
+BUILD_LIMIT_S = 20.0  # a resolution whose shape takes longer than this to build ends the search
+
+
+def frame_times(name: str, mode: str, resolution: int, frames: int) -> dict:
+    """Server frame times (ms) of `frames` walk samples at a fixed resolution; every sample moves
+    the head, so every frame recomputes the geometry, as when a visitor walks."""
+    from server.app import ServerApp
+    from server.config import ServerConfig
+    from server.tracking.simulated import SimulatedSource
+
+    cfg = ServerConfig(tracker="sim", listen="127.0.0.1:0", object_name=name, mode=mode,
+                       resolution=resolution, max_cells=10**8, gc_freeze=False,
+                       mapping={"mode_button_mask": 0, "freeze_button_mask": 0})
+    source = SimulatedSource("walk")
+    app = ServerApp(cfg, source=source)
+    t0 = time.perf_counter()
+    out, tracking = app._map(source.sample_at(0.0, 0, 0.0), [])
+    app._make_frame(out, tracking)  # builds the shape, index and first frame
+    build_s = time.perf_counter() - t0
+    for k in range(1, 4):
+        out, tracking = app._map(source.sample_at(k / RATE, k, k / RATE), [])
+        app._make_frame(out, tracking)
+    times, sizes = [], []
+    gc.collect()
+    gc.disable()  # the server freezes its start-up objects; here a clean heap per frame
+    try:
+        for k in range(4, 4 + frames):
+            t = 2.0 + k / RATE
+            sample = source.sample_at(t, k, t)
+            t1 = time.perf_counter()
+            out, tracking = app._map(sample, [])
+            _, data, meshes, _, _ = app._make_frame(out, tracking)
+            times.append((time.perf_counter() - t1) * 1000.0)
+            sizes.append(len(data) + sum(len(m) for m in meshes.values()))
+    finally:
+        gc.enable()
+    app._executor.shutdown(wait=False)
+    stats = app.scene.stats
+    return {"build_s": build_s, "p50": float(np.percentile(times, 50)),
+            "pq": float(np.percentile(times, QUANTILE)), "p99": float(np.percentile(times, 99)),
+            "cells": int(stats.cells), "resolution": int(stats.resolution),
+            "bytes": int(np.median(sizes)), "recomputed": int(stats.recomputed)}
+
+
+def largest(name: str, mode: str, frames: int, growth: float) -> tuple[dict | None, dict | None]:
+    """(largest passing trial, first failing trial) along increasing resolutions."""
+    from server.fourd.shapes import registry
+
+    spec = registry.SPECS[name]
+    r = max(1, spec.min_resolution)
+    best = fail = None
+    while r <= spec.max_resolution:
+        try:
+            trial = frame_times(name, mode, r, frames)
+        except MemoryError:
+            break
+        trial["asked"] = r
+        if trial["pq"] <= BUDGET_MS:
+            best = trial
+        else:
+            fail = trial
+            break
+        if trial["build_s"] > BUILD_LIMIT_S:
+            break
+        if best is not None and best["resolution"] < r:
+            break  # the shape caps its resolution below what was asked
+        # fewer steps where the frame is still far under budget
+        step = growth if trial["pq"] > BUDGET_MS / 4 else growth * growth
+        r = max(r + 1, int(math.ceil(r * step)))
+    return best, fail
+
+
+def run(quick: bool) -> None:
+    """Search each object and mode; table of the largest scene that holds 80 Hz."""
+    from bench.bench_reliability import record
+    from bench.results import write_results
+    from server.fourd.shapes import registry
+
+    frames = 12 if quick else 40
+    growth = 2.0 if quick else 1.3
+    rows = []
+    for name in registry.names():
+        for mode in ("projection", "slice"):
+            t0 = time.perf_counter()
+            try:
+                best, fail = largest(name, mode, frames, growth)
+            except Exception as exc:  # noqa: BLE001 - a shape that cannot run here is a row
+                rows.append([name, mode, "-", "-", "-", "-", "-", "-",
+                             f"{type(exc).__name__}: {str(exc)[:60]}"])
+                continue
+            nxt = (f"res {fail['resolution']}: {fail['cells']} cells, p{QUANTILE} "
+                   f"{fail['pq']:.1f} ms" if fail else "max resolution reached")
+            if best is None:
+                rows.append([name, mode, "-", "-", "-", "-", "-", "-", nxt])
+            else:
+                rows.append([name, mode, best["resolution"], best["cells"],
+                             round(best["p50"], 2), round(best["pq"], 2), round(best["p99"], 2),
+                             round(best["bytes"] / 1e3, 1), nxt])
+            print(f"  {name} {mode}: {rows[-1][2:]} ({time.perf_counter() - t0:.0f} s)",
+                  flush=True)
+    write_results(
+        "capacity", ["object", "mode", "largest res", "cells", "p50 ms", f"p{QUANTILE} ms",
+                     "p99 ms", "kB/frame", "next step"], rows,
+        title=f"Largest scene that holds 80 Hz (p{QUANTILE} of the server frame <= "
+              f"{BUDGET_MS} ms: mapping, projection/slice, lighting, encoding), this machine",
+        notes=["every frame recomputes (the walk moves the head each sample); one thread, "
+               "measured in process with the collector off",
+               "cells: of the 4D mesh at that resolution (tetrahedra, triangles or edges)",
+               f"{'quick: resolutions doubled' if quick else 'resolutions grown by 1.3x'}; "
+               f"{frames} frames per trial"])
+    held = [f"{r[0]} {r[1]} res {r[2]} ({r[3]} cells)" for r in rows if r[2] != "-"]
+    record("load", "largest scene holding 80 Hz, per object and mode", len(rows),
+           "; ".join(held), ok=len(held) == len(rows),
+           source="bench/bench_capacity.py" + (" --quick" if quick else ""))
