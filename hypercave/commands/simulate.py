@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from hypercave.commands._transmitter import transmitter_transform
+
 HELP = "a simulated MotionStar chassis on TCP (scripted motion, noise, faults on demand)"
 ORDER = 20
 
@@ -35,21 +37,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--transmitter", metavar="X,Y,Z",
                         help="transmitter position in the room, metres (default 0,1.5,-1); "
                              "give `track` the same")
-
-
-def transmitter_transform(text: str | None):  # noqa: ANN201 - TrackerToRoom, lazily
-    """The default TrackerToRoom, moved to the transmitter position 'X,Y,Z' (room metres)."""
-    from protocol.motionstar import TrackerToRoom
-
-    if not text:
-        return TrackerToRoom()
-    try:
-        xyz = [float(v) for v in text.split(",")]
-    except ValueError:
-        xyz = []
-    if len(xyz) != 3:
-        raise ValueError(f"--transmitter {text!r}: expected X,Y,Z in metres, e.g. 0,1.5,-1")
-    return TrackerToRoom(translation_m=xyz)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from hypercave.commands._transmitter import transmitter_transform
+
 HELP = "connect to a MotionStar chassis (real or simulated) and print decoded samples"
 ORDER = 30
 
@@ -52,21 +54,6 @@ def _table_line(sample) -> str:  # noqa: ANN001
         parts.append(f"#{s.address} {x:+6.3f} {y:+6.3f} {z:+6.3f} m "
                      f"q {w:+.3f} {qx:+.3f} {qy:+.3f} {qz:+.3f} b{s.buttons}")
     return " | ".join(parts)
-
-
-def transmitter_transform(text: str | None):  # noqa: ANN201 - TrackerToRoom, lazily
-    """The default TrackerToRoom, moved to the transmitter position 'X,Y,Z' (room metres)."""
-    from protocol.motionstar import TrackerToRoom
-
-    if not text:
-        return TrackerToRoom()
-    try:
-        xyz = [float(v) for v in text.split(",")]
-    except ValueError:
-        xyz = []
-    if len(xyz) != 3:
-        raise ValueError(f"--transmitter {text!r}: expected X,Y,Z in metres, e.g. 0,1.5,-1")
-    return TrackerToRoom(translation_m=xyz)
 
 
 def run(args: argparse.Namespace) -> int:
