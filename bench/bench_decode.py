@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
+
+from bench.timing import best_of
 
 TARGET_PER_S = 200_000
 
@@ -25,15 +25,6 @@ def _packets(n: int) -> tuple[bytes, list]:
     data = b"".join(encode_packet(Msg.DATA_PACKET_MULTI, k, bodies[k % 64], time=1_700_000_000,
                                   milliseconds=k % 1000) for k in range(n))
     return data, bodies
-
-
-def _best(fn, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def run(quick: bool) -> None:
@@ -79,10 +70,10 @@ def run(quick: bool) -> None:
         for p in packets[:n_sample]:
             client.sample_from_packet(p, 0.0)
 
-    t_re = _best(reassemble, repeats)
-    t_de = _best(decode, repeats)
-    t_both = _best(both, repeats)
-    t_s = _best(to_samples, 1)
+    t_re = best_of(reassemble, repeats)
+    t_de = best_of(decode, repeats)
+    t_both = best_of(both, repeats)
+    t_s = best_of(to_samples, 1)
     rows = []
     for stage, t, count in [("reassemble (header + body framing)", t_re, n),
                             ("decode records (3 x POS/QUAT)", t_de, n),

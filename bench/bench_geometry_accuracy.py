@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
 from bench.results import results_dir, write_results
+from bench.timing import best_of
 from server.fourd.projection import project
 from server.fourd.shapes import build
 from server.fourd.slicing import slice_hyperplane, slice_index
@@ -16,16 +16,6 @@ from server.fourd.view import View4
 
 NORMAL = np.array([0.3, 0.1, 0.5, 1.0]) / np.linalg.norm([0.3, 0.1, 0.5, 1.0])
 DEPTH = 0.3
-
-
-def best_ms(fn, repeats: int) -> float:
-    """Best wall time of `repeats` calls, milliseconds."""
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best * 1e3
 
 
 def measured_error(name: str, shape, section) -> float:
@@ -62,9 +52,9 @@ def run(quick: bool) -> None:
             else:
                 normal, depth = NORMAL, DEPTH
             section = slice_hyperplane(mesh, normal, depth)
-            slice_ms = best_ms(lambda m=mesh, a=normal, d=depth: slice_hyperplane(m, a, d),
-                               repeats)
-            proj_ms = best_ms(lambda m=mesh: project(m, view), repeats)
+            slice_ms = 1e3 * best_of(lambda m=mesh, a=normal, d=depth: slice_hyperplane(m, a, d),
+                                     repeats)
+            proj_ms = 1e3 * best_of(lambda m=mesh: project(m, view), repeats)
             err = measured_error(name, shape, section)
             rows.append([name, n, len(mesh.cells), shape.error, shape.error_kind, err,
                          slice_ms, proj_ms, len(section.cells)])

@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from bench.results import results_dir, write_results
+from bench.timing import best_of
 from server.fourd.lighting import LightingParams, light_mesh3, light_mesh4, shade
 from server.fourd.mesh import Mesh3, Mesh4
 from server.fourd.thicken import sphere3_mesh, thicken_surface
@@ -14,15 +15,6 @@ from server.fourd.view import View4
 from server.fourd.wbuffer import project_to_view_volume, projected_contour, wbuffer_render
 
 LIGHT = LightingParams(light_pos=(2.5, 3.0, 2.0, 3.5), shininess=24.0)
-
-
-def _best(fn, repeat: int = 3) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def _rotation(*planes: tuple[int, int, float]) -> np.ndarray:
@@ -63,8 +55,8 @@ def bench_lighting_cost(quick: bool) -> list[list]:
     view = View4(eye_distance=4.0)
     rows = []
     for label, params in (("directional", LightingParams()), ("point", LIGHT)):
-        t = _best(lambda p=params: shade(x, x, view.eye_4d, p))
-        t_mesh = _best(lambda p=params: light_mesh4(mesh, view, p))
+        t = best_of(lambda p=params: shade(x, x, view.eye_4d, p))
+        t_mesh = best_of(lambda p=params: light_mesh4(mesh, view, p))
         rows.append([f"light 4D, {label}", n, t * 1e9 / n, t_mesh * 1e9 / n, "ns/vertex"])
     return rows
 
@@ -90,7 +82,7 @@ def bench_thickening_cost(quick: bool) -> list[list]:
                              np.stack([z, z, -np.sin(v), np.cos(v)], 1)], 1)
         out = thicken_surface(mesh, 0.05, 12)
         for label, tang in (("mesh tangents", None), ("analytic tangents", tangents)):
-            dt = _best(lambda m=mesh, tg=tang: thicken_surface(m, 0.05, 12, tangents=tg), 2)
+            dt = best_of(lambda m=mesh, tg=tang: thicken_surface(m, 0.05, 12, tangents=tg), 2)
             rows.append([f"thicken torus {n}x{n}, {label}", n * n, dt * 1e6 / (n * n),
                          len(out.cells), "us/surface vertex"])
     return rows
@@ -106,7 +98,7 @@ def bench_wbuffer(quick: bool) -> list[list]:
         start = time.perf_counter()
         img = wbuffer_render(mesh, view, LIGHT, res)  # first call: fresh memory pages
         cold = time.perf_counter() - start
-        dt = _best(lambda r=res: wbuffer_render(mesh, view, LIGHT, r), 3)
+        dt = best_of(lambda r=res: wbuffer_render(mesh, view, LIGHT, r), 3)
         filled = int(img.occupied.sum())
         rows.append([f"w-buffer {res}^3, 3-sphere {len(tets)} tets", res**3, res**3 / dt,
                      filled / dt, "voxels/s (grid, filled)"])

@@ -10,6 +10,7 @@ import time
 import numpy as np
 
 from bench.results import results_dir, write_results
+from bench.timing import best_of
 from server.mapping import (
     Mapper,
     MappingConfig,
@@ -77,13 +78,11 @@ def time_mapper(config: MappingConfig, samples: list[Sample], gc_on: bool = Fals
 
 def best_mean_us(fn, n: int, repeats: int = 5) -> float:
     """The best of `repeats` mean times of n calls of fn, in us: the cost without other load."""
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+    def calls() -> None:
         for _ in range(n):
             fn()
-        best = min(best, (time.perf_counter() - t0) / n * 1e6)
-    return best
+
+    return best_of(calls, repeats) / n * 1e6
 
 
 def cost_table(quick: bool) -> None:

@@ -2,25 +2,14 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from bench.results import write_results
+from bench.timing import best_of
 from server.fourd.mesh import Mesh4
 from server.fourd.projection import project, project_vertices
 from server.fourd.transforms import frame_from_normal
 from server.fourd.view import View4
-
-
-def best_of(fn, repeats: int) -> float:
-    """Best wall time of `repeats` calls, seconds."""
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def run(quick: bool) -> None:
