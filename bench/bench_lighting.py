@@ -11,22 +11,11 @@ from bench.timing import best_of
 from server.fourd.lighting import LightingParams, light_mesh3, light_mesh4, shade
 from server.fourd.mesh import Mesh3, Mesh4
 from server.fourd.thicken import sphere3_mesh, thicken_surface
+from server.fourd.transforms import compose, rotation
 from server.fourd.view import View4
 from server.fourd.wbuffer import project_to_view_volume, projected_contour, wbuffer_render
 
 LIGHT = LightingParams(light_pos=(2.5, 3.0, 2.0, 3.5), shininess=24.0)
-
-
-def _rotation(*planes: tuple[int, int, float]) -> np.ndarray:
-    """A 4D rotation as a product of plane (Givens) rotations: the view frame rows."""
-    r = np.eye(4)
-    for i, j, angle in planes:
-        g = np.eye(4)
-        c, s = np.cos(angle), np.sin(angle)
-        g[i, i] = g[j, j] = c
-        g[i, j], g[j, i] = -s, s
-        r = g @ r
-    return r
 
 
 def _shape(name: str, resolution: int, **params) -> Mesh4:
@@ -93,7 +82,7 @@ def bench_wbuffer(quick: bool) -> list[list]:
     rows = []
     verts, tets = sphere3_mesh(8)
     mesh = Mesh4(verts, tets, normals=verts)
-    view = View4(frame=_rotation((0, 3, 0.4), (1, 2, 0.3)), eye_distance=4.0)
+    view = View4(frame=compose(rotation("xw", 0.4), rotation("yz", 0.3)).linear, eye_distance=4.0)
     for res in ((32, 64) if quick else (64, 128)):
         start = time.perf_counter()
         img = wbuffer_render(mesh, view, LIGHT, res)  # first call: fresh memory pages
@@ -172,7 +161,8 @@ def picture_pair(name: str, mesh: Mesh4, view: View4, res: int, radius: float) -
 def bench_pictures(quick: bool) -> list[list]:
     """The paper's comparison pictures (Figs. 6, 8-10) for four objects."""
     res = 64 if quick else 128
-    view = View4(frame=_rotation((0, 3, 0.6), (1, 3, 0.4), (1, 2, 0.3)), eye_distance=4.0)
+    view = View4(frame=compose(rotation("xw", 0.6), rotation("yw", 0.4),
+                                    rotation("yz", 0.3)).linear, eye_distance=4.0)
     rows = []
     objects = [  # label, registry name, resolution, tube radius (0: a solid already), params
         ("superquadric", "superquadric", 6, 0.0, {"g": 4.0}),

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from protocol.display import Control
+from protocol.display import ROTATION6_PLANES, Control
 
-PLANES = ("xy", "xz", "xw", "yz", "yw", "zw")
+PLANES = ROTATION6_PLANES
 ROTATION_KEYS = {
     "Q": ("xy", 1), "A": ("xy", -1),
     "W": ("xz", 1), "S": ("xz", -1),

@@ -34,6 +34,8 @@ PROTOCOL_VERSION = "hypercave.v1"
 ROLES = ("display", "control", "monitor")
 EYES = ("mono", "left", "right", "stereo")
 MODES = ("projection", "slice")
+# The order of a control's rotation6 angles: the screens and the server must agree on it.
+ROTATION6_PLANES = ("xy", "xz", "xw", "yz", "yw", "zw")
 TRACKING_STATES = ("ok", "lost")
 #: Suggested names; the protocol carries any short string so newer servers can add some.
 DRAW_MODES = ("solid", "wireframe", "points", "transparent")

@@ -15,7 +15,10 @@ from typing import Any
 
 import numpy as np
 
-PLANES = ("xy", "xz", "xw", "yz", "yw", "zw")
+from protocol.display import ROTATION6_PLANES
+from server.fourd.transforms import rotation
+
+PLANES = ROTATION6_PLANES
 AXES = "xyzw"
 KINDS = ("rotate", "translate", "scale", "set_scale", "mode", "draw", "object", "lighting",
          "freeze", "reset")
@@ -160,14 +163,7 @@ def plane_rotation(plane: str, angle: float) -> np.ndarray:
     """The (4, 4) rotation by `angle` in a plane: column e_a goes to cos e_a + sin e_b."""
     if plane not in PLANES:
         raise ControlError(f"plane {plane!r} unknown; expected one of {PLANES}")
-    a, b = AXES.index(plane[0]), AXES.index(plane[1])
-    c, s = math.cos(angle), math.sin(angle)
-    m = np.eye(4)
-    m[a, a] = c
-    m[b, b] = c
-    m[b, a] = s
-    m[a, b] = -s
-    return m
+    return rotation(plane, angle).linear
 
 
 class ObjectTransform:
