@@ -68,6 +68,32 @@ def _numbers(where: str, tokens: list[str], count: int, kind: type, what: str) -
     return values
 
 
+def _index_rows(lines: list[tuple[int, list[str]]], cursor: int, source: str, count: int,
+                what: str, min_size: int, item: str, limit: int) -> tuple[list[list[int]], int]:
+    """`count` rows 'SIZE i0 i1 ...' (faces of vertices, cells of faces) from lines[cursor:],
+    each index checked against 0..limit-1; the rows and the cursor after them."""
+    rows: list[list[int]] = []
+    of_items = "" if item == "vertex" else f" {item}"  # "face 0 indices", "cell 0 face indices"
+    for i in range(count):
+        if cursor >= len(lines):
+            raise MeshFileError(f"{source}: file ends after {i} of {count} {what}s")
+        number, toks = lines[cursor]
+        cursor += 1
+        where = f"{source}:{number}"
+        (size,) = _numbers(where, toks, 1, int, f"{what} {i} size")
+        if size < min_size:
+            raise MeshFileError(f"{where}: {what} {i} has no vertices" if min_size == 1 else
+                                f"{where}: {what} {i} needs at least {min_size}{of_items}s, "
+                                f"got {size}")
+        idx = _numbers(where, toks[1:], size, int, f"{what} {i}{of_items} indices")
+        bad = [j for j in idx if not 0 <= j < limit]
+        if bad:
+            raise MeshFileError(f"{where}: {what} {i} uses {item} {bad[0]}, outside "
+                                f"0..{limit - 1}")
+        rows.append(idx)
+    return rows, cursor
+
+
 def parse_off(text: str, source: str = "<text>") -> Shape:
     """Parse 4D OFF text (Geomview 4OFF / nOFF with N = 4, or Stella 4OFF with cells)."""
     lines = _lines(text)
@@ -137,37 +163,8 @@ def parse_off(text: str, source: str = "<text>") -> Shape:
             values = [v / values[-1] for v in values[:-1]]
         verts[i] = values
 
-    faces: list[list[int]] = []
-    for i in range(n_face):
-        if cursor >= len(lines):
-            raise MeshFileError(f"{source}: file ends after {i} of {n_face} faces")
-        number, toks = lines[cursor]
-        cursor += 1
-        where = f"{source}:{number}"
-        (size,) = _numbers(where, toks, 1, int, f"face {i} size")
-        if size < 1:
-            raise MeshFileError(f"{where}: face {i} has no vertices")
-        idx = _numbers(where, toks[1:], size, int, f"face {i} indices")
-        bad = [j for j in idx if not 0 <= j < n_vert]
-        if bad:
-            raise MeshFileError(f"{where}: face {i} uses vertex {bad[0]}, outside 0..{n_vert - 1}")
-        faces.append(idx)
-
-    cells: list[list[int]] = []
-    for i in range(n_cell):
-        if cursor >= len(lines):
-            raise MeshFileError(f"{source}: file ends after {i} of {n_cell} cells")
-        number, toks = lines[cursor]
-        cursor += 1
-        where = f"{source}:{number}"
-        (size,) = _numbers(where, toks, 1, int, f"cell {i} size")
-        if size < 4:
-            raise MeshFileError(f"{where}: cell {i} needs at least 4 faces, got {size}")
-        idx = _numbers(where, toks[1:], size, int, f"cell {i} face indices")
-        bad = [j for j in idx if not 0 <= j < n_face]
-        if bad:
-            raise MeshFileError(f"{where}: cell {i} uses face {bad[0]}, outside 0..{n_face - 1}")
-        cells.append(idx)
+    faces, cursor = _index_rows(lines, cursor, source, n_face, "face", 1, "vertex", n_vert)
+    cells, cursor = _index_rows(lines, cursor, source, n_cell, "cell", 4, "face", n_face)
     return _shape_from_polytope(verts, faces, cells, Path(source).name)
 
 
