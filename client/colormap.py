@@ -28,14 +28,6 @@ def hue_map(t: np.ndarray) -> np.ndarray:
     return np.clip(np.abs(np.mod(h + np.array([0.0, 4.0, 2.0]), 6.0) - 3.0) - 1.0, 0.0, 1.0)
 
 
-def normalise(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """Map values in [lo, hi] to [0, 1]; a zero-width range maps everything to 0.5."""
-    values = np.asarray(values, np.float64)
-    if not hi > lo:
-        return np.full(values.shape, 0.5)
-    return (values - lo) / (hi - lo)
-
-
 def legend_bar(height: int, width: int) -> np.ndarray:
     """An RGBA uint8 image (height, width, 4) of the map, high values at the top."""
     t = np.linspace(1.0, 0.0, height)

@@ -214,7 +214,3 @@ class ClientScene:
     def add(self, obj: DrawObject) -> None:
         """Add or replace an object (a new revision replaces topology and attributes)."""
         self.objects[obj.object_id] = obj
-
-    def remove(self, object_id: str) -> None:
-        """Forget an object."""
-        self.objects.pop(object_id, None)

@@ -275,13 +275,6 @@ def mesh_normals(mesh: Mesh4 | Mesh3, orient: bool = True) -> np.ndarray:
     return normals
 
 
-def with_normals(mesh: Mesh4 | Mesh3, orient: bool = True) -> Mesh4 | Mesh3:
-    """The mesh with its normals filled in (unchanged if it already has them)."""
-    if mesh.normals is not None:
-        return mesh
-    return mesh.with_vertices(mesh.vertices, mesh_normals(mesh, orient=orient))
-
-
 def double_cover(mesh: Mesh4 | Mesh3) -> Mesh4 | Mesh3:
     """Both sides of a one-sided (or open) hypersurface: a copy with reversed cells and normals."""
     n = mesh_normals(mesh)

@@ -54,11 +54,6 @@ class PositionFilter:
         self._tau_d = 1.0 / (_TWO_PI * config.d_cutoff_hz)
         self.reset()
 
-    @property
-    def active(self) -> bool:
-        """True when the filter changes anything (filtering on or a lead time set)."""
-        return self.config.enabled or self.lead_s != 0.0
-
     def reset(self) -> None:
         """Forget the history: the next position passes through unchanged."""
         self._t: float | None = None

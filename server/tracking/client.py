@@ -16,8 +16,6 @@ import time
 from collections.abc import AsyncIterator
 from dataclasses import replace
 
-import numpy as np
-
 from protocol.motionstar import (
     BirdStatus,
     Format,
@@ -441,11 +439,3 @@ class TrackerClient:
                 self.counters.reconnects += 1
         finally:
             await self.close()
-
-
-def poses_array(sample: Sample) -> tuple[np.ndarray, np.ndarray]:
-    """(n, 3) positions and (n, 4) quaternions of a Sample, in its sensor order."""
-    if not sample.sensors:
-        return np.zeros((0, 3)), np.zeros((0, 4))
-    return (np.stack([s.position_m for s in sample.sensors]),
-            np.stack([s.quaternion_wxyz for s in sample.sensors]))
