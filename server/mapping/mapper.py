@@ -43,6 +43,11 @@ def _smoothstep(x: float) -> float:
     return x * x * (3.0 - 2.0 * x)
 
 
+def _ease(elapsed: float, ease_s: float) -> float:
+    """The smoothstep ramp from 0 to 1 over ease_s seconds (1 at once when ease_s is 0)."""
+    return _smoothstep(elapsed / ease_s) if ease_s > 0 else 1.0
+
+
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.flags.writeable = False
     return a
@@ -300,7 +305,7 @@ class Mapper:
             track.relocated = False
             anchor = self._head_anchor
             if anchor is not None:
-                s = _smoothstep((t - self._head_t0) / cfg.ease_s) if cfg.ease_s > 0 else 1.0
+                s = _ease(t - self._head_t0, cfg.ease_s)
                 if s >= 1.0:
                     self._head_anchor = None
                 else:
@@ -316,7 +321,7 @@ class Mapper:
             self._begin_head_neutral(t)
         if self._head_unwind is None:
             return  # already neutral (or never tracked)
-        s = _smoothstep((t - self._head_t0) / cfg.ease_s) if cfg.ease_s > 0 else 1.0
+        s = _ease(t - self._head_t0, cfg.ease_s)
         ax, ay, az = self._head_anchor
         k = 1.0 - s
         self._p = (ax * k, ay * k, az * k)
@@ -386,7 +391,7 @@ class Mapper:
             left.relocated = right.relocated = False
             anchor = self._hands_anchor
             if anchor is not None:
-                s = _smoothstep((t - self._hands_t0) / cfg.ease_s) if cfg.ease_s > 0 else 1.0
+                s = _ease(t - self._hands_t0, cfg.ease_s)
                 if s >= 1.0:
                     self._hands_anchor = None
                 else:
@@ -401,7 +406,7 @@ class Mapper:
         anchor = self._hands_anchor
         if anchor is None:
             return
-        s = _smoothstep((t - self._hands_t0) / cfg.ease_s) if cfg.ease_s > 0 else 1.0
+        s = _ease(t - self._hands_t0, cfg.ease_s)
         self._hands = self._blend_hands(anchor, neutral, s)
         if s >= 1.0:
             self._hands = neutral
