@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import time
 
 import msgpack
@@ -19,23 +18,9 @@ from server.fourd.shapes import registry
 from server.fourd.slicing import slice_mesh
 from server.fourd.view import View4
 from simulators.chassis import SimulatedChassis
+from tests.tracked_server import tracked_server
 
-RATE = 80.0
-
-
-@contextlib.asynccontextmanager
-async def pipeline(**overrides):
-    chassis = SimulatedChassis("walk", rate_hz=RATE)
-    port = await chassis.start("127.0.0.1", 0)
-    cfg = ServerConfig(tracker=f"tcp://127.0.0.1:{port}", listen="127.0.0.1:0",
-                       status_interval_s=0.25, **overrides)
-    app = ServerApp(cfg)
-    await app.start()
-    try:
-        yield chassis, app
-    finally:
-        await app.stop()
-        await chassis.close()
+RATE = 80.0  # the rate of tracked_server's default chassis
 
 
 def rss_bytes() -> int:
@@ -55,7 +40,7 @@ def direct_geometry(frame, part: str) -> np.ndarray:
 
 
 async def test_three_screens_get_every_frame_and_the_cores_geometry():
-    async with pipeline() as (_, app):
+    async with tracked_server() as (_, app):
         probes = [DisplayProbe(app.url, f"wall{i}", report=True) for i in range(3)]
         for p in probes:
             await p.connect()
@@ -88,7 +73,7 @@ async def test_three_screens_get_every_frame_and_the_cores_geometry():
 
 async def test_a_stalled_screen_does_not_slow_the_others_and_memory_stays_flat():
     # A 3-sphere of 35k tetrahedra: ~100 KB a frame, more than socket buffers hold for 2 s.
-    async with pipeline(object_name="3-sphere", resolution=9) as (_, app):
+    async with tracked_server(object_name="3-sphere", resolution=9) as (_, app):
         stalled = DisplayProbe(app.url, "stalled", keep_frames=2)
         live = [DisplayProbe(app.url, f"live{i}", keep_frames=2) for i in range(2)]
         for p in (stalled, *live):
@@ -112,7 +97,7 @@ async def test_a_stalled_screen_does_not_slow_the_others_and_memory_stays_flat()
 
 
 async def test_garbage_gets_an_error_and_the_others_are_unaffected():
-    async with pipeline() as (_, app):
+    async with tracked_server() as (_, app):
         good = DisplayProbe(app.url, "good")
         bad = DisplayProbe(app.url, "bad")
         for p in (good, bad):
@@ -139,7 +124,7 @@ async def test_garbage_gets_an_error_and_the_others_are_unaffected():
 
 
 async def test_control_is_refused_without_the_token_and_applied_with_it():
-    async with pipeline(control_token="letmein") as (_, app):
+    async with tracked_server(control_token="letmein") as (_, app):
         screen = DisplayProbe(app.url, "screen")
         panel = DisplayProbe(app.url, "panel", role="control")
         for p in (screen, panel):
@@ -159,7 +144,7 @@ async def test_control_is_refused_without_the_token_and_applied_with_it():
 
 
 async def test_tracker_killed_and_restarted_lost_then_ok_without_a_server_restart():
-    async with pipeline() as (chassis, app):
+    async with tracked_server() as (chassis, app):
         port = chassis.port
         screen = DisplayProbe(app.url, "screen")
         monitor = DisplayProbe(app.url, "monitor", role="monitor")
