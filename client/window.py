@@ -36,6 +36,43 @@ def _key_name(glfw, key: int) -> str | None:
     return None
 
 
+def _core_profile_hints(glfw) -> None:
+    """Default hints, then an OpenGL 3.3 core forward-compatible context (the renderer's GLSL)."""
+    glfw.default_window_hints()
+    glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
+    glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
+    glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+    glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+
+
+def window_available() -> bool:
+    """True where a window can be opened: DISPLAY (or WAYLAND_DISPLAY) set and glfw opens a
+    (hidden, 1 x 1) OpenGL 3.3 window there."""
+    import os
+
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return False
+    try:
+        import glfw
+    except ImportError:
+        return False
+    try:
+        if not glfw.init():
+            return False
+        try:
+            _core_profile_hints(glfw)
+            glfw.window_hint(glfw.VISIBLE, False)
+            window = glfw.create_window(1, 1, "hypercave probe", None, None)
+            if not window:
+                return False
+            glfw.destroy_window(window)
+            return True
+        finally:
+            glfw.terminate()
+    except Exception:  # noqa: BLE001 - any failure means: no window here
+        return False
+
+
 def run_window(settings: ViewerSettings, fullscreen: bool = False, monitor: int = 0,
                frames: int = 0, screenshot: str | None = None,
                timeout_s: float | None = None, out=None) -> int:
@@ -53,11 +90,7 @@ def run_window(settings: ViewerSettings, fullscreen: bool = False, monitor: int 
         want_quad = settings.stereo == "quad-buffer"
 
         def hints(stereo: bool) -> None:
-            glfw.default_window_hints()
-            glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
-            glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
-            glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
-            glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+            _core_profile_hints(glfw)
             glfw.window_hint(glfw.SAMPLES, settings.samples)
             glfw.window_hint(glfw.STEREO, stereo)
             glfw.window_hint(glfw.RESIZABLE, not fullscreen)

@@ -109,38 +109,6 @@ def parse_size(text: str | None, default: tuple[int, int]) -> tuple[int, int]:
     return w, h
 
 
-def display_available() -> bool:
-    """True where a window can be opened: DISPLAY (or WAYLAND_DISPLAY) set and glfw opens a
-    (hidden, 1 x 1) OpenGL 3.3 window there."""
-    import os
-
-    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        return False
-    try:
-        import glfw
-    except ImportError:
-        return False
-    try:
-        if not glfw.init():
-            return False
-        try:
-            glfw.default_window_hints()
-            glfw.window_hint(glfw.VISIBLE, False)
-            glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
-            glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
-            glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
-            glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
-            window = glfw.create_window(1, 1, "hypercave probe", None, None)
-            if not window:
-                return False
-            glfw.destroy_window(window)
-            return True
-        finally:
-            glfw.terminate()
-    except Exception:  # noqa: BLE001 - any failure means: no window here
-        return False
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the tour (or the tracker alone); 0 when it showed every scene."""
     import asyncio
@@ -152,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
                                                rate=args.rate, faults=args.faults))
         return 0 if samples > 0 else 1
 
+    from client.window import window_available
     from hypercave.demo.scenes import SCENES, select
 
     if args.list:
@@ -162,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
         scenes = select(args.scenes.split(",") if args.scenes else None)
         if args.duration is not None and not args.duration > 0:
             raise ValueError(f"--duration must be > 0, got {args.duration}")
-        windowed = not args.headless and display_available()
+        windowed = not args.headless and window_available()
         size = parse_size(args.size, (1280, 720) if windowed else (640, 360))
     except ValueError as exc:
         print(f"hypercave demo: {exc}", file=sys.stderr)
