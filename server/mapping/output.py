@@ -7,6 +7,7 @@ from typing import Literal
 
 import numpy as np
 
+from server.fourd.transforms import Affine4
 from server.fourd.view import View4
 
 Tracking = Literal["ok", "lost"]
@@ -54,10 +55,7 @@ class MappingOutput:
     @property
     def object_affine(self) -> np.ndarray:
         """The object transform as a (5, 5) homogeneous matrix [[R, t], [0, 1]]."""
-        out = np.eye(5)
-        out[:4, :4] = self.object_rotation
-        out[:4, 4] = self.object_translation
-        return out
+        return Affine4(self.object_rotation, self.object_translation).matrix5()
 
     def to_json_dict(self) -> dict:
         """The `hypercave map` line: seq, mode, eye_4d, frame4, eye_distance, scale, ..."""
