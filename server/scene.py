@@ -43,6 +43,7 @@ from server.fourd.shapes import registry
 from server.fourd.shapes.base import Shape
 from server.fourd.slicing import SliceIndex, slice_mesh
 from server.fourd.view import View4
+from server.mapping.output import MappingOutput
 
 #: The normal components that ride through slicing as scalars (then lit at the cut points).
 _NORMAL_SCALARS = ("_n0", "_n1", "_n2", "_n3")
@@ -164,13 +165,13 @@ class Scene:
         """The 3D meshes of the last recompute, per object id (object-local coordinates)."""
         return dict(self._geometry)
 
-    def update(self, out: Any) -> SceneUpdate:
+    def update(self, out: MappingOutput) -> SceneUpdate:
         """The scene for one MappingOutput (view, object transform, drawing mode, lighting)."""
         t0 = time.perf_counter()
         self.stats.updates += 1
         view: View4 = out.view
-        name = getattr(out, "object_name", None) or self.config.object_name
-        light = self._light_for(getattr(out, "lighting", "diffuse"))
+        name = out.object_name or self.config.object_name
+        light = self._light_for(out.lighting)
         rotation = np.asarray(out.object_rotation, dtype=np.float64)
         translation = np.asarray(out.object_translation, dtype=np.float64)
         self._select(name, view, translation)
@@ -194,11 +195,11 @@ class Scene:
             self.stats.last_compute_ms = ms
         return SceneUpdate(meshes, objects, recomputed, ms)
 
-    def needs_rebuild(self, out: Any) -> bool:
+    def needs_rebuild(self, out: MappingOutput) -> bool:
         """Whether `update(out)` will build something (a shape, a slice index, projection faces,
         a new level of detail): a cheap forecast, so the caller can run that frame off the loop.
         """
-        name = getattr(out, "object_name", None) or self.config.object_name
+        name = out.object_name or self.config.object_name
         shape = self._shape
         if shape is None or name != self._name:
             return True
