@@ -18,14 +18,10 @@ from server.fourd.shapes import registry
 from server.fourd.slicing import slice_mesh
 from server.fourd.view import View4
 from simulators.chassis import SimulatedChassis
+from tests.process_memory import rss_bytes
 from tests.tracked_server import tracked_server
 
 RATE = 80.0  # the rate of tracked_server's default chassis
-
-
-def rss_bytes() -> int:
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * 4096
 
 
 def direct_geometry(frame, part: str) -> np.ndarray:

@@ -27,6 +27,7 @@ from protocol.display import (
 )
 from server.broadcast import BroadcastConfig, Broadcaster, _is_loopback
 from server.broadcast_client import DisplayProbe
+from tests.process_memory import rss_bytes
 
 RATE = 80.0
 
@@ -62,11 +63,6 @@ async def server():
     await b.start()
     yield b
     await b.stop()
-
-
-def rss_bytes() -> int:
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * 4096
 
 
 async def test_hello_welcome_and_mesh_before_first_frame(server):
