@@ -56,7 +56,7 @@ def depth_cutting(mesh: Mesh4, fraction: float) -> float:
 def run(quick: bool) -> None:
     """Measure and tabulate."""
     sizes = (10**4, 10**5) if quick else (10**5, 10**6)
-    repeats = 3 if quick else 7
+    repeats = 5 if quick else 15
     rows = []
     for size in sizes:
         slab = all_cut_slab(size)
@@ -81,12 +81,25 @@ def run(quick: bool) -> None:
         cases = [("3-sphere mid slice, every cell visited", 0.0, one_block),
                  ("3-sphere mid slice, blocks skipped", 0.0, index)]
         d = depth_cutting(sphere, 0.01)
-        cases.append((f"1 % cut: 3-sphere at depth {d:.3f}, blocks skipped", d, index))
+        cases.append((f"1 % cut: 3-sphere at depth {d:.3f}, same normal each slice "
+                      "(interval table)", d, index))
+        cases.append((f"1 % cut: 3-sphere at depth {d:.3f}, a new normal each slice "
+                      "(blocks skipped)", d, index))
         for label, depth, ix in cases:
-            best, med, out = timed(
-                lambda s=sphere, ix=ix, d=depth: slice_hyperplane(s, NORMAL, d, index=ix),
-                repeats)
-            visited = ix.candidate_cells(NORMAL, depth)
+            if "new normal" in label:
+                # a distinct normal per call (as a tracked head turns the frame): no interval
+                # table is ever built; 1e-9 tilts leave the cut the same
+                tilts = iter(np.random.default_rng(0).normal(scale=1e-9, size=(10**6, 4)))
+
+                def call(s=sphere, ix=ix, d=depth, tilts=tilts):
+                    n = NORMAL + next(tilts)
+                    return slice_hyperplane(s, n / np.linalg.norm(n), d, index=ix)
+            else:
+                def call(s=sphere, ix=ix, d=depth):
+                    return slice_hyperplane(s, NORMAL, d, index=ix)
+            best, med, out = timed(call, repeats)
+            found = None if "new normal" in label else ix.interval_rows(NORMAL, depth)
+            visited = ix.candidate_cells(NORMAL, depth) if found is None else found[0]
             visited = 1.0 if visited is None else len(visited) / m
             cut = float(np.mean((sc.min(axis=1) < depth) & (sc.max(axis=1) > depth)))
             rows.append([m, label, cut, visited, best * 1e3, med * 1e3, m / best,
@@ -99,7 +112,9 @@ def run(quick: bool) -> None:
         title="Slicing throughput (tetrahedra per second of mesh size, one process)",
         notes=["target: >= 1e7 tets/s on one core for the full cut; the 1 % cut >= 20x faster",
                "'cut' = fraction of cells the hyperplane crosses; 'visited' = fraction of cells "
-               "whose block it can reach (the rest are skipped unvisited)",
+               "whose block it can reach (the rest are skipped unvisited); with the interval "
+               "table (built the second time in a row a normal is used, as a depth slider "
+               "does) the cells visited are nearly only the cut ones",
                "'x faster' compares time per mesh cell with the full cut of the same size",
                "tets/s = mesh tetrahedra / best time; the index is built once per mesh",
                "shared 2-core machine: best of repeats is the figure to compare; load average "

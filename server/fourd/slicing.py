@@ -190,15 +190,23 @@ class SliceIndex:
             order = np.argsort(_morton(centroids), kind="stable")
             cells = np.ascontiguousarray(cells[order])
         del centroids
-        self.cells = cells
-        self.block = block
         m = len(cells)
+        # block-major copy, the last block padded with cells on vertex 0 alone (all corners on
+        # one side: never cut): candidate blocks are gathered whole, as rows of width * k ids
+        # (width: the cells in a block, a block larger than the mesh holds all of them)
+        self.block_width = width = max(1, min(block, m))
+        padded = np.zeros((-(-m // width) * width, k), dtype=cells.dtype)
+        padded[:m] = cells
+        self.block_cells = padded.reshape(-1, width * k)
+        self.cells = padded[:m]
+        self.block = block
         self.super_block = block * SUPER
         if m:
             self.blocks = _Boxes(verts, cells, block)
             self.supers = _Boxes(verts, cells, self.super_block)
+            self.blocks_by_super = self.blocks.by_group(SUPER)
         else:
-            self.blocks = self.supers = None
+            self.blocks = self.supers = self.blocks_by_super = None
         self.scale = float(np.abs(verts).max()) if len(verts) else 1.0
         if k >= 2 and m:
             pairs = np.array(LOCAL_EDGES[k])
@@ -215,6 +223,51 @@ class SliceIndex:
         # each end as its own contiguous array: the fast path gathers them whole
         self.edge_a = np.ascontiguousarray(self.edges[:, 0])
         self.edge_b = np.ascontiguousarray(self.edges[:, 1])
+        self.edges_t = np.stack([self.edge_a, self.edge_b])
+        # per vertex, all a cut point interpolates (position, normal, scalars) as one row: a
+        # small slice gathers both ends of its cut edges once and maps them by one product
+        columns = [verts] + ([self.normals] if self.normals is not None else []) + \
+            [np.asarray(v, dtype=np.float64)[:, None] for v in self.scalars.values()]
+        self.packed = np.ascontiguousarray(np.concatenate(columns, axis=1))
+
+    def interval_rows(self, normal: np.ndarray, depth: float
+                      ) -> tuple[np.ndarray | None, np.ndarray] | None:
+        """(cell rows the hyperplane can reach (None: a large share, take every cell), every
+        vertex's n . p) from an interval table over the cells' extents along `normal`, or None
+        when there is none for this normal.
+
+        The table (cells sorted by their lowest n . p, with the largest extent) is built the
+        second time in a row a slice uses the same normal, as a depth slider does; the reached
+        cells are then one binary search and one comparison away, nearly exactly the cut ones.
+        A different normal each slice (a tracked head turning the frame) never builds one.
+        """
+        key = normal.tobytes()
+        table = self.__dict__.get("_intervals")
+        if table is None or table[0] != key:
+            if self.__dict__.get("_last_normal") != key:
+                self.__dict__["_last_normal"] = key
+                return None
+            table = self.__dict__["_intervals"] = self._interval_table(normal, key)
+        _, dots, lo, hi, order, extent = table
+        tol = 1e-9 * (abs(depth) + self.scale)
+        # a cell reaches depth iff lo <= depth <= hi, and hi <= lo + extent
+        i0, i1 = np.searchsorted(lo, (depth - extent - tol, depth + tol))
+        if 4 * (i1 - i0) > len(lo):
+            return None, dots  # a large share: every cell (classifying all costs less)
+        rows = np.compress(hi[i0:i1] >= depth - tol, order[i0:i1])
+        return rows, dots
+
+    def _interval_table(self, normal: np.ndarray, key: bytes) -> tuple:
+        dots = _dot(normal, self.verts_t)
+        lo = np.empty(len(self.cells))
+        hi = np.empty(len(self.cells))
+        for c0 in range(0, len(self.cells), _CHUNK):  # bounded temporaries
+            sc = np.take(dots, self.cells[c0:c0 + _CHUNK])
+            lo[c0:c0 + len(sc)] = sc.min(axis=1)
+            hi[c0:c0 + len(sc)] = sc.max(axis=1)
+        extent = float((hi - lo).max(initial=0.0))
+        order = np.argsort(lo, kind="stable")
+        return key, dots, lo[order], hi[order], order, extent
 
     def take_scratch(self) -> _Scratch:
         """Work buffers (the weld table and the fast path's temporaries), reused between slices.
@@ -231,7 +284,17 @@ class SliceIndex:
         self.__dict__["_scratch"] = scratch
 
     def candidate_cells(self, normal: np.ndarray, depth: float) -> np.ndarray | None:
-        """Cell rows whose block the hyperplane can reach (None: every block).
+        """Cell rows whose block the hyperplane can reach (None: every block)."""
+        blocks = self.candidate_blocks(normal, depth)
+        if blocks is None:
+            return None
+        rows = (blocks[:, None] * self.block + np.arange(self.block)).ravel()
+        if len(blocks) and blocks[-1] == self.blocks.count - 1:
+            rows = rows[rows < len(self.cells)]
+        return rows
+
+    def candidate_blocks(self, normal: np.ndarray, depth: float) -> np.ndarray | None:
+        """Blocks (of `block` consecutive cells) the hyperplane can reach (None: every block).
 
         Two levels: super-blocks of SUPER blocks first, then the blocks inside those hit.
         """
@@ -239,20 +302,19 @@ class SliceIndex:
             return np.zeros(0, dtype=np.int64)
         tol = 1e-9 * (abs(depth) + self.scale)
         n_blocks = self.blocks.count
-        # few blocks: test them all at once (contiguous), skipping the super-block gathers
-        supers = self.supers.reached(normal, depth, tol) if n_blocks > 4096 else None
+        # very few blocks: test them all at once, skipping the super-block level
+        supers = self.supers.reached(normal, depth, tol) if n_blocks > 2 * SUPER else None
         if supers is None or len(supers) == self.supers.count:
             blocks = self.blocks.reached(normal, depth, tol)
-        else:
-            blocks = (supers[:, None] * SUPER + np.arange(SUPER)).ravel()
-            blocks = blocks[blocks < n_blocks]
-            blocks = blocks[self.blocks.reached(normal, depth, tol, blocks)]
+        else:  # the blocks of the super-blocks hit, gathered whole (super-major copy)
+            groups = np.take(self.blocks_by_super, supers, axis=0, mode="clip")
+            hit = _reached(normal, depth, tol, groups[:, :, :6], groups[:, :, 6])
+            blocks = np.take(supers, hit // SUPER, mode="clip")
+            blocks *= SUPER
+            blocks += hit % SUPER
         if len(blocks) == n_blocks:
             return None
-        rows = (blocks[:, None] * self.block + np.arange(self.block)).ravel()
-        if len(blocks) and blocks[-1] == n_blocks - 1:
-            rows = rows[rows < len(self.cells)]
-        return rows
+        return blocks
 
 
 class _Scratch:
@@ -311,26 +373,42 @@ class _Boxes:
         half_axes = axis_rows * ((hi - lo) / 2)[:, :, None]  # (groups, axis, coordinate)
         self.vectors[:, 2:, sel] = np.transpose(half_axes, (2, 1, 0))
 
-    def reached(self, normal: np.ndarray, depth: float, tol: float,
-                subset: np.ndarray | None = None) -> np.ndarray:
-        """Indices (into `subset` when given, else all groups) of the groups n . x = depth can
-        reach."""
-        vectors, half = self.vectors, self.aabb_half
-        if subset is not None:
-            vectors = np.take(vectors, subset, axis=2, mode="clip")
-            half = np.take(half, subset, axis=1, mode="clip")
+    def by_group(self, size: int) -> np.ndarray:
+        """The boxes as (ceil(count / size), 4, 7, size): per run of `size` consecutive groups,
+        the six vectors and the AABB half-extents, so a run is gathered as one contiguous row.
+        Padding groups have NaN vectors: no hyperplane reaches them."""
+        n_runs = -(-self.count // size)
+        out = np.full((4, 7, n_runs * size), np.nan)
+        out[:, :6, :self.count] = self.vectors
+        out[:, 6, :self.count] = self.aabb_half
+        return np.ascontiguousarray(out.reshape(4, 7, n_runs, size).transpose(2, 0, 1, 3))
+
+    def reached(self, normal: np.ndarray, depth: float, tol: float) -> np.ndarray:
+        """Indices of the groups n . x = depth can reach."""
+        return _reached(normal, depth, tol, self.vectors, self.aabb_half)
+
+
+def _reached(normal: np.ndarray, depth: float, tol: float, vectors: np.ndarray,
+             half: np.ndarray) -> np.ndarray:
+    """Flat indices of the boxes n . x = depth can reach, from their vectors and AABB
+    half-extents (see `_Boxes`): (4, 6, g) and (4, g), or runs of them (k, 4, 6, g), (k, 4, g).
+    """
+    if vectors.ndim == 3:
         support = _dot(normal, vectors.reshape(4, -1)).reshape(6, -1)
-        support[:2] -= depth
-        np.abs(support, out=support)
         reach = _dot(np.abs(normal), half)
-        reach += tol
-        ok = support[0] <= reach
-        oreach = support[2] + support[3]
-        oreach += support[4]
-        oreach += support[5]
-        oreach += tol
-        ok &= support[1] <= oreach
-        return np.flatnonzero(ok)
+    else:
+        support = np.einsum("i,kijg->jkg", normal, vectors)
+        reach = np.einsum("i,kig->kg", np.abs(normal), half)
+    support[:2] -= depth
+    np.abs(support, out=support)
+    reach += tol
+    ok = support[0] <= reach
+    oreach = support[2] + support[3]
+    oreach += support[4]
+    oreach += support[5]
+    oreach += tol
+    ok &= support[1] <= oreach
+    return np.flatnonzero(ok)
 
 
 def _dot(vector: np.ndarray, columns: np.ndarray) -> np.ndarray:
@@ -376,18 +454,24 @@ def _signed_distance(points: np.ndarray, normal: np.ndarray, depth: float, snap:
     return s.reshape(points.shape[:-1])
 
 
-def _signed_distance_all(index: SliceIndex, normal: np.ndarray, depth: float, snap: float
-                        ) -> np.ndarray:
-    """`_signed_distance` of every vertex of the index (the same snapped zeros, same signs)."""
-    s = _dot(normal, index.verts_t)
-    s -= depth
+def _signed_distance_all(index: SliceIndex, normal: np.ndarray, depth: float, snap: float,
+                         dots: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+    """`_signed_distance` of every vertex of the index (the same snapped zeros, same signs),
+    and whether any vertex is near the hyperplane (False: no value is 0). `dots`: every
+    vertex's n . p, when already known (the same product)."""
+    if dots is None:
+        s = _dot(normal, index.verts_t)
+        s -= depth
+    else:
+        s = dots - depth
     # one reduction says whether any value is near the threshold (rarely): only then find them
-    if np.abs(s).min(initial=np.inf) < 4 * snap:
-        close = np.flatnonzero(np.abs(s) < 4 * snap)
+    if np.abs(s).min(initial=np.inf) <= 4 * snap:
+        close = np.flatnonzero(np.abs(s) <= 4 * snap)
         exact = np.einsum("ij,j->i", np.take(index.verts, close, axis=0), normal) - depth
         exact[np.abs(exact) <= snap] = 0.0
         s[close] = exact
-    return s
+        return s, True
+    return s, False
 
 
 _INDEXES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -479,16 +563,30 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     if index.mesh is not mesh:
         raise GeometryError("the slice index was built for another mesh")
     verts = index.verts  # the index's (Morton) vertex order; cells and edges index into it
-    rows = index.candidate_cells(normal, depth)
-    if rows is not None and 4 * len(rows) > len(index.cells):
-        rows = None  # gathering a large share of the cells costs more than classifying all
+    blocks = rows = dots = None
+    found = index.interval_rows(normal, depth) if k == 4 else None
+    if found is not None:
+        rows, dots = found
+        if rows is not None and 4 * len(rows) > len(index.cells):
+            rows = None
+    else:
+        blocks = index.candidate_blocks(normal, depth)
+        if blocks is not None and 4 * len(blocks) * index.block > len(index.cells):
+            blocks = None  # gathering a large share of the cells costs more than classifying
     # |s| below the rounding error of the dot product means "on the hyperplane": snapping it
     # to 0 welds the cut at the vertex instead of leaving a cut point an ulp away from it
     snap = _SNAP * (abs(depth) + index.scale)
     if k == 4:
-        fast = _slice_tets(mesh, index, frame, depth, snap, rows, int(left_handed))
+        if blocks is None and rows is None:
+            fast = _slice_tets(mesh, index, frame, depth, snap, None, int(left_handed))
+        else:
+            fast = _slice_tet_subset(mesh, index, frame, depth, snap, int(left_handed),
+                                     blocks=blocks, rows=rows, dots=dots)
         if fast is not None:
             return fast
+    if blocks is not None:
+        rows = (blocks[:, None] * index.block + np.arange(index.block)).ravel()
+        rows = rows[rows < len(index.cells)]
     # the general path: any cell size, vertices on the hyperplane
     # np.take: row gathers several times faster than fancy indexing
     cells = index.cells if rows is None else np.take(index.cells, rows, axis=0)
@@ -622,9 +720,9 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
         # every vertex by one contiguous product (about 1 ns each) unless the candidate cells'
         # corners are far fewer (gathered rows and a strided product cost several times that)
         if rows is None or 16 * len(rows) > len(verts):
-            s_all = _signed_distance_all(index, normal, depth, snap)
+            s_all, close = _signed_distance_all(index, normal, depth, snap)
             pos_v = (s_all > 0).view(np.uint8)
-            on_plane = not s_all.all()  # any vertex at all: cheap, the cells' test only if so
+            on_plane = close and not s_all.all()  # any at all: the cells' test only if so
             if rows is None:
                 if on_plane:
                     return None
@@ -764,6 +862,128 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
         return Mesh3.trusted(out_v, out_cells, scalars, normals, name=f"{mesh.name} slice")
     finally:
         index.give_scratch(scratch)
+
+
+def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
+                      snap: float, flip: int, *, blocks: np.ndarray | None = None,
+                      rows: np.ndarray | None = None, dots: np.ndarray | None = None
+                      ) -> Mesh3 | None:
+    """Tetrahedra of the candidate `blocks` (or cell `rows`) in generic position (None if one
+    of their cells has a vertex on the hyperplane, which the general path handles exactly).
+    `dots`: every vertex's n . p when known.
+
+    The small-slice path, where per-call overhead rules: whole blocks are gathered as rows of
+    the block-major cell table (padding cells are never cut), the cut test reads each cell's
+    four sign bytes as one word, only the cut cells get a case code and a row number, and the
+    cut points interpolate one packed row per edge end (position, normal, scalars) mapped to
+    the output by a single matrix product.
+    """
+    verts, normal, width = index.verts, frame[3], index.block_width
+    if blocks is not None:
+        corner_ids = np.take(index.block_cells, blocks, axis=0, mode="clip").reshape(-1, 4)
+    else:
+        corner_ids = np.take(index.cells, rows, axis=0, mode="clip")
+    m = len(corner_ids)
+    s_all = None
+    if dots is not None:  # n . p known: the corners' values by one gather
+        s_all = None
+        sc = np.take(dots, corner_ids, mode="clip")
+        sc -= depth
+        # near the hyperplane (snapped to 0 or not): the general path decides, exactly
+        if np.abs(sc).min(initial=np.inf) <= 4 * snap:
+            return None
+        corner = np.greater(sc, 0).view(np.uint8)
+    elif 16 * m > len(verts):  # every vertex by one contiguous product
+        s_all, close = _signed_distance_all(index, normal, depth, snap, dots)
+        if close and not np.take(s_all, corner_ids, mode="clip").all():
+            return None
+        corner = np.take((s_all > 0).view(np.uint8), corner_ids, mode="clip")
+    else:  # few cells: only their corners
+        sc = _signed_distance(np.take(verts, corner_ids, axis=0, mode="clip"), normal, depth,
+                              snap)
+        if not sc.all():
+            return None
+        corner = np.greater(sc, 0).view(np.uint8)
+    # four 0/1 sign bytes as one little-endian word: 0 and 0x01010101 are the uncut cells,
+    # every cut one lies strictly between (so word - 1, wrapping, is below 0x01010100)
+    word = corner.view(np.uint32).reshape(m)
+    low = word - np.uint32(1)
+    mixed = np.flatnonzero(low < np.uint32(0x01010100))
+    if not len(mixed):
+        return _empty(mesh, 3)
+    code = np.take(word, mixed, mode="clip")
+    code *= np.uint32(0x01020408)  # gathers bit i of the pattern into bit 24 + i, no carries
+    code >>= np.uint32(24)
+    # flat positions in cell_edges: 6 * global row + the case's local edge
+    if blocks is not None:
+        base = np.take(blocks, mixed // width, mode="clip")
+        base *= index.block
+        base += mixed % width
+    else:
+        base = np.take(rows, mixed, mode="clip")
+    base *= 6
+    flat_edges = index.cell_edges.reshape(-1)
+    if len(mixed) <= _FEW:  # one table pass, one compaction
+        local = np.take(TET_PAIR6[flip], code, axis=0, mode="clip")
+        local += base[:, None]
+        present = np.take(TET_PRESENT, code, axis=0, mode="clip").reshape(-1)
+        corners = np.compress(present, np.take(flat_edges, local, mode="clip").reshape(-1, 3),
+                              axis=0).reshape(-1)
+    else:  # two-triangle and one-triangle cases apart: no compaction of a large table
+        two = np.take(TET_COUNT_U8, code, mode="clip") == 2
+        parts = []
+        for sel, table in ((two, TET_PAIR6[flip]), (~two, TET_ONE3[flip])):
+            local = np.take(table, code[sel], axis=0, mode="clip")
+            local += base[sel][:, None]
+            parts.append(np.take(flat_edges, local, mode="clip").reshape(-1))
+        corners = np.concatenate(parts)
+    # weld: the first occurrence of each cut edge among the corners is its output vertex (only
+    # the slots of these edges are read, so the scratch table needs no clearing)
+    scratch = index.take_scratch()
+    vertex_of_edge = scratch.get("vertex_of_edge", (len(index.edge_a),), np.int64)
+    order = np.arange(len(corners))
+    vertex_of_edge[corners] = order
+    first = np.flatnonzero(np.take(vertex_of_edge, corners, mode="clip") == order)
+    cut_ids = np.take(corners, first, mode="clip")
+    n_out = len(cut_ids)
+    vertex_of_edge[cut_ids] = np.arange(n_out)
+    out_cells = np.take(vertex_of_edge, corners, mode="clip").reshape(-1, 3)
+    index.give_scratch(scratch)
+
+    # the ends as [every a..., every b...]: both halves of each gather below are contiguous
+    ends = np.take(index.edges_t, cut_ids, axis=1, mode="clip").reshape(-1)
+    if s_all is not None:
+        s_ends = np.take(s_all, ends, mode="clip")
+    elif dots is not None:
+        s_ends = np.take(dots, ends, mode="clip")
+        s_ends -= depth  # the same values as the corners' (same product, same subtraction)
+    else:
+        s_ends = _signed_distance(np.take(verts, ends, axis=0, mode="clip"), normal, depth,
+                                  snap)
+    sa = s_ends[:n_out]
+    t = s_ends[n_out:] - sa
+    np.divide(sa, t, out=t)
+    np.negative(t, out=t)  # sa / (sa - sb), in (0, 1): the ends' signs differ
+    pair = np.take(index.packed, ends, axis=0, mode="clip")
+    start = pair[:n_out]
+    values = pair[n_out:] - start
+    values *= t[:, None]
+    values += start
+    f3 = np.ascontiguousarray(frame[:3].T)
+    out_v = _in_frame(values[:, :4], f3)  # interpolated in 4D, then into the frame (linear)
+    normals = None
+    if index.normals is not None:
+        n3 = _in_frame(values[:, 4:8], f3)
+        length = np.sqrt(np.einsum("ij,ij->i", n3, n3))
+        np.maximum(length, 1e-300, out=length)  # a zero normal stays zero (0 / tiny)
+        n3 /= length[:, None]
+        normals = n3
+    first_scalar = 4 if index.normals is None else 8
+    scalars = {name: values[:, first_scalar + i].copy()
+               for i, name in enumerate(index.scalars)}
+    # valid by construction (finite: t in (0, 1) between finite vertices; every output vertex
+    # is a cut edge of some cut cell, so every vertex is used)
+    return Mesh3.trusted(out_v, out_cells, scalars, normals, name=f"{mesh.name} slice")
 
 
 def _drop_degenerate(cells: np.ndarray, ukeys: np.ndarray, n_vert: int) -> np.ndarray:

@@ -6,7 +6,7 @@ and frame handedness the slice takes."""
 import numpy as np
 import pytest
 
-from server.fourd import View4
+from server.fourd import View4, slicing
 from server.fourd.shapes import build
 from server.fourd.slicing import SliceIndex, slice_hyperplane, slice_mesh
 from server.fourd.transforms import cross4, frame_from_normal
@@ -133,4 +133,41 @@ def test_every_candidate_path_matches_the_reference(block):
                           (random_unit(rng), rng.uniform(-0.2, 0.4))):
         frame = frame_from_normal(normal)
         section = slice_hyperplane(mesh, normal, depth, index=index)
+        check_against_reference(mesh, section, frame, depth)
+
+
+@pytest.mark.parametrize("few", [0, 1 << 15])
+@pytest.mark.parametrize("left_handed", [False, True])
+def test_candidate_block_path_matches_the_reference(monkeypatch, few, left_handed):
+    """A cap cut through small blocks takes the candidate-block path; `few` = 0 forces its
+    two-pass triangle build (many cut cells), the default its one-pass build; both windings."""
+    monkeypatch.setattr(slicing, "_FEW", few)
+    rng = np.random.default_rng(7 + few + left_handed)
+    mesh = build("3-sphere", 5).primary
+    index = SliceIndex(mesh, block=8)
+    normal = random_unit(rng)
+    depth = 0.85
+    blocks = index.candidate_blocks(normal, depth)
+    assert blocks is not None and 4 * len(blocks) * index.block <= len(index.cells)
+    frame = frame_from_normal(normal)
+    if left_handed:
+        frame[[0, 1]] = frame[[1, 0]]
+    section = slice_mesh(mesh, View4(frame=frame, mode="slice", slice_depth=depth), index=index)
+    assert_clean_closed_surface(section)
+    check_against_reference(mesh, section, frame, depth)
+
+
+def test_depth_slider_interval_path_matches_the_reference():
+    """The same normal twice in a row builds the interval table; later depths along it (cap,
+    middle, the other cap) take it and still give the reference's triangles."""
+    rng = np.random.default_rng(3)
+    mesh = build("3-sphere", 5).primary
+    index = SliceIndex(mesh)
+    normal = random_unit(rng)
+    frame = frame_from_normal(normal)
+    assert index.interval_rows(normal, 0.5) is None  # first sighting: nothing built
+    for depth in (0.9, -0.2, 0.05, -0.93):
+        assert index.interval_rows(normal, depth) is not None
+        section = slice_hyperplane(mesh, normal, depth, index=index)
+        assert_clean_closed_surface(section)
         check_against_reference(mesh, section, frame, depth)
