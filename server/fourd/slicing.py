@@ -106,6 +106,7 @@ TET_COUNT_U8 = TET_COUNT.astype(np.uint8)
 _FLIP = [0, 2, 1, 3, 5, 4]
 TET_PAIR6 = np.stack([TET_TABLE6, TET_TABLE6[:, _FLIP]])
 TET_ONE3 = np.stack([TET_TABLE6[:, :3], TET_TABLE6[:, [0, 2, 1]]])
+TET_PAIR6_T = np.ascontiguousarray(np.swapaxes(TET_PAIR6, 1, 2))  # (winding, 6, 16)
 
 
 def _spread_table(bits: int) -> np.ndarray:
@@ -254,7 +255,7 @@ class SliceIndex:
         i0, i1 = np.searchsorted(lo, (depth - extent - tol, depth + tol))
         if 4 * (i1 - i0) > len(lo):
             return None, dots  # a large share: every cell (classifying all costs less)
-        rows = np.compress(hi[i0:i1] >= depth - tol, order[i0:i1])
+        rows = order[i0:i1].compress(hi[i0:i1] >= depth - tol)
         return rows, dots
 
     def _interval_table(self, normal: np.ndarray, key: bytes) -> tuple:
@@ -409,6 +410,12 @@ def _reached(normal: np.ndarray, depth: float, tol: float, vectors: np.ndarray,
     oreach += tol
     ok &= support[1] <= oreach
     return np.flatnonzero(ok)
+
+
+def _nonzero(mask: np.ndarray) -> np.ndarray:
+    """np.flatnonzero of a 1-D mask, without the Python-level wrapper (small slices make
+    dozens of such calls, where the wrappers add up)."""
+    return mask.nonzero()[0]
 
 
 def _dot(vector: np.ndarray, columns: np.ndarray) -> np.ndarray:
@@ -875,19 +882,21 @@ def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: 
     The small-slice path, where per-call overhead rules: whole blocks are gathered as rows of
     the block-major cell table (padding cells are never cut), the cut test reads each cell's
     four sign bytes as one word, only the cut cells get a case code and a row number, and the
-    cut points interpolate one packed row per edge end (position, normal, scalars) mapped to
-    the output by a single matrix product.
+    cut points interpolate one packed row per edge end (position, normal, scalars) in 4D,
+    then map positions and normals into the frame. With `rows` from the interval table (and
+    its `dots`), only the candidate cells' corners are read; any of them near the hyperplane
+    sends the slice to the general path.
     """
     verts, normal, width = index.verts, frame[3], index.block_width
     if blocks is not None:
-        corner_ids = np.take(index.block_cells, blocks, axis=0, mode="clip").reshape(-1, 4)
+        corner_ids = index.block_cells.take(blocks, axis=0, mode="clip").reshape(-1, 4)
     else:
-        corner_ids = np.take(index.cells, rows, axis=0, mode="clip")
+        corner_ids = index.cells.take(rows, axis=0, mode="clip")
     m = len(corner_ids)
     s_all = None
     if dots is not None:  # n . p known: the corners' values by one gather
         s_all = None
-        sc = np.take(dots, corner_ids, mode="clip")
+        sc = dots.take(corner_ids, mode="clip")
         sc -= depth
         # near the hyperplane (snapped to 0 or not): the general path decides, exactly
         if np.abs(sc).min(initial=np.inf) <= 4 * snap:
@@ -895,11 +904,11 @@ def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: 
         corner = np.greater(sc, 0).view(np.uint8)
     elif 16 * m > len(verts):  # every vertex by one contiguous product
         s_all, close = _signed_distance_all(index, normal, depth, snap, dots)
-        if close and not np.take(s_all, corner_ids, mode="clip").all():
+        if close and not s_all.take(corner_ids, mode="clip").all():
             return None
         corner = np.take((s_all > 0).view(np.uint8), corner_ids, mode="clip")
     else:  # few cells: only their corners
-        sc = _signed_distance(np.take(verts, corner_ids, axis=0, mode="clip"), normal, depth,
+        sc = _signed_distance(verts.take(corner_ids, axis=0, mode="clip"), normal, depth,
                               snap)
         if not sc.all():
             return None
@@ -908,63 +917,56 @@ def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: 
     # every cut one lies strictly between (so word - 1, wrapping, is below 0x01010100)
     word = corner.view(np.uint32).reshape(m)
     low = word - np.uint32(1)
-    mixed = np.flatnonzero(low < np.uint32(0x01010100))
+    mixed = _nonzero(low < np.uint32(0x01010100))
     if not len(mixed):
         return _empty(mesh, 3)
-    code = np.take(word, mixed, mode="clip")
+    code = word.take(mixed, mode="clip")
     code *= np.uint32(0x01020408)  # gathers bit i of the pattern into bit 24 + i, no carries
     code >>= np.uint32(24)
     # flat positions in cell_edges: 6 * global row + the case's local edge
     if blocks is not None:
-        base = np.take(blocks, mixed // width, mode="clip")
+        base = blocks.take(mixed // width, mode="clip")
         base *= index.block
         base += mixed % width
     else:
-        base = np.take(rows, mixed, mode="clip")
+        base = rows.take(mixed, mode="clip")
     base *= 6
     flat_edges = index.cell_edges.reshape(-1)
-    if len(mixed) <= _FEW:  # one table pass, one compaction
-        local = np.take(TET_PAIR6[flip], code, axis=0, mode="clip")
-        local += base[:, None]
-        present = np.take(TET_PRESENT, code, axis=0, mode="clip").reshape(-1)
-        corners = np.compress(present, np.take(flat_edges, local, mode="clip").reshape(-1, 3),
-                              axis=0).reshape(-1)
-    else:  # two-triangle and one-triangle cases apart: no compaction of a large table
-        two = np.take(TET_COUNT_U8, code, mode="clip") == 2
-        parts = []
-        for sel, table in ((two, TET_PAIR6[flip]), (~two, TET_ONE3[flip])):
-            local = np.take(table, code[sel], axis=0, mode="clip")
-            local += base[sel][:, None]
-            parts.append(np.take(flat_edges, local, mode="clip").reshape(-1))
-        corners = np.concatenate(parts)
+    # both triangles' local edges per cut cell, corner-major (6, K): the row offsets add as
+    # whole rows; first triangles of every cell, then the second ones of two-triangle cases
+    local = TET_PAIR6_T[flip].take(code, axis=1, mode="clip")
+    local += base
+    edge_of = flat_edges.take(local, mode="clip")
+    two = TET_COUNT_U8.take(code, mode="clip") == 2
+    corners = np.concatenate((edge_of[:3].T, edge_of[3:].T.compress(two, axis=0))).reshape(-1)
     # weld: the first occurrence of each cut edge among the corners is its output vertex (only
     # the slots of these edges are read, so the scratch table needs no clearing)
     scratch = index.take_scratch()
     vertex_of_edge = scratch.get("vertex_of_edge", (len(index.edge_a),), np.int64)
     order = np.arange(len(corners))
     vertex_of_edge[corners] = order
-    first = np.flatnonzero(np.take(vertex_of_edge, corners, mode="clip") == order)
-    cut_ids = np.take(corners, first, mode="clip")
+    first = _nonzero(vertex_of_edge.take(corners, mode="clip") == order)
+    cut_ids = corners.take(first, mode="clip")
     n_out = len(cut_ids)
     vertex_of_edge[cut_ids] = np.arange(n_out)
-    out_cells = np.take(vertex_of_edge, corners, mode="clip").reshape(-1, 3)
+    out_cells = vertex_of_edge.take(corners, mode="clip").reshape(-1, 3)
     index.give_scratch(scratch)
 
     # the ends as [every a..., every b...]: both halves of each gather below are contiguous
-    ends = np.take(index.edges_t, cut_ids, axis=1, mode="clip").reshape(-1)
+    ends = index.edges_t.take(cut_ids, axis=1, mode="clip").reshape(-1)
     if s_all is not None:
-        s_ends = np.take(s_all, ends, mode="clip")
+        s_ends = s_all.take(ends, mode="clip")
     elif dots is not None:
-        s_ends = np.take(dots, ends, mode="clip")
+        s_ends = dots.take(ends, mode="clip")
         s_ends -= depth  # the same values as the corners' (same product, same subtraction)
     else:
-        s_ends = _signed_distance(np.take(verts, ends, axis=0, mode="clip"), normal, depth,
+        s_ends = _signed_distance(verts.take(ends, axis=0, mode="clip"), normal, depth,
                                   snap)
     sa = s_ends[:n_out]
     t = s_ends[n_out:] - sa
     np.divide(sa, t, out=t)
     np.negative(t, out=t)  # sa / (sa - sb), in (0, 1): the ends' signs differ
-    pair = np.take(index.packed, ends, axis=0, mode="clip")
+    pair = index.packed.take(ends, axis=0, mode="clip")
     start = pair[:n_out]
     values = pair[n_out:] - start
     values *= t[:, None]

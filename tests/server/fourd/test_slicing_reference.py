@@ -6,7 +6,7 @@ and frame handedness the slice takes."""
 import numpy as np
 import pytest
 
-from server.fourd import View4, slicing
+from server.fourd import View4
 from server.fourd.shapes import build
 from server.fourd.slicing import SliceIndex, slice_hyperplane, slice_mesh
 from server.fourd.transforms import cross4, frame_from_normal
@@ -136,13 +136,12 @@ def test_every_candidate_path_matches_the_reference(block):
         check_against_reference(mesh, section, frame, depth)
 
 
-@pytest.mark.parametrize("few", [0, 1 << 15])
+@pytest.mark.parametrize("seed", [7, 8])
 @pytest.mark.parametrize("left_handed", [False, True])
-def test_candidate_block_path_matches_the_reference(monkeypatch, few, left_handed):
-    """A cap cut through small blocks takes the candidate-block path; `few` = 0 forces its
-    two-pass triangle build (many cut cells), the default its one-pass build; both windings."""
-    monkeypatch.setattr(slicing, "_FEW", few)
-    rng = np.random.default_rng(7 + few + left_handed)
+def test_candidate_block_path_matches_the_reference(seed, left_handed):
+    """A cap cut through small blocks takes the candidate-block path (every vertex's distance
+    by one product, whole blocks gathered); both windings."""
+    rng = np.random.default_rng(seed + left_handed)
     mesh = build("3-sphere", 5).primary
     index = SliceIndex(mesh, block=8)
     normal = random_unit(rng)
