@@ -32,3 +32,17 @@ def test_console_entry_runs_as_module():
     out = subprocess.run([sys.executable, "-m", "hypercave", "--version"],
                          capture_output=True, text=True, check=True)
     assert out.stdout.startswith("hypercave ")
+
+
+@pytest.mark.parametrize("text", ["1,2", "a,b,c", "nan,0,0", "0,inf,0"])
+def test_a_bad_transmitter_position_is_refused_with_its_form(text):
+    from hypercave.commands._transmitter import transmitter_transform
+
+    with pytest.raises(ValueError, match="expected X,Y,Z in metres"):
+        transmitter_transform(text)
+
+
+def test_a_transmitter_position_moves_the_transform():
+    from hypercave.commands._transmitter import transmitter_transform
+
+    assert list(transmitter_transform("0,1.5,-1").translation_m) == [0.0, 1.5, -1.0]
