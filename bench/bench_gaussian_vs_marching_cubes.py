@@ -57,19 +57,32 @@ def run(quick: bool) -> None:
     mc_grids = (8, 12, 16, 24, 32) if quick else (8, 12, 16, 24, 32, 48, 64, 96)
     repeats = 5 if quick else 15
     frame = np.eye(4)
-    results: dict[str, list[tuple]] = {"slice (BCC)": [], "slice (BCC) + refine": [],
-                                       "slice (Kuhn)": [], "marching_cubes": []}
+    results: dict[str, list[tuple]] = {"slice (BCC)": [], "slice (BCC), new normal": [],
+                                       "slice (BCC) + refine": [], "slice (Kuhn)": [],
+                                       "marching_cubes": []}
+    tilts = iter(np.random.default_rng(0).normal(scale=1e-9, size=(10**5, 4)))
     for n in ours_grids:
         for method, lattice in (("slice (BCC)", "bcc"), ("slice (Kuhn)", "kuhn")):
             # the builder itself: the registry does not expose `lattice` (BCC is its default)
             shape = build_gaussian(n, extent=EXTENT, lattice=lattice)
             mesh = shape.primary
             slice_index(mesh)  # built once per mesh, reused by every depth
+            for _ in range(2):  # the second slice along a normal builds its interval table
+                slice_hyperplane(mesh, [0, 0, 0, 1], LEVEL)
             ms, section = best_ms(lambda m=mesh: slice_hyperplane(m, [0, 0, 0, 1], LEVEL),
                                   repeats)
             results[method].append((n, *errors(section.vertices, section.cells), ms,
                                     len(section.cells), len(mesh.vertices), len(mesh.cells)))
             if lattice == "bcc":
+                # a distinct normal every call (w tilted by ~1e-9: the same section), so no
+                # per-normal interval table is ever built: the cost of a first slice
+                def tilted(m=mesh):
+                    n = np.array([0.0, 0, 0, 1]) + next(tilts)
+                    return slice_hyperplane(m, n / np.linalg.norm(n), LEVEL)
+                ms_c, cold = best_ms(tilted, repeats)
+                results["slice (BCC), new normal"].append(
+                    (n, *errors(cold.vertices, cold.cells), ms_c, len(cold.cells),
+                     len(mesh.vertices), len(mesh.cells)))
                 ms_r, refined = best_ms(lambda m=mesh, s=shape: refine_section(
                     slice_hyperplane(m, [0, 0, 0, 1], LEVEL), s.implicit, frame, LEVEL),
                     repeats)
@@ -98,7 +111,10 @@ def run(quick: bool) -> None:
         "error, so it measures the surface, not just its vertices)",
         "slice: the graph w = f(x, y, z) over [-2, 2]^3 on an n^3 cube grid cut at w = 0.5 "
         "(server.fourd.slicing, per-mesh index built once beforehand and reused for every "
-        "depth); BCC: the default body-centred cubic tetrahedra (corners + cube centres, "
+        "depth; the same normal every call, as a depth slider: from the second call on, the "
+        "per-normal interval table (not timed, built once) gives nearly only the cut cells; "
+        "'new normal': a normal tilted by ~1e-9 each call, so no table, the first-slice "
+        "cost); BCC: the default body-centred cubic tetrahedra (corners + cube centres, "
         "12 n^3 + 12 n^2 cells); Kuhn: 6 tetrahedra per cube on the corners only; refine: "
         "Newton steps of the section vertices onto the exact level set (refine.refine_section)",
         "marching_cubes: skimage.measure.marching_cubes on the (n+1)^3 samples of the same "
@@ -107,7 +123,8 @@ def run(quick: bool) -> None:
         f"end of the run: {os.getloadavg()[0]:.2f}",
     ]
     summary = []
-    for method in ("slice (BCC)", "slice (BCC) + refine", "slice (Kuhn)"):
+    for method in ("slice (BCC)", "slice (BCC), new normal", "slice (BCC) + refine",
+                   "slice (Kuhn)"):
         ours = results[method]
         for kind, col in (("surface", 2), ("vertex", 1)):
             if kind == "vertex" and "refine" in method:
