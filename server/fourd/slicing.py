@@ -267,7 +267,7 @@ class SliceIndex:
             lo[c0:c0 + len(sc)] = sc.min(axis=1)
             hi[c0:c0 + len(sc)] = sc.max(axis=1)
         extent = float((hi - lo).max(initial=0.0))
-        order = np.argsort(lo, kind="stable")
+        order = np.argsort(lo)  # any order of ties will do (introsort: ~4x a stable sort)
         return key, dots, lo[order], hi[order], order, extent
 
     def take_scratch(self) -> _Scratch:
