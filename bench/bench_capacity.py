@@ -12,6 +12,17 @@ RATE = 80.0
 BUDGET_MS = 1000.0 / RATE
 QUANTILE = 95  # "holds 80 Hz": 95 % of the frames within the 12.5 ms period
 BUILD_LIMIT_S = 20.0  # a resolution whose shape takes longer than this to build ends the search
+MAX_CELLS = 1_500_000  # the search stops before a step forecast to exceed this (memory)
+
+
+def _through_centre(out):  # noqa: ANN001, ANN202 - a MappingOutput
+    """The output with the slice depth at 0, so the section cuts the object's middle (the walk's
+    hands may put the hyperplane beside it, and an empty section would measure nothing)."""
+    import dataclasses
+
+    if out.view.mode != "slice":
+        return out
+    return dataclasses.replace(out, view=dataclasses.replace(out.view, slice_depth=0.0))
 
 
 def frame_times(name: str, mode: str, resolution: int, frames: int) -> dict:
@@ -28,11 +39,11 @@ def frame_times(name: str, mode: str, resolution: int, frames: int) -> dict:
     app = ServerApp(cfg, source=source)
     t0 = time.perf_counter()
     out, tracking = app._map(source.sample_at(0.0, 0, 0.0), [])
-    app._make_frame(out, tracking)  # builds the shape, index and first frame
+    app._make_frame(_through_centre(out), tracking)  # builds the shape, index and first frame
     build_s = time.perf_counter() - t0
     for k in range(1, 4):
         out, tracking = app._map(source.sample_at(k / RATE, k, k / RATE), [])
-        app._make_frame(out, tracking)
+        app._make_frame(_through_centre(out), tracking)
     times, sizes = [], []
     gc.collect()
     gc.disable()  # the server freezes its start-up objects; here a clean heap per frame
@@ -42,7 +53,7 @@ def frame_times(name: str, mode: str, resolution: int, frames: int) -> dict:
             sample = source.sample_at(t, k, t)
             t1 = time.perf_counter()
             out, tracking = app._map(sample, [])
-            _, data, meshes, _, _ = app._make_frame(out, tracking)
+            _, data, meshes, _, _ = app._make_frame(_through_centre(out), tracking)
             times.append((time.perf_counter() - t1) * 1000.0)
             sizes.append(len(data) + sum(len(m) for m in meshes.values()))
     finally:
@@ -62,10 +73,14 @@ def largest(name: str, mode: str, frames: int, growth: float) -> tuple[dict | No
     spec = registry.SPECS[name]
     r = max(1, spec.min_resolution)
     best = fail = None
+    prev: dict | None = None
     while r <= spec.max_resolution:
         try:
             trial = frame_times(name, mode, r, frames)
         except MemoryError:
+            break
+        except ValueError as exc:  # GeometryError, DisplayProtocolError (a mesh over the cap)
+            fail = {"error": f"res {r}: {type(exc).__name__}: {str(exc)[:70]}"}
             break
         trial["asked"] = r
         if trial["pq"] <= BUDGET_MS:
@@ -77,9 +92,16 @@ def largest(name: str, mode: str, frames: int, growth: float) -> tuple[dict | No
             break
         if best is not None and best["resolution"] < r:
             break  # the shape caps its resolution below what was asked
-        # fewer steps where the frame is still far under budget
-        step = growth if trial["pq"] > BUDGET_MS / 4 else growth * growth
-        r = max(r + 1, int(math.ceil(r * step)))
+        nxt = max(r + 1, int(math.ceil(r * growth)))
+        # cells grow as a power of the resolution (3 for solids, 2 for surfaces): forecast the
+        # next step from the last two and stop before one that would not fit in memory
+        power = 3.0
+        if prev is not None and prev["cells"] and trial["cells"] > prev["cells"]:
+            power = math.log(trial["cells"] / prev["cells"]) / math.log(r / prev["asked"])
+        if trial["cells"] * (nxt / r) ** max(power, 1.0) > MAX_CELLS:
+            trial["capped"] = True
+            break
+        prev, r = trial, nxt
     return best, fail
 
 
@@ -101,8 +123,15 @@ def run(quick: bool) -> None:
                 rows.append([name, mode, "-", "-", "-", "-", "-", "-",
                              f"{type(exc).__name__}: {str(exc)[:60]}"])
                 continue
-            nxt = (f"res {fail['resolution']}: {fail['cells']} cells, p{QUANTILE} "
-                   f"{fail['pq']:.1f} ms" if fail else "max resolution reached")
+            if fail and "error" in fail:
+                nxt = fail["error"]
+            elif fail:
+                nxt = (f"res {fail['resolution']}: {fail['cells']} cells, p{QUANTILE} "
+                       f"{fail['pq']:.1f} ms")
+            elif best is not None and best.get("capped"):
+                nxt = f"not tried: next step over {MAX_CELLS:,} cells (memory)"
+            else:
+                nxt = "max resolution reached"
             if best is None:
                 rows.append([name, mode, "-", "-", "-", "-", "-", "-", nxt])
             else:
@@ -119,6 +148,8 @@ def run(quick: bool) -> None:
         notes=["every frame recomputes (the walk moves the head each sample); one thread, "
                "measured in process with the collector off",
                "cells: of the 4D mesh at that resolution (tetrahedra, triangles or edges)",
+               "slice: the hyperplane through the object's centre (depth 0), turning with the "
+               "head",
                f"{'quick: resolutions doubled' if quick else 'resolutions grown by 1.3x'}; "
                f"{frames} frames per trial"])
     held = [f"{r[0]} {r[1]} res {r[2]} ({r[3]} cells)" for r in rows if r[2] != "-"]
