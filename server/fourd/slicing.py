@@ -22,7 +22,10 @@ winding depends only on the sign pattern, so it comes from a table built once.
 Cost. `SliceIndex` sorts cells along a Morton curve and keeps 4D bounding boxes per block of
 cells; for any normal, a box's support interval [c . n - h . |n|, c . n + h . |n|] says whether
 the hyperplane can reach the block, so blocks out of reach are skipped without visiting their
-cells. Welding uses the mesh's unique edge list (built once) and a scatter table, not a sort.
+cells. When a slice uses the same normal as the one before (a depth slider), an interval
+table over the cells' extents along that normal (sorted lowest ends, largest extent) replaces
+the boxes: one binary search and one comparison give nearly exactly the cut cells. Welding
+uses the mesh's unique edge list (built once) and a scatter table, not a sort.
 """
 
 from __future__ import annotations
