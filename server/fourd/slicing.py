@@ -224,10 +224,10 @@ class SliceIndex:
         else:
             self.edges = np.zeros((0, 2), dtype=np.int64)
             self.cell_edges = np.zeros((m, 0), dtype=np.int64)
-        # each end as its own contiguous array: the fast path gathers them whole
-        self.edge_a = np.ascontiguousarray(self.edges[:, 0])
-        self.edge_b = np.ascontiguousarray(self.edges[:, 1])
-        self.edges_t = np.stack([self.edge_a, self.edge_b])
+        # each end as its own contiguous row (the fast path gathers them whole), both rows as
+        # one (2, E) array (the small path gathers both ends of its cut edges in one call)
+        self.edges_t = np.ascontiguousarray(self.edges.T)
+        self.edge_a, self.edge_b = self.edges_t[0], self.edges_t[1]
         # per vertex, all a cut point interpolates (position, normal, scalars) as one row: a
         # small slice gathers both ends of its cut edges once and maps them by one product
         columns = [verts] + ([self.normals] if self.normals is not None else []) + \
