@@ -16,8 +16,7 @@ from server.config import ServerConfig
 from server.tracking.sample import Sample, SensorPose
 from server.tracking.simulated import SimulatedSource
 from simulators.chassis import SimulatedChassis
-
-from .conftest import tracked_server
+from tests.tracked_server import tracked_server
 
 BAD_POSES = {
     "NaN position": (np.array([np.nan, 1.6, 0.0]), None),
@@ -57,9 +56,11 @@ class PoisonedSource(SimulatedSource):
 
 
 def _check_frames(frames) -> float:
-    """All geometry finite; the largest change of the 4D frame between consecutive frames."""
+    """All geometry finite; the largest change of the 4D frame between consecutive frames, less
+    what the walk itself moves it in the time between them (at most about 1.5 per second: a
+    loaded machine may deliver two frames 100 ms apart)."""
     worst = 0.0
-    prev = None
+    prev = prev_t = None
     for f in frames:
         for obj in f.frame.objects:
             if obj.positions is not None:
@@ -69,8 +70,9 @@ def _check_frames(frames) -> float:
         frame4 = np.asarray(f.frame.view.frame4)
         assert np.isfinite(frame4).all() and np.isfinite(f.frame.head.position_m).all()
         if prev is not None:
-            worst = max(worst, float(np.abs(frame4 - prev).max()))
-        prev = frame4
+            walked = 2.0 * max(0.0, f.frame.sensor_time - prev_t - 1.0 / 80.0)
+            worst = max(worst, float(np.abs(frame4 - prev).max()) - walked)
+        prev, prev_t = frame4, f.frame.sensor_time
     return worst
 
 

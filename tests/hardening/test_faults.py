@@ -16,8 +16,8 @@ from server.app import ServerApp
 from server.broadcast_client import DisplayProbe
 from server.config import ServerConfig
 from simulators.chassis import SimulatedChassis
-
-from .conftest import tracked_server
+from tests.process_memory import rss_bytes
+from tests.tracked_server import tracked_server
 
 
 def tracking_timeline(probe: DisplayProbe, since: float) -> list[tuple[float, str]]:
@@ -148,11 +148,6 @@ async def test_chassis_restart_lost_then_ok(rec):
         f"{max(downs):.2f} s at most after it came back; no server restart")
 
 
-def _rss() -> int:
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * 4096
-
-
 async def test_screens_that_vanish_never_read_or_churn_1000_times(rec):
     cfg = ServerConfig(tracker="sim", listen="127.0.0.1:0")
     app = ServerApp(cfg)
@@ -188,7 +183,7 @@ async def test_screens_that_vanish_never_read_or_churn_1000_times(rec):
                 await silent.close()
             # 3. connect and leave 1000 times (half politely, half by reset)
             gc.collect()
-            rss0 = _rss()
+            rss0 = rss_bytes()
             t0 = time.perf_counter()
             n = 1000
             frames0 = len(good.state.frame_ids)
@@ -205,7 +200,7 @@ async def test_screens_that_vanish_never_read_or_churn_1000_times(rec):
             churn_s = time.perf_counter() - t0
             await asyncio.sleep(0.5)
             gc.collect()
-            rss1 = _rss()
+            rss1 = rss_bytes()
             got = len(good.state.frame_ids) - frames0
             published = b.counters.frames_published - published0
             assert b.clients() == 1 and len(b._clients) == 1
