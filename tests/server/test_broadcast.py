@@ -282,10 +282,18 @@ async def test_sync_barrier_releases_together_and_drops_a_late_screen():
         slow = screens[2]
         slow.delay = 0.8  # misses the 0.3 s timeout: leaves the barrier
         n_before = len(screens[0].state.swaps)
+        sent_before, rejoins_before = b.counters.swaps_sent, b.counters.barrier_rejoins
         await publish_at_rate(b, 80, 30, first=40)
-        assert b.counters.barrier_timeouts >= 1
-        # After one timeout the others go on at the publishing rate.
-        assert len(screens[0].state.swaps) - n_before >= 45, "the others kept their rate"
+        await screens[0].wait_for(
+            lambda st: len(st.swaps) - n_before >= b.counters.swaps_sent - sent_before)
+        # It leaves once and stays out while it is late: the others are held only that once,
+        # and every swap released meanwhile reached them.
+        assert b.counters.barrier_timeouts == 1
+        assert b.counters.barrier_rejoins == rejoins_before
+        assert len(screens[0].state.swaps) - n_before == b.counters.swaps_sent - sent_before
+        # 80 frames in 1 s at 80 Hz; the one 0.3 s hold costs up to 24 of them (newest wins),
+        # and 16 more (0.2 s) are allowed for the scheduling of a shared CI machine.
+        assert len(screens[0].state.swaps) - n_before >= 40, "the others kept their rate"
         slow.delay = 0.0
         await asyncio.sleep(0.8)  # its late reports drain
         await publish_at_rate(b, 40, 30, first=120)
