@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
+
 
 def rss_bytes() -> int:
-    """Resident set size of this process in bytes (Linux /proc, 4 KiB pages)."""
+    """Resident set size of this process in bytes (Linux /proc, in the kernel's page size)."""
     with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * 4096
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
