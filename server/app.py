@@ -45,7 +45,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from protocol.display import Frame, Head, Status, ViewState, encode
-from server.broadcast import BroadcastConfig, Broadcaster
+from server.broadcast import BroadcastConfig, Broadcaster, p50_p99
 from server.config import ServerConfig
 from server.fourd.mesh import GeometryError
 from server.scene import Scene, SceneConfig, SceneError
@@ -108,13 +108,6 @@ class StatusFigures:
     def as_dict(self) -> dict[str, Any]:
         """The --log-json form."""
         return dict(self.__dict__)
-
-
-def _percentiles(values: deque) -> tuple[float | None, float | None]:
-    if not values:
-        return None, None
-    a = np.fromiter(values, dtype=float)
-    return float(np.percentile(a, 50)), float(np.percentile(a, 99))
 
 
 def mapping_config(config: ServerConfig) -> Any:
@@ -442,7 +435,7 @@ class ServerApp:
         if recent and now - recent[-1] > 1.0:
             fps = 0.0
         latency = self.broadcaster.latency_ms()
-        c50, c99 = _percentiles(self.counters.compute_ms)
+        c50, c99 = p50_p99(self.counters.compute_ms) or (None, None)
         stats = self.scene.stats
         return StatusFigures(
             time=time.time(),

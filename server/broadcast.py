@@ -35,9 +35,11 @@ import ipaddress
 import logging
 import time
 from collections import deque
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from protocol.display import (
     MAX_CLIENT_MESSAGE_BYTES,
@@ -181,12 +183,13 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
-def _percentile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    k = (len(ordered) - 1) * q
-    lo = int(k)
-    hi = min(lo + 1, len(ordered) - 1)
-    return ordered[lo] + (ordered[hi] - ordered[lo]) * (k - lo)
+def p50_p99(values: Iterable[float]) -> tuple[float, float] | None:
+    """The median and 99th percentile (linear interpolation) of `values`, or None if empty."""
+    a = np.fromiter(values, dtype=float)
+    if not a.size:
+        return None
+    p50, p99 = np.percentile(a, (50, 99))
+    return float(p50), float(p99)
 
 
 class Broadcaster:
@@ -344,10 +347,7 @@ class Broadcaster:
 
     def latency_ms(self) -> tuple[float, float] | None:
         """End-to-end latency p50 and p99 over the last 2048 presented frames, or None."""
-        if not self._latency:
-            return None
-        values = list(self._latency)
-        return _percentile(values, 0.5), _percentile(values, 0.99)
+        return p50_p99(self._latency)
 
     def reset_latency(self) -> None:
         """Forget the latency samples (a benchmark's warm-up)."""
