@@ -47,6 +47,7 @@ import numpy as np
 from protocol.display import Frame, Head, Status, ViewState, encode
 from server.broadcast import BroadcastConfig, Broadcaster, p50_p99
 from server.config import ServerConfig
+from server.fourd.lighting import LightingParams
 from server.fourd.mesh import GeometryError
 from server.scene import Scene, SceneConfig, SceneError
 
@@ -146,6 +147,8 @@ def scene_config(config: ServerConfig) -> SceneConfig:
         resolution=config.resolution, max_error_px=config.max_error_px, px_per_m=px_per_m,
         size_m=size, center_m=center, max_cells=config.max_cells,
         positions_dtype=config.positions_dtype,
+        light=LightingParams(**config.light) if config.light else LightingParams(),
+        light_frame=config.light_frame,
     )
 
 

@@ -24,6 +24,14 @@ pixel size, `[render]` is the client's and ignored here).
     center_m = [0.0, 1.17, -0.6]    # where the object sits (default: from the walls)
     slice_normal = [1, 1, 1, 1]     # the object turned so the home view meets it along this
 
+    [light]                         # 4D light (Hanson & Heng Eq. 3 and 6)
+    direction = [1, 1, 1, 1]        # toward the light (or position = [x, y, z, w]: a point light)
+    frame = "view"                  # "view": rides with the walker; "world": fixed in 4D space
+    specular = 1.0                  # I_1 (diffuse I_0 = 1)
+    shininess = 32                  # k
+    ambient = 0.0
+    two_sided = false
+
     [tracker]                       # a real chassis: transmitter frame and units -> room
     rotation = [[0, 1, 0], [0, 0, -1], [-1, 0, 0]]    # rows; transmitter axes to room axes
     translation_m = [0.0, 1.5, -1.0]                   # transmitter origin in the room
@@ -75,6 +83,8 @@ _SERVER_KEYS = {"listen", "tracker", "sync", "sync_timeout_s", "control_token", 
 _SCENE_KEYS = {"object", "mode", "params", "resolution", "max_error_px", "max_cells",
                "positions", "size_m", "center_m", "slice_normal"}
 _TRACKER_KEYS = {"rotation", "translation_m", "metres_per_unit", "body_rotation"}
+_LIGHT_KEYS = {"direction", "position", "frame", "diffuse", "specular", "shininess", "ambient",
+               "two_sided"}
 _WALL_KEYS = {"lower_left", "lower_right", "upper_left", "size", "monitor", "fullscreen",
               "stereo"}
 _MAPPING_SCALARS = {"radius_m", "hold_s", "ease_s", "max_speed_mps", "ipd_m", "lead_s",
@@ -112,6 +122,9 @@ class ServerConfig:
     # this 4D direction: the slice normal at home (Murata's (1, 1, 1, 1) cut), or the line of
     # sight of the projection. None: the object as built.
     slice_normal: tuple[float, float, float, float] | None = None
+    # [light] of a file: LightingParams keyword arguments, and the frame the light is given in.
+    light: dict[str, Any] = field(default_factory=dict)
+    light_frame: str = "view"
     # [tracker] of a file: TrackerToRoom.from_config keys, for a tcp:// chassis.
     tracker_to_room: dict[str, Any] = field(default_factory=dict)
     walls: dict[str, dict[str, Any]] = field(default_factory=lambda: dict(DESK_WALLS))
@@ -224,6 +237,38 @@ def _normal4(value: Any, where: str) -> tuple[float, float, float, float]:
     return tuple(float(x) for x in value)  # type: ignore[return-value]
 
 
+def _light(table: dict[str, Any], where: str) -> tuple[dict[str, Any], str]:
+    """The [light] table as LightingParams keywords (checked by building them) and its frame."""
+    from server.fourd.lighting import LightingError, LightingParams
+
+    frame = table.get("frame", "view")
+    if frame not in ("view", "world"):
+        raise ConfigError(f"{where} frame must be \"view\" or \"world\", got {frame!r}")
+    params: dict[str, Any] = {"mode": "4d"}
+    if "direction" in table:
+        params["light_dir"] = _normal4(table["direction"], f"{where} direction")
+    if "position" in table:
+        position = table["position"]
+        if (not isinstance(position, list) or len(position) != 4
+                or not all(isinstance(x, int | float) and not isinstance(x, bool)
+                           and math.isfinite(x) for x in position)):
+            raise ConfigError(f"{where} position must be a list of 4 finite numbers, "
+                              f"got {position!r}")
+        params["light_pos"] = tuple(float(x) for x in position)
+    for key in ("diffuse", "specular", "shininess", "ambient"):
+        if key in table:
+            params[key] = _number(table[key], f"{where} {key}", 0.0)
+    if "two_sided" in table:
+        if not isinstance(table["two_sided"], bool):
+            raise ConfigError(f"{where} two_sided must be true or false")
+        params["two_sided"] = table["two_sided"]
+    try:
+        LightingParams(**params)
+    except (LightingError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    return params, frame
+
+
 def _number(value: Any, where: str, lo: float = -math.inf, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ConfigError(f"{where} must be a finite number, got {value!r}")
@@ -328,6 +373,11 @@ def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerCon
         cfg.center_m = tuple(_vec3(scene["center_m"], f"{src} [scene] center_m"))
     if "slice_normal" in scene:
         cfg.slice_normal = _normal4(scene["slice_normal"], f"{src} [scene] slice_normal")
+
+    light = _table(data, "light", src)
+    _check_keys(light, _LIGHT_KEYS, f"{src} [light]")
+    if light:
+        cfg.light, cfg.light_frame = _light(light, f"{src} [light]")
 
     tracker = _table(data, "tracker", src)
     _check_keys(tracker, _TRACKER_KEYS, f"{src} [tracker]")

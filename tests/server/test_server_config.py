@@ -93,6 +93,11 @@ size = [1400, 1050]
     ("[walls.w]\nlower_left = [0,0,0]\nlower_right = [0,0,0]\nupper_left = [0,1,0]\n",
      "zero-length"),
     ("[mapping]\nradius_m = 'big'\n", "radius_m"),
+    ("[light]\ndirection = [0, 0, 0, 0]\n", "direction"),
+    ("[light]\nframe = 'camera'\n", "frame"),
+    ("[light]\nshininess = -2\n", "shininess"),
+    ("[light]\nposition = [1, 2]\n", "position"),
+    ("[light]\ncolour = 'red'\n", "colour"),
     ("not toml at all [", "TOML"),
 ])
 def test_bad_files_name_the_key(tmp_path, body, needle):
@@ -101,6 +106,22 @@ def test_bad_files_name_the_key(tmp_path, body, needle):
     with pytest.raises(ConfigError) as exc:
         load_config(path)
     assert needle in str(exc.value) and str(path) in str(exc.value)
+
+
+def test_a_light_table_reaches_the_scene(tmp_path):
+    from server.app import scene_config
+
+    path = tmp_path / "light.toml"
+    path.write_text("[light]\ndirection = [0, 0, 1, 1]\nframe = 'world'\nspecular = 0.5\n"
+                    "shininess = 8\ntwo_sided = true\n")
+    scene = scene_config(load_config(path))
+    assert scene.light_frame == "world"
+    assert scene.light.specular == 0.5 and scene.light.shininess == 8 and scene.light.two_sided
+    assert scene.light.light_dir == (0.0, 0.0, 1.0, 1.0) and scene.light.mode == "4d"
+    plain = tmp_path / "plain.toml"
+    plain.write_text("[scene]\nobject = '3-sphere'\n")
+    default = scene_config(load_config(plain))
+    assert default.light_frame == "view" and default.light.light_dir == (1.0, 1.0, 1.0, 1.0)
 
 
 def test_missing_file():
