@@ -124,6 +124,18 @@ def off_axis(wall: Wall, eye: np.ndarray, near: float = 0.05,
     return proj, rot @ trans
 
 
+def eye_in_front(wall: Wall, eye: np.ndarray, min_distance: float = 0.05,
+                 ) -> tuple[np.ndarray, bool]:
+    """`eye`, or its push along the wall's normal to `min_distance` in front of the wall when it
+    stands behind or on it (a simulated walk through a desk screen); and whether it was moved."""
+    eye = np.asarray(eye, np.float64).reshape(3)
+    _, _, vn = wall.basis()
+    dist = float((eye - wall.corners()[0]) @ vn)
+    if not np.isfinite(dist) or dist >= min_distance:
+        return eye, False
+    return eye + (min_distance - dist) * vn, True
+
+
 def wall_matrix(wall: Wall, eye: np.ndarray, near: float = 0.05, far: float = 100.0) -> np.ndarray:
     """Combined projection @ view matrix: room point (homogeneous) to clip coordinates."""
     proj, view = off_axis(wall, eye, near, far)

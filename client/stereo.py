@@ -15,7 +15,7 @@ import moderngl
 import numpy as np
 
 from client.errors import StereoUnavailable, WallError
-from client.offaxis import Wall
+from client.offaxis import Wall, eye_in_front
 from client.renderer import Renderer
 from client.scene import ClientScene
 
@@ -104,9 +104,15 @@ def compose_frame(renderer: Renderer, scene: ClientScene, wall: Wall, mode: str,
             fbo.clear(depth=1.0, viewport=p.viewport)
         fbo.color_mask = p.color_mask
         try:
-            eye = np.asarray(scene.eye(p.eye, separation))
+            # A head behind the wall (a simulated walk through a desk screen) is drawn from just
+            # in front of it, so the picture goes on, with a note saying so.
+            eye, moved = eye_in_front(wall, np.asarray(scene.eye(p.eye, separation)))
             renderer.draw_scene(scene, wall, eye, fbo, p.viewport)
-        except WallError as exc:  # a head behind the wall: show the reason, keep running
+            if moved:
+                fbo.color_mask = ALL
+                renderer.draw_text(fbo, p.viewport, [f"head behind wall {wall.name!r}: "
+                                                     "drawn from its front"], "bottom-left")
+        except WallError as exc:  # a broken head pose: show the reason, keep running
             fbo.color_mask = ALL
             renderer.draw_text(fbo, p.viewport, [str(exc)[:90]], "centre")
         fbo.color_mask = ALL

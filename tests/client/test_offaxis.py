@@ -74,3 +74,12 @@ def test_eye_positions_follow_the_head_orientation():
     q = np.array([np.cos(np.pi / 4), 0, np.sin(np.pi / 4), 0])
     left, right = eye_positions(head, q, 0.064)
     np.testing.assert_allclose(right - head, [0, 0, -0.032], atol=1e-12)
+
+
+def test_an_eye_behind_the_wall_is_pushed_just_in_front_of_it():
+    from client.offaxis import eye_in_front
+
+    eye, moved = eye_in_front(FRONT, np.array([0.3, 1.5, -2.0]), 0.05)
+    assert moved and np.allclose(eye, [0.3, 1.5, -1.45])  # the front wall is at z = -1.5
+    same, moved = eye_in_front(FRONT, np.array([0.3, 1.5, 0.2]), 0.05)
+    assert not moved and np.array_equal(same, [0.3, 1.5, 0.2])

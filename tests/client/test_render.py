@@ -224,7 +224,10 @@ def test_help_overlay_and_an_eye_behind_the_wall(gl):
         scene.head_position = np.array([0.0, 1.5, -2.0])  # walked behind the front wall
         compose_frame(r, scene, FRONT, "anaglyph", off.fbo, off.size, None)
         img = off.read().astype(int)
-        assert (img[100:140].min(axis=2) > 200).sum() > 50, "the reason is shown, no crash"
+        # Drawn from just in front of the wall: the black quad fills the picture, and a note
+        # at the bottom left says why.
+        assert (img[60:180, 100:300].max(axis=2) < 30).all(), "the object is still drawn"
+        assert (img[200:240, 0:200].min(axis=2) > 200).sum() > 50, "the note is shown"
         scene.head_position = np.array([0.0, 1.5, 1.0])
         scene.head_quaternion = np.zeros(4)  # a zero quaternion from a broken tracker
         compose_frame(r, scene, FRONT, "left", off.fbo, off.size, 0.064)
