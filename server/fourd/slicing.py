@@ -24,7 +24,11 @@ cells; for any normal, a box's support interval [c . n - h . |n|, c . n + h . |n
 the hyperplane can reach the block, so blocks out of reach are skipped without visiting their
 cells. When a slice uses the same normal as the one before (a depth slider), an interval
 table over the cells' extents along that normal (sorted lowest ends, largest extent) replaces
-the boxes: one binary search and one comparison give nearly exactly the cut cells. Welding
+the boxes: one binary search and one comparison give nearly exactly the cut cells. A normal
+turned a little from the table's (a tracked head walking) reuses it with the window shifted and
+widened by a bound on how far any vertex's n . p can have moved (exact: a superset of the cut
+cells, which the exact test then sorts out); the table is rebuilt once the widening has cost
+about as much as a build. Welding
 uses the mesh's unique edge list (built once) and a scatter table, not a sort.
 """
 
@@ -48,6 +52,12 @@ BLOCK = 32
 _CHUNK = 1 << 20
 SUPER = 32  # blocks per super-block
 _SNAP = 64 * np.finfo(np.float64).eps
+# |n - last n| (largest component) up to which a normal counts as the last one turned a little
+# (an 80 Hz head walk turns it ~0.013 rad a frame): only such a walk builds interval tables
+_TURN_NEAR = 0.05
+# extra candidates of widened windows, summed since the last build, as a share of the cells,
+# at which rebuilding the table costs less than going on (a build costs a few slices' worth)
+_REBUILD_SHARE = 1.0
 
 
 def _edge_id(k: int, a: int, b: int) -> int:
@@ -233,27 +243,48 @@ class SliceIndex:
         columns = [verts] + ([self.normals] if self.normals is not None else []) + \
             [np.asarray(v, dtype=np.float64)[:, None] for v in self.scalars.values()]
         self.packed = np.ascontiguousarray(np.concatenate(columns, axis=1))
+        # how many candidate rows the last `interval_rows` gave (None: it gave none or every
+        # cell), for benchmarks and diagnostics
+        self.last_candidates: int | None = None
 
     def interval_rows(self, normal: np.ndarray, depth: float
-                      ) -> tuple[np.ndarray | None, np.ndarray] | None:
+                      ) -> tuple[np.ndarray | None, np.ndarray | None] | None:
         """(cell rows the hyperplane can reach (None: a large share, take every cell), every
-        vertex's n . p) from an interval table over the cells' extents along `normal`, or None
-        when there is none for this normal.
+        vertex's n . p or None when not known) from an interval table over the cells' extents
+        along `normal` or a nearby normal, or None when there is none that helps.
 
-        The table (cells sorted by their lowest n . p, with the largest extent) is built the
-        second time in a row a slice uses the same normal, as a depth slider does; the reached
-        cells are then one binary search and one comparison away, nearly exactly the cut ones.
-        A different normal each slice (a tracked head turning the frame) never builds one.
+        The table (cells sorted by their lowest n0 . p, with the largest extent) is built the
+        second time in a row a slice uses the same normal (a depth slider) or a normal close to
+        the last one (a tracked head turning the frame a little each frame). For a new normal
+        n it still bounds the reach: n . p - n0 . p = (n - n0) . c + (n - n0) . (p - c), the
+        last term at most |n - n0| R (R: the vertices' radius about their box centre c), so
+        the cells the hyperplane can cut are those whose interval, shifted and widened by that
+        much, holds the depth (a superset; the exact test runs on them). The table is rebuilt
+        for the current normal once the extra candidates of the widened windows since the last
+        build add up to about the cost of a build (ski rental: a walk pays at most twice the
+        best fixed schedule), or at once when the window is loose. A normal far from the last
+        (a jump) uses the blocks instead. -n reads the same table mirrored.
         """
+        found = self._interval_rows(normal, depth)
+        self.last_candidates = None if found is None or found[0] is None else len(found[0])
+        return found
+
+    def _interval_rows(self, normal: np.ndarray, depth: float
+                       ) -> tuple[np.ndarray | None, np.ndarray | None] | None:
         key = normal.tobytes()
         table = self.__dict__.get("_intervals")
-        if table is None or table[0] != key:
-            if self.__dict__.get("_last_normal") != key:
-                self.__dict__["_last_normal"] = key
-                return None
-            table = self.__dict__["_intervals"] = self._interval_table(normal, key)
-        _, dots, lo, hi, order, extent = table
+        last = self.__dict__.get("_last_vector")
+        self.__dict__["_last_vector"] = normal.copy()
         tol = 1e-9 * (abs(depth) + self.scale)
+        if table is not None and table[0] != key:
+            found = self._drifted_rows(table, normal, depth, tol)
+            if found is not None:
+                return found
+        if table is None or table[0] != key:
+            if last is None or float(np.abs(normal - last).max()) > _TURN_NEAR:
+                return None  # a first sighting or a jump: no build (it may not repeat)
+            table = self.__dict__["_intervals"] = self._interval_table(normal, key)
+        _, dots, lo, hi, order, extent, _ = table
         # a cell reaches depth iff lo <= depth <= hi, and hi <= lo + extent
         i0, i1 = np.searchsorted(lo, (depth - extent - tol, depth + tol))
         if 4 * (i1 - i0) > len(lo):
@@ -261,17 +292,79 @@ class SliceIndex:
         rows = order[i0:i1].compress(hi[i0:i1] >= depth - tol)
         return rows, dots
 
+    def _drifted_rows(self, table: tuple, normal: np.ndarray, depth: float, tol: float
+                      ) -> tuple[np.ndarray | None, None] | None:
+        """Candidate rows for `normal` from the table of another normal n0 (see
+        `interval_rows`), or None when the table should be rebuilt or not used."""
+        _, _, lo, hi, order, extent, n0 = table
+        sign = 1.0 if float(normal @ n0) >= 0 else -1.0
+        turned = sign * normal  # s along -n0 is -(s along n0): the same table, mirrored
+        centre, radius = self._centre_radius()
+        # about the centre c (p' = p - c, s0' = n0 . p'): n . p' = cos s0' + u . p' with
+        # cos = n . n0, u = n - cos n0 (|u| = sin) orthogonal to n0, so |u . p'| <= sin rho,
+        # rho^2 = |p'|^2 - s0'^2 <= R^2 - s0'^2: cells far along n0 turn less
+        cos = min(float(turned @ n0), 1.0)
+        u = turned - cos * n0
+        sin = float(np.sqrt(u @ u)) * (1 + 1e-9)
+        if cos < 0.5:
+            return None
+        c0 = float(n0 @ centre)
+        d = sign * depth - float(turned @ centre)  # the depth of n . p' = d
+        slack = sin * radius + tol
+        # global window first: cos lo0' - sin R <= d <= cos hi0' + sin R, hi0 <= lo0 + extent
+        lo_hi = (d + slack) / cos + c0
+        lo_lo = (d - slack) / cos + c0 - extent
+        n_cells = len(lo)
+        i0, i1, j0, j1 = np.searchsorted(lo, (lo_lo, lo_hi, d / cos + c0 - extent - tol,
+                                              d / cos + c0 + tol))
+        k, k0 = int(i1 - i0), int(j1 - j0)  # this window's span; the unwidened one's
+        if 4 * k0 > n_cells:
+            return None, None  # a large share even for a fresh table: every cell
+        state = self.__dict__.setdefault("_drift", [0.0])
+        state[0] += k - k0
+        if 4 * k > n_cells or state[0] > _REBUILD_SHARE * n_cells:
+            state[0] = 0.0
+            return None  # loose: a fresh table for this normal (if it is near the last)
+        # then per cell: its own rho bound from the n0-interval [lo', hi'] it spans
+        lo_c = lo[i0:i1] - c0
+        hi_c = hi[i0:i1] - c0
+        near = np.where((lo_c <= 0) & (hi_c >= 0), 0.0, np.minimum(np.abs(lo_c), np.abs(hi_c)))
+        rho = np.sqrt(np.maximum(radius * radius - near * near, 0.0))
+        rho *= sin
+        rho += tol
+        keep = cos * lo_c - rho <= d
+        keep &= cos * hi_c + rho >= d
+        rows = order[i0:i1].compress(keep)
+        return rows, None
+
+    def _centre_radius(self) -> tuple[np.ndarray, float]:
+        """The vertices' bounding-box centre and their largest distance from it."""
+        cached = self.__dict__.get("_centre")
+        if cached is None:
+            if len(self.verts):
+                centre = (self.verts.min(axis=0) + self.verts.max(axis=0)) / 2
+                off = self.verts - centre
+                radius = float(np.sqrt(np.einsum("ij,ij->i", off, off).max()))
+            else:
+                centre, radius = np.zeros(4), 0.0
+            cached = self.__dict__["_centre"] = (centre, radius)
+        return cached
+
     def _interval_table(self, normal: np.ndarray, key: bytes) -> tuple:
+        self.__dict__["_drift"] = [0.0]
         dots = _dot(normal, self.verts_t)
         lo = np.empty(len(self.cells))
         hi = np.empty(len(self.cells))
         for c0 in range(0, len(self.cells), _CHUNK):  # bounded temporaries
-            sc = np.take(dots, self.cells[c0:c0 + _CHUNK])
-            lo[c0:c0 + len(sc)] = sc.min(axis=1)
-            hi[c0:c0 + len(sc)] = sc.max(axis=1)
+            # corner-major (4, M): pairwise minimum / maximum of whole rows (a reduction
+            # along rows of 4 runs several times slower)
+            sc = np.take(dots, self.cells[c0:c0 + _CHUNK].T)
+            part = slice(c0, c0 + sc.shape[1])
+            np.minimum(np.minimum(sc[0], sc[1]), np.minimum(sc[2], sc[3]), out=lo[part])
+            np.maximum(np.maximum(sc[0], sc[1]), np.maximum(sc[2], sc[3]), out=hi[part])
         extent = float((hi - lo).max(initial=0.0))
         order = np.argsort(lo)  # any order of ties will do (introsort: ~4x a stable sort)
-        return key, dots, lo[order], hi[order], order, extent
+        return key, dots, lo[order], hi[order], order, extent, normal.copy()
 
     def take_scratch(self) -> _Scratch:
         """Work buffers (the weld table and the fast path's temporaries), reused between slices.

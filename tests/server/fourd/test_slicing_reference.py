@@ -170,3 +170,78 @@ def test_depth_slider_interval_path_matches_the_reference():
         section = slice_hyperplane(mesh, normal, depth, index=index)
         assert_clean_closed_surface(section)
         check_against_reference(mesh, section, frame, depth)
+
+
+def turned(normal, axis, angle):
+    """`normal` rotated by `angle` toward the unit vector `axis` (orthogonalised first)."""
+    u = axis - (axis @ normal) * normal
+    u /= np.linalg.norm(u)
+    return np.cos(angle) * normal + np.sin(angle) * u
+
+
+def test_turning_normal_interval_path_matches_the_reference():
+    """A head walk: the normal turns 0.5 degrees per slice (the table of an earlier normal
+    bounds the reach, widened; rebuilt as it grows loose), then jumps far, then flips to -n;
+    every step gives the reference's triangles, caps and middles alike."""
+    rng = np.random.default_rng(21)
+    mesh = build("3-sphere", 5).primary
+    index = SliceIndex(mesh)
+    normal, axis = random_unit(rng), random_unit(rng)
+    step = np.radians(0.5)
+    drifted = 0
+    normals = [turned(normal, axis, i * step) for i in range(24)]
+    jump = random_unit(rng)
+    normals += [jump, turned(jump, axis, step), turned(jump, axis, 2 * step)]
+    normals += [-normals[-1], turned(-normals[-1], axis, step)]
+    for i, n in enumerate(normals):
+        depth = (0.88, -0.9, 0.6, 0.07)[i % 4]
+        frame = frame_from_normal(n)
+        table = index.__dict__.get("_intervals")
+        section = slice_hyperplane(mesh, n, depth, index=index)
+        if table is not None and index.__dict__.get("_intervals") is table and \
+                table[0] != n.tobytes():
+            drifted += 1  # served by another normal's table
+        assert_clean_closed_surface(section)
+        check_against_reference(mesh, section, frame, depth)
+    assert drifted >= 10  # the walk really took the widened-table path
+
+
+def test_widened_candidates_hold_every_cut_cell():
+    """Along a turning walk (and after -n), the candidate rows include every cell whose corners
+    straddle the hyperplane: the exact bound misses none, at caps and in the middle."""
+    rng = np.random.default_rng(5)
+    mesh = build("3-sphere", 6).primary
+    index = SliceIndex(mesh)
+    normal, axis = random_unit(rng), random_unit(rng)
+    seen = 0
+    for i in range(40):
+        n = turned(normal, axis, np.radians(0.5 * i)) * (1 if i < 30 else -1)
+        for depth in (0.93, -0.5, 0.01):
+            found = index.interval_rows(n, depth)
+            s = index.verts[index.cells] @ n - depth
+            cut = np.flatnonzero((s.min(axis=1) <= 0) & (s.max(axis=1) >= 0))
+            if found is None or found[0] is None:
+                continue
+            seen += 1
+            assert np.isin(cut, found[0]).all()
+    assert seen > 60
+
+
+def test_turning_normal_with_vertices_on_the_hyperplane():
+    """Depths through vertices exactly (s == 0 for a corner) along a turning walk: the widened
+    table sends them to the exact general path, which matches slicing with a fresh index (no
+    table: the block path) triangle for triangle."""
+    rng = np.random.default_rng(9)
+    mesh = build("3-sphere", 5).primary
+    index = SliceIndex(mesh)
+    normal, axis = random_unit(rng), random_unit(rng)
+    for i in range(12):
+        n = turned(normal, axis, np.radians(0.5 * i))
+        vertex = mesh.vertices[rng.integers(len(mesh.vertices))]
+        depth = float(vertex @ n)  # exactly on the plane (the same product the slicer uses)
+        section = slice_hyperplane(mesh, n, depth, index=index)
+        plain = slice_hyperplane(mesh, n, depth, index=SliceIndex(mesh))
+        assert_clean_closed_surface(section)
+        assert canonical(section.vertices[section.cells]) == canonical(
+            plain.vertices[plain.cells])
+        assert len(section.vertices) == len(plain.vertices)
