@@ -52,12 +52,9 @@ BLOCK = 32
 _CHUNK = 1 << 20
 SUPER = 32  # blocks per super-block
 _SNAP = 64 * np.finfo(np.float64).eps
-# |n - last n| (largest component) up to which a normal counts as the last one turned a little
-# (an 80 Hz head walk turns it ~0.013 rad a frame): only such a walk builds interval tables
-_TURN_NEAR = 0.05
-# extra candidates of widened windows, summed since the last build, as a share of the cells,
-# at which rebuilding the table costs less than going on (a build costs a few slices' worth)
-_REBUILD_SHARE = 1.0
+# a widened window (see `SliceIndex.interval_rows`) is used while it spans at most this many
+# times the cells of the unwidened one (plus a few): beyond that the block bounds cost less
+_LOOSE = 2
 
 
 def _edge_id(k: int, a: int, b: int) -> int:
@@ -254,16 +251,16 @@ class SliceIndex:
         along `normal` or a nearby normal, or None when there is none that helps.
 
         The table (cells sorted by their lowest n0 . p, with the largest extent) is built the
-        second time in a row a slice uses the same normal (a depth slider) or a normal close to
-        the last one (a tracked head turning the frame a little each frame). For a new normal
-        n it still bounds the reach: n . p - n0 . p = (n - n0) . c + (n - n0) . (p - c), the
+        second time in a row a slice uses the same normal (a depth slider). For a new normal
+        n (a tracked head turning the frame a little each frame) it still bounds the reach:
+        n . p - n0 . p = (n - n0) . c + (n - n0) . (p - c), the
         last term at most |n - n0| R (R: the vertices' radius about their box centre c), so
         the cells the hyperplane can cut are those whose interval, shifted and widened by that
-        much, holds the depth (a superset; the exact test runs on them). The table is rebuilt
-        for the current normal once the extra candidates of the widened windows since the last
-        build add up to about the cost of a build (ski rental: a walk pays at most twice the
-        best fixed schedule), or at once when the window is loose. A normal far from the last
-        (a jump) uses the blocks instead. -n reads the same table mirrored.
+        much, holds the depth (a superset; the exact test runs on them, with every vertex's
+        n . p by one product). Once the window spans more than _LOOSE times the unwidened one
+        the block bounds take over: rebuilding for a turning normal (4 ms at 10^5 cells, 60 ms
+        at 10^6) costs more than it saves at a head walk's 0.5 degrees a frame (measured). -n
+        reads the same table mirrored.
         """
         found = self._interval_rows(normal, depth)
         self.last_candidates = None if found is None or found[0] is None else len(found[0])
@@ -281,10 +278,10 @@ class SliceIndex:
             if found is not None:
                 return found
         if table is None or table[0] != key:
-            if last is None or float(np.abs(normal - last).max()) > _TURN_NEAR:
-                return None  # a first sighting or a jump: no build (it may not repeat)
+            if last is None or not np.array_equal(normal, last):
+                return None  # a normal not seen twice in a row: no build (it may not repeat)
             table = self.__dict__["_intervals"] = self._interval_table(normal, key)
-        _, dots, lo, hi, order, extent, _ = table
+        dots, lo, hi, order, extent = table[1:6]
         # a cell reaches depth iff lo <= depth <= hi, and hi <= lo + extent
         i0, i1 = np.searchsorted(lo, (depth - extent - tol, depth + tol))
         if 4 * (i1 - i0) > len(lo):
@@ -293,16 +290,15 @@ class SliceIndex:
         return rows, dots
 
     def _drifted_rows(self, table: tuple, normal: np.ndarray, depth: float, tol: float
-                      ) -> tuple[np.ndarray | None, None] | None:
-        """Candidate rows for `normal` from the table of another normal n0 (see
-        `interval_rows`), or None when the table should be rebuilt or not used."""
+                      ) -> tuple[np.ndarray | None, np.ndarray | None] | None:
+        """Candidate rows (and every vertex's n . p) for `normal` from the table of another
+        normal n0 (see `interval_rows`), or None when the blocks should be used instead."""
         _, _, lo, hi, order, extent, n0 = table
         sign = 1.0 if float(normal @ n0) >= 0 else -1.0
         turned = sign * normal  # s along -n0 is -(s along n0): the same table, mirrored
         centre, radius = self._centre_radius()
         # about the centre c (p' = p - c, s0' = n0 . p'): n . p' = cos s0' + u . p' with
-        # cos = n . n0, u = n - cos n0 (|u| = sin) orthogonal to n0, so |u . p'| <= sin rho,
-        # rho^2 = |p'|^2 - s0'^2 <= R^2 - s0'^2: cells far along n0 turn less
+        # cos = n . n0, u = n - cos n0 (|u| = sin) orthogonal to n0, so |u . p'| <= sin R
         cos = min(float(turned @ n0), 1.0)
         u = turned - cos * n0
         sin = float(np.sqrt(u @ u)) * (1 + 1e-9)
@@ -320,22 +316,14 @@ class SliceIndex:
         k, k0 = int(i1 - i0), int(j1 - j0)  # this window's span; the unwidened one's
         if 4 * k0 > n_cells:
             return None, None  # a large share even for a fresh table: every cell
-        state = self.__dict__.setdefault("_drift", [0.0])
-        state[0] += k - k0
-        if 4 * k > n_cells or state[0] > _REBUILD_SHARE * n_cells:
-            state[0] = 0.0
-            return None  # loose: a fresh table for this normal (if it is near the last)
-        # then per cell: its own rho bound from the n0-interval [lo', hi'] it spans
-        lo_c = lo[i0:i1] - c0
-        hi_c = hi[i0:i1] - c0
-        near = np.where((lo_c <= 0) & (hi_c >= 0), 0.0, np.minimum(np.abs(lo_c), np.abs(hi_c)))
-        rho = np.sqrt(np.maximum(radius * radius - near * near, 0.0))
-        rho *= sin
-        rho += tol
-        keep = cos * lo_c - rho <= d
-        keep &= cos * hi_c + rho >= d
+        if k > _LOOSE * k0 + 64:
+            return None  # loose: the blocks (a table is rebuilt when a normal repeats)
+        # the window's cells whose widened interval reaches d (hi0 >= its lowest end); every
+        # vertex's n . p by one product, for the exact test the candidates then take
+        keep = hi[i0:i1] >= (d - slack) / cos + c0
+        dots = _dot(normal, self.verts_t)
         rows = order[i0:i1].compress(keep)
-        return rows, None
+        return rows, dots
 
     def _centre_radius(self) -> tuple[np.ndarray, float]:
         """The vertices' bounding-box centre and their largest distance from it."""
@@ -351,7 +339,6 @@ class SliceIndex:
         return cached
 
     def _interval_table(self, normal: np.ndarray, key: bytes) -> tuple:
-        self.__dict__["_drift"] = [0.0]
         dots = _dot(normal, self.verts_t)
         lo = np.empty(len(self.cells))
         hi = np.empty(len(self.cells))

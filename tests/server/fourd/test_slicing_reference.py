@@ -180,30 +180,31 @@ def turned(normal, axis, angle):
 
 
 def test_turning_normal_interval_path_matches_the_reference():
-    """A head walk: the normal turns 0.5 degrees per slice (the table of an earlier normal
-    bounds the reach, widened; rebuilt as it grows loose), then jumps far, then flips to -n;
-    every step gives the reference's triangles, caps and middles alike."""
+    """A head turning slowly (0.05 degrees per slice, then faster, 0.5 to 2.5 degrees): the
+    table of the slider's normal bounds the reach, widened, until the blocks take over; then
+    a far jump, and -n; every step gives the reference's triangles, caps and middles alike."""
     rng = np.random.default_rng(21)
     mesh = build("3-sphere", 5).primary
     index = SliceIndex(mesh)
     normal, axis = random_unit(rng), random_unit(rng)
-    step = np.radians(0.5)
-    drifted = 0
-    normals = [turned(normal, axis, i * step) for i in range(24)]
+    slice_hyperplane(mesh, normal, 0.5, index=index)
+    slice_hyperplane(mesh, normal, 0.5, index=index)  # a slider: the table for the walk's start
+    step = np.radians(0.05)
+    normals = [turned(normal, axis, i * step) for i in range(1, 25)]
+    normals += [turned(normals[-1], axis, 10 * i * step) for i in range(1, 6)]
     jump = random_unit(rng)
-    normals += [jump, turned(jump, axis, step), turned(jump, axis, 2 * step)]
-    normals += [-normals[-1], turned(-normals[-1], axis, step)]
+    normals += [jump, jump, turned(jump, axis, step), -turned(jump, axis, 2 * step)]
+    drifted = 0
     for i, n in enumerate(normals):
         depth = (0.88, -0.9, 0.6, 0.07)[i % 4]
         frame = frame_from_normal(n)
         table = index.__dict__.get("_intervals")
         section = slice_hyperplane(mesh, n, depth, index=index)
-        if table is not None and index.__dict__.get("_intervals") is table and \
-                table[0] != n.tobytes():
-            drifted += 1  # served by another normal's table
+        if index.last_candidates is not None and table[0] != n.tobytes():
+            drifted += 1  # served by another normal's table, widened
         assert_clean_closed_surface(section)
         check_against_reference(mesh, section, frame, depth)
-    assert drifted >= 10  # the walk really took the widened-table path
+    assert drifted >= 12  # the walk really took the widened-table path
 
 
 def test_widened_candidates_hold_every_cut_cell():
@@ -213,18 +214,22 @@ def test_widened_candidates_hold_every_cut_cell():
     mesh = build("3-sphere", 6).primary
     index = SliceIndex(mesh)
     normal, axis = random_unit(rng), random_unit(rng)
-    seen = 0
+    seen = mirrored = 0
+    index.interval_rows(normal, 0.2)
+    index.interval_rows(normal, 0.2)  # the table for the walk's start
     for i in range(40):
-        n = turned(normal, axis, np.radians(0.5 * i)) * (1 if i < 30 else -1)
-        for depth in (0.93, -0.5, 0.01):
+        for j, depth in enumerate((0.93, -0.5, 0.01)):  # a new normal each call: no rebuild
+            n = turned(normal, axis, np.radians(0.01 * (3 * i + j))) * (1 if i < 30 else -1)
             found = index.interval_rows(n, depth)
             s = index.verts[index.cells] @ n - depth
             cut = np.flatnonzero((s.min(axis=1) <= 0) & (s.max(axis=1) >= 0))
             if found is None or found[0] is None:
                 continue
             seen += 1
+            mirrored += i >= 30
             assert np.isin(cut, found[0]).all()
     assert seen > 60
+    assert mirrored >= 10  # -n read the table of n, mirrored
 
 
 def test_turning_normal_with_vertices_on_the_hyperplane():
