@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import statistics
 import time
@@ -57,6 +58,7 @@ def run(quick: bool) -> None:
     """Measure and tabulate."""
     sizes = (10**4, 10**5) if quick else (10**5, 10**6)
     repeats = 5 if quick else 15
+    walk_slices = 60 if quick else 240  # 0.5 degrees each: 30 / 120 degrees of turn
     rows = []
     for size in sizes:
         slab = all_cut_slab(size)
@@ -83,12 +85,44 @@ def run(quick: bool) -> None:
         d = depth_cutting(sphere, 0.01)
         cases.append((f"1 % cut: 3-sphere at depth {d:.3f}, same normal each slice "
                       "(interval table)", d, index))
-        cases.append((f"1 % cut: 3-sphere at depth {d:.3f}, a new normal each slice "
-                      "(blocks skipped)", d, index))
+        cases.append((f"1 % cut: 3-sphere at depth {d:.3f}, a new normal each slice, "
+                      "tilted 1e-9 (widened interval table)", d, index))
+        cases.append((f"1 % cut: 3-sphere at depth {d:.3f}, a random normal each slice "
+                      "(jumps: blocks skipped)", d, index))
+        for turn in (0.5, 0.05):
+            cases.append((f"1 % cut: 3-sphere at depth {d:.3f}, normal turning {turn} degrees "
+                          "per slice from a slider's (widened interval table, then blocks)",
+                          d, index))
         for label, depth, ix in cases:
-            if "new normal" in label:
-                # a distinct normal per call (as a tracked head turns the frame): no interval
-                # table is ever built; 1e-9 tilts leave the cut the same
+            walk = None
+            if "turning" in label:
+                # a great-circle walk of the normal, 0.5 degrees a slice (a head walking at
+                # ~1 m/s on R = 0.95 m turns it ~0.75 degrees per 80 Hz frame); its first
+                # slices (table building) are part of the timed sequence below
+                axis = np.array([1.0, -0.4, 0.2, 0.1])
+                axis -= (axis @ NORMAL) * NORMAL
+                axis /= np.linalg.norm(axis)
+                step = np.radians(float(label.split("turning ")[1].split()[0]))
+                walk = iter(np.cos(i * step) * NORMAL + np.sin(i * step) * axis
+                            for i in itertools.count())
+                fresh = SliceIndex(sphere)
+                ix = fresh
+                for _ in range(2):  # a depth slider first: the table the walk starts from
+                    slice_hyperplane(sphere, NORMAL, depth, index=fresh)
+
+                def call(s=sphere, ix=fresh, d=depth, walk=walk):
+                    return slice_hyperplane(s, next(walk), d, index=ix)
+            elif "random normal" in label:
+                # unrelated normals (the 3-sphere cuts ~1 % at this depth along any of them):
+                # no interval table helps, the block bounds do
+                jumps = iter(np.random.default_rng(1).normal(size=(10**6, 4)))
+
+                def call(s=sphere, ix=ix, d=depth, jumps=jumps):
+                    n = next(jumps)
+                    return slice_hyperplane(s, n / np.linalg.norm(n), d, index=ix)
+            elif "new normal" in label:
+                # a distinct normal per call: the table of the first is reused, widened by
+                # the tilt (1e-9 tilts leave the cut the same)
                 tilts = iter(np.random.default_rng(0).normal(scale=1e-9, size=(10**6, 4)))
 
                 def call(s=sphere, ix=ix, d=depth, tilts=tilts):
@@ -97,10 +131,38 @@ def run(quick: bool) -> None:
             else:
                 def call(s=sphere, ix=ix, d=depth):
                     return slice_hyperplane(s, NORMAL, d, index=ix)
+            if walk is not None:
+                # per-slice times over a long walk (the widened table first, the blocks once
+                # it is loose): best is not meaningful here, so the mean is reported as
+                # 'best ms' (the sustained cost per frame) next to the median
+                times, visits = [], []
+                for _ in range(walk_slices):
+                    t = time.perf_counter()
+                    out = call()
+                    times.append(time.perf_counter() - t)
+                    # None: the slice took the blocks (or every cell); counted as all cells
+                    visits.append(m if ix.last_candidates is None else ix.last_candidates)
+                best, med = statistics.fmean(times), statistics.median(times)
+                visited = statistics.fmean(visits) / m
+                cut = float(np.mean((sc.min(axis=1) < depth) & (sc.max(axis=1) > depth)))
+                rows.append([m, label, cut, visited, best * 1e3, med * 1e3, m / best,
+                             len(out.cells), build_s, per_cell_full / (best / m)])
+                continue
             best, med, out = timed(call, repeats)
-            found = None if "new normal" in label else ix.interval_rows(NORMAL, depth)
-            visited = ix.candidate_cells(NORMAL, depth) if found is None else found[0]
-            visited = 1.0 if visited is None else len(visited) / m
+            if "random normal" in label:  # one of them: the blocks it reaches
+                n = np.random.default_rng(2).normal(size=4)
+                blocks = ix.candidate_cells(n / np.linalg.norm(n), depth)
+                visited = 1.0 if blocks is None else len(blocks) / m
+            elif "new normal" in label:  # the candidates the last timed slice used
+                visited = ix.last_candidates
+                if visited is None:
+                    blocks = ix.candidate_cells(NORMAL, depth)
+                    visited = m if blocks is None else len(blocks)
+                visited /= m
+            else:
+                found = ix.interval_rows(NORMAL, depth)
+                visited = ix.candidate_cells(NORMAL, depth) if found is None else found[0]
+                visited = 1.0 if visited is None else len(visited) / m
             cut = float(np.mean((sc.min(axis=1) < depth) & (sc.max(axis=1) > depth)))
             rows.append([m, label, cut, visited, best * 1e3, med * 1e3, m / best,
                          len(out.cells), build_s, per_cell_full / (best / m)])
@@ -117,5 +179,9 @@ def run(quick: bool) -> None:
                "does) the cells visited are nearly only the cut ones",
                "'x faster' compares time per mesh cell with the full cut of the same size",
                "tets/s = mesh tetrahedra / best time; the index is built once per mesh",
+               "turning rows: the mean (in 'best ms', and in 'x faster') and median over "
+               f"{walk_slices} consecutive slices of one walk; 'visited' is their mean "
+               "candidate count (a slice on the blocks counted as every cell: an upper bound)",
+               "random-normal row: 'cut' is along NORMAL (the 3-sphere is the same along any)",
                "shared 2-core machine: best of repeats is the figure to compare; load average "
                f"at the end of the run: {os.getloadavg()[0]:.2f}"])
