@@ -94,7 +94,10 @@ async def test_bad_poses_in_process_are_rejected_and_the_view_holds(rec):
     assert stats.rejected >= 0.9 * 3 * stats.samples / 4  # superseded samples never map
     assert stats.rejected_nonfinite > 0 and stats.rejected_range > 0
     assert stats.rejected_quaternion > 0 and stats.rejected_jump > 0
-    assert worst < 0.05, worst  # the walk moves the frame slowly: no bad pose shows
+    # The walk itself moves the frame by up to ~0.03 between frames (more when a loaded machine
+    # delays one: 0.036-0.051 seen); a bad pose that leaked would move it by ~1 (the 2 m jump
+    # is 2.1 rad on the 4D sphere of R = 0.955 m), so 0.1 tells the two apart.
+    assert worst < 0.1, worst
     assert app.counters.frame_errors == 0
     assert {f.frame.tracking for f in frames[-50:]} == {"ok"}
     rec("bad input", "poses in process: " + ", ".join(BAD_POSES), injected,
