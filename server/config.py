@@ -203,10 +203,15 @@ def parse_listen(text: str) -> tuple[str, int]:
     return host or "127.0.0.1", number
 
 
+def _finite_list(value: Any, n: int) -> bool:
+    """Whether `value` is a list of `n` finite numbers (booleans are not numbers here)."""
+    return (isinstance(value, list) and len(value) == n
+            and all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                    for x in value))
+
+
 def _vec3(value: Any, where: str) -> list[float]:
-    if (not isinstance(value, list) or len(value) != 3
-            or not all(isinstance(x, int | float) and not isinstance(x, bool)
-                       and math.isfinite(x) for x in value)):
+    if not _finite_list(value, 3):
         raise ConfigError(f"{where} must be a list of 3 finite numbers, got {value!r}")
     return [float(x) for x in value]
 
@@ -229,10 +234,7 @@ def _distance_map(value: Any, where: str) -> Any:
 
 
 def _normal4(value: Any, where: str) -> tuple[float, float, float, float]:
-    if (not isinstance(value, list) or len(value) != 4
-            or not all(isinstance(x, int | float) and not isinstance(x, bool)
-                       and math.isfinite(x) for x in value)
-            or math.hypot(*value) < 1e-9):
+    if not _finite_list(value, 4) or math.hypot(*value) < 1e-9:
         raise ConfigError(f"{where} must be a list of 4 finite numbers, not all 0, got {value!r}")
     return tuple(float(x) for x in value)  # type: ignore[return-value]
 
@@ -249,9 +251,7 @@ def _light(table: dict[str, Any], where: str) -> tuple[dict[str, Any], str]:
         params["light_dir"] = _normal4(table["direction"], f"{where} direction")
     if "position" in table:
         position = table["position"]
-        if (not isinstance(position, list) or len(position) != 4
-                or not all(isinstance(x, int | float) and not isinstance(x, bool)
-                           and math.isfinite(x) for x in position)):
+        if not _finite_list(position, 4):
             raise ConfigError(f"{where} position must be a list of 4 finite numbers, "
                               f"got {position!r}")
         params["light_pos"] = tuple(float(x) for x in position)
