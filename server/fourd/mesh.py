@@ -83,11 +83,9 @@ class _Simplicial:
         arrays are taken as they are (float64 / int64, contiguous where already so).
         """
         self = object.__new__(cls)
-        object.__setattr__(self, "vertices", vertices)
-        object.__setattr__(self, "cells", cells)
-        object.__setattr__(self, "scalars", dict(scalars or {}))
-        object.__setattr__(self, "normals", normals)
-        object.__setattr__(self, "name", name)
+        # one update of the instance dict: the frozen dataclass refuses attribute assignment
+        self.__dict__.update(vertices=vertices, cells=cells, scalars=dict(scalars or {}),
+                             normals=normals, name=name)
         return self
 
     def with_vertices(self, vertices: np.ndarray, normals: np.ndarray | None = None):

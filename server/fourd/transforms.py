@@ -168,18 +168,21 @@ def frame_from_normal(normal: np.ndarray) -> np.ndarray:
     the frame is x, y, z, and it varies smoothly with n everywhere except near n = -w.
     """
     n = np.asarray(normal, dtype=np.float64).reshape(-1)
-    if n.shape != (4,) or not np.all(np.isfinite(n)):
+    length = math.sqrt(float(n @ n)) if n.shape == (4,) else math.nan
+    if not math.isfinite(length):  # NaN or inf in any coordinate, or not 4 of them
         raise GeometryError(f"a 4D normal must be 4 finite numbers, got {normal!r}")
-    length = float(np.linalg.norm(n))
     if length < 1e-12:
         raise GeometryError("the normal (0, 0, 0, 0) has no direction")
     b = n / length
-    a = np.array([0.0, 0.0, 0.0, 1.0])
-    cos = float(a @ b)
+    cos = float(b[3])  # w . b
     if cos < -1 + 1e-9:
         # n = -w: a half turn in the xw plane keeps the frame orthonormal and positive
         return np.diag([-1.0, 1.0, 1.0, -1.0])
-    r = np.eye(4) - np.outer(a + b, a + b) / (1.0 + cos) + 2.0 * np.outer(b, a)
-    frame = r.T.copy()  # rows are the images of x, y, z, w
+    # the rotation R = I - (w + b)(w + b)^T / (1 + cos) + 2 b w^T; its columns are the images
+    # of x, y, z, w, and for x, y, z the last term vanishes
+    c = b.copy()
+    c[3] += 1.0
+    frame = np.eye(4)
+    frame -= np.multiply.outer(c, c / (1.0 + cos))
     frame[3] = b
     return frame
