@@ -19,17 +19,17 @@ Orientation. A tetrahedron (p0, p1, p2, p3) faces along cross4(p1-p0, p2-p0, p3-
 projection of that 4D normal onto the hyperplane, i.e. outward for an outward 3-manifold. The
 winding depends only on the sign pattern, so it comes from a table built once.
 
-Cost. `SliceIndex` sorts cells along a Morton curve and keeps 4D bounding boxes per block of
-cells; for any normal, a box's support interval [c . n - h . |n|, c . n + h . |n|] says whether
-the hyperplane can reach the block, so blocks out of reach are skipped without visiting their
-cells. When a slice uses the same normal as the one before (a depth slider), an interval
-table over the cells' extents along that normal (sorted lowest ends, largest extent) replaces
-the boxes: one binary search and one comparison give nearly exactly the cut cells. A normal
-turned a little from the table's (a tracked head walking) reuses it with the window shifted and
-widened by a bound on how far any vertex's n . p can have moved (exact: a superset of the cut
-cells, which the exact test then sorts out); the table is rebuilt once the widening has cost
-about as much as a build. Welding
-uses the mesh's unique edge list (built once) and a scatter table, not a sort.
+Cost. `SliceIndex` keeps cells and vertices in Morton order (nearby cells in nearby memory),
+the mesh's unique edges, the cells of each vertex and each vertex's reach (its longest edge).
+A cut cell has a vertex within its reach of the hyperplane on each side (every pair of a
+simplex's corners is an edge), so for any normal the cells of the vertices in that one-sided
+band hold every cut cell: one pass over the vertices and a gather of the band's cells, and the
+cells far from the hyperplane are never visited (`SliceIndex.band_rows`). When a slice uses
+the same normal as the one before (a depth slider), an interval table over the cells' extents
+along it (sorted lowest ends, largest extent) gives nearly exactly the cut cells by one binary
+search and one comparison, with no pass over the vertices; a frame seen twice in a row also
+keeps the vertices' rows mapped into it, so the slider's slices skip that product. Welding uses
+the unique edge list and a scatter table, not a sort.
 """
 
 from __future__ import annotations
@@ -49,18 +49,11 @@ from server.fourd.view import View4
 log = logging.getLogger(__name__)
 
 LOCAL_EDGES = {k: list(itertools.combinations(range(k), 2)) for k in (2, 3, 4)}
-BLOCK = 32
 _CHUNK = 1 << 20
-SUPER = 32  # blocks per super-block
+# cells up to which a mesh's large-share slices still take the candidates' path (cheaper per
+# call than the full pass's, which pays off only for many cells)
+_SMALL = 4096
 _SNAP = 64 * np.finfo(np.float64).eps
-# a widened window (see `SliceIndex.interval_rows`) is used while it spans at most this many
-# times the cells of the unwidened one (plus a few): beyond that the block bounds cost less
-_LOOSE = 2
-# slices a drifted interval table must have served before it is rebuilt for the normal it lost
-# (a build costs about as much as 8-10 slices on the blocks, a drifted slice saves ~1/3 of one)
-_PAYBACK = 32
-
-
 def _edge_id(k: int, a: int, b: int) -> int:
     return LOCAL_EDGES[k].index((min(a, b), max(a, b)))
 
@@ -119,8 +112,8 @@ TET_COUNT_U8 = TET_COUNT.astype(np.uint8)
 # local edges of a two-triangle case as one row of 6, of a one-triangle case as a row of 3
 _FLIP = [0, 2, 1, 3, 5, 4]
 TET_PAIR6 = np.stack([TET_TABLE6, TET_TABLE6[:, _FLIP]])
+_PAIR6_BY_FLIP = (TET_PAIR6[0], TET_PAIR6[1])
 TET_ONE3 = np.stack([TET_TABLE6[:, :3], TET_TABLE6[:, [0, 2, 1]]])
-TET_PAIR6_T = np.ascontiguousarray(np.swapaxes(TET_PAIR6, 1, 2))  # (winding, 6, 16)
 
 
 def _spread_table(bits: int) -> np.ndarray:
@@ -162,13 +155,17 @@ def _cell_measure_sq(p: np.ndarray) -> np.ndarray:
 
 
 class SliceIndex:
-    """Per-mesh slicing acceleration: cells in Morton order, per-block 4D boxes, unique edges.
+    """Per-mesh slicing acceleration: cells and vertices in Morton order, unique edges, the
+    vertex -> cells table with every vertex's reach, and a depth slider's interval table.
 
-    Built once per mesh (`slice_index(mesh)` caches it); valid for every hyperplane.
+    Built once per mesh (`slice_index(mesh)` caches it); valid for every hyperplane. With
+    `find_candidates=False` every slice examines every cell (the plain pass: a reference for
+    benchmarks and tests).
     """
 
-    def __init__(self, mesh: Mesh4, block: int = BLOCK) -> None:
+    def __init__(self, mesh: Mesh4, find_candidates: bool = True) -> None:
         self.mesh = mesh
+        self.find_candidates = find_candidates
         k = mesh.cell_size
         cells = mesh.cells
         # vertices in Morton order too, so the corners of nearby cells sit in nearby memory: the
@@ -206,22 +203,7 @@ class SliceIndex:
             cells = np.ascontiguousarray(cells[order])
         del centroids
         m = len(cells)
-        # block-major copy, the last block padded with cells on vertex 0 alone (all corners on
-        # one side: never cut): candidate blocks are gathered whole, as rows of width * k ids
-        # (width: the cells in a block, a block larger than the mesh holds all of them)
-        self.block_width = width = max(1, min(block, m))
-        padded = np.zeros((-(-m // width) * width, k), dtype=cells.dtype)
-        padded[:m] = cells
-        self.block_cells = padded.reshape(-1, width * k)
-        self.cells = padded[:m]
-        self.block = block
-        self.super_block = block * SUPER
-        if m:
-            self.blocks = _Boxes(verts, cells, block)
-            self.supers = _Boxes(verts, cells, self.super_block)
-            self.blocks_by_super = self.blocks.by_group(SUPER)
-        else:
-            self.blocks = self.supers = self.blocks_by_super = None
+        self.cells = cells
         self.scale = float(np.abs(verts).max()) if len(verts) else 1.0
         if k >= 2 and m:
             pairs = np.array(LOCAL_EDGES[k])
@@ -235,6 +217,7 @@ class SliceIndex:
         else:
             self.edges = np.zeros((0, 2), dtype=np.int64)
             self.cell_edges = np.zeros((m, 0), dtype=np.int64)
+        self.cell_edges_flat = self.cell_edges.reshape(-1)
         # each end as its own contiguous row (the fast path gathers them whole), both rows as
         # one (2, E) array (the small path gathers both ends of its cut edges in one call)
         self.edges_t = np.ascontiguousarray(self.edges.T)
@@ -244,113 +227,117 @@ class SliceIndex:
         columns = [verts] + ([self.normals] if self.normals is not None else []) + \
             [np.asarray(v, dtype=np.float64)[:, None] for v in self.scalars.values()]
         self.packed = np.ascontiguousarray(np.concatenate(columns, axis=1))
-        # how many candidate rows the last `interval_rows` gave (None: it gave none or every
-        # cell), for benchmarks and diagnostics
+        if k >= 2:
+            self._build_band(cells)
+        self._intervals: tuple | None = None  # the interval table: its normal's bytes first
+        self._last_key: bytes | None = None  # the normal of the last `interval_rows` call
+        self._frame_maps: dict[bytes, np.ndarray] = {}  # see `frame_map`
+        self._last_frame_key: bytes | None = None  # see `frame_rows`
+        self._mapped_key: bytes | None = None
+        self._mapped: np.ndarray | None = None
+        self.slice_name = f"{mesh.name} slice"
+        # how many candidate rows the last tetrahedron slice examined (None: every cell), for
+        # benchmarks and diagnostics
         self.last_candidates: int | None = None
 
-    def interval_rows(self, normal: np.ndarray, depth: float
-                      ) -> tuple[np.ndarray | None, np.ndarray | None] | None:
-        """(cell rows the hyperplane can reach (None: a large share, take every cell), every
-        vertex's n . p or None when not known) from an interval table over the cells' extents
-        along `normal` or a nearby normal, or None when there is none that helps.
+    def _build_band(self, cells: np.ndarray) -> None:
+        """The vertex -> cells table and every vertex's reach (its longest edge) for
+        `band_rows`."""
+        flat = cells.reshape(-1)
+        n_vert = len(self.verts)
+        # cells by vertex (CSR): stable, so each vertex's cells stay in Morton order
+        # (int32 while the cells fit: the band's gathers and its dedupe scatter move half the
+        # bytes)
+        rows_dtype = np.int32 if len(cells) < 2**31 else np.int64
+        self.vertex_cells = (np.argsort(flat, kind="stable") // cells.shape[1]).astype(
+            rows_dtype)
+        self.vertex_start = np.zeros(n_vert + 1, dtype=np.int64)
+        np.cumsum(np.bincount(flat, minlength=n_vert), out=self.vertex_start[1:])
+        d = self.verts[self.edges[:, 1]] - self.verts[self.edges[:, 0]]
+        length = np.sqrt(np.einsum("ij,ij->i", d, d))
+        reach = np.zeros(n_vert)
+        np.maximum.at(reach, self.edges[:, 0], length)
+        np.maximum.at(reach, self.edges[:, 1], length)
+        # a margin for the rounding of n . p (|n| = 1 to 1e-9) and of the lengths
+        self.reach = reach * (1 + 1e-6) + 1e-12 * self.scale
+        self.centre = (self.verts.min(axis=0) + self.verts.max(axis=0)) / 2 if n_vert \
+            else np.zeros(4)
 
-        The table (cells sorted by their lowest n0 . p, with the largest extent) is built the
-        second time in a row a slice uses the same normal (a depth slider). For a new normal
-        n (a tracked head turning the frame a little each frame) it still bounds the reach:
-        n . p - n0 . p = (n - n0) . c + (n - n0) . (p - c), the
-        last term at most |n - n0| R (R: the vertices' radius about their box centre c), so
-        the cells the hyperplane can cut are those whose interval, shifted and widened by that
-        much, holds the depth (a superset; the exact test runs on them, with every vertex's
-        n . p by one product). Once the window spans more than _LOOSE times the unwidened one
-        the block bounds take over: rebuilding for a turning normal (3-4 ms at 10^5 cells,
-        60 ms at 10^6) costs more than it saves at a head walk's 0.5 degrees a frame, whose
-        table stays tight for ~15 slices (measured). A table that stayed tight for _PAYBACK
-        drifted slices or more (a slow, steady turn: 0.05-0.2 degrees a slice) is rebuilt for
-        the normal that loosened it, since the next one will serve about as long. -n reads
-        the same table mirrored.
+    def band_rows(self, normal: np.ndarray, depth: float
+                  ) -> tuple[np.ndarray | None, np.ndarray, bool]:
+        """(the rows of every cell n . x = depth can cut (None: a large share, take every
+        cell), every vertex's n . p, whether a vertex lies within the snap threshold of the
+        hyperplane) for any normal, from the vertices near the hyperplane.
+
+        A cut cell has a vertex u below the hyperplane and one v on or above it; u and v share
+        an edge (every pair of a simplex's corners does), so 0 <= s_v <= s_v - s_u <=
+        |p_v - p_u| <= reach_v (s = n . p - depth, reach_v: v's longest edge), and likewise
+        -reach_u <= s_u <= 0. The cells of the vertices with -snap <= s <= reach on one side
+        (snapped zeros included, whichever side they count on) therefore hold every cut cell;
+        the side away from the mesh's centre is taken, and each cell kept once. The cost is a few
+        passes over the vertices and one over the cells of that band, whatever the normal.
         """
-        found = self._interval_rows(normal, depth)
-        self.last_candidates = None if found is None or found[0] is None else len(found[0])
-        return found
-
-    def _interval_rows(self, normal: np.ndarray, depth: float
-                       ) -> tuple[np.ndarray | None, np.ndarray | None] | None:
-        key = normal.tobytes()
-        table = self.__dict__.get("_intervals")
-        last = self.__dict__.get("_last_vector")
-        self.__dict__["_last_vector"] = normal.copy()
-        tol = 1e-9 * (abs(depth) + self.scale)
-        served = self.__dict__.get("_served", 0)
-        if table is not None and table[0] != key:
-            found = self._drifted_rows(table, normal, depth, tol)
-            if found is not None:
-                self.__dict__["_served"] = served + 1
-                return found
-            # loose after a long run: the normal turns slowly and steadily (a hand easing the
-            # slice round), so a table for this normal will serve about as long again
-            if served >= _PAYBACK and float(abs(normal @ table[6])) >= 0.5:
-                last = normal
-        if table is None or table[0] != key:
-            if last is None or not np.array_equal(normal, last):
-                return None  # a normal not seen twice in a row: no build (it may not repeat)
-            table = self.__dict__["_intervals"] = self._interval_table(normal, key)
-            self.__dict__["_served"] = 0  # drifted slices served: the run a rebuild predicts
-        dots, lo, hi, order, extent = table[1:6]
-        # a cell reaches depth iff lo <= depth <= hi, and hi <= lo + extent
-        i0, i1 = np.searchsorted(lo, (depth - extent - tol, depth + tol))
-        if 4 * (i1 - i0) > len(lo):
-            return None, dots  # a large share: every cell (classifying all costs less)
-        rows = order[i0:i1].compress(hi[i0:i1] >= depth - tol)
-        return rows, dots
-
-    def _drifted_rows(self, table: tuple, normal: np.ndarray, depth: float, tol: float
-                      ) -> tuple[np.ndarray | None, np.ndarray | None] | None:
-        """Candidate rows (and every vertex's n . p) for `normal` from the table of another
-        normal n0 (see `interval_rows`), or None when the blocks should be used instead."""
-        _, _, lo, hi, order, extent, n0 = table
-        sign = 1.0 if float(normal @ n0) >= 0 else -1.0
-        turned = sign * normal  # s along -n0 is -(s along n0): the same table, mirrored
-        centre, radius = self._centre_radius()
-        # about the centre c (p' = p - c, s0' = n0 . p'): n . p' = cos s0' + u . p' with
-        # cos = n . n0, u = n - cos n0 (|u| = sin) orthogonal to n0, so |u . p'| <= sin R
-        cos = min(float(turned @ n0), 1.0)
-        u = turned - cos * n0
-        sin = float(np.sqrt(u @ u)) * (1 + 1e-9)
-        if cos < 0.5:
-            return None
-        c0 = float(n0 @ centre)
-        d = sign * depth - float(turned @ centre)  # the depth of n . p' = d
-        slack = sin * radius + tol
-        # global window first: cos lo0' - sin R <= d <= cos hi0' + sin R, hi0 <= lo0 + extent
-        lo_hi = (d + slack) / cos + c0
-        lo_lo = (d - slack) / cos + c0 - extent
-        n_cells = len(lo)
-        i0, i1, j0, j1 = np.searchsorted(lo, (lo_lo, lo_hi, d / cos + c0 - extent - tol,
-                                              d / cos + c0 + tol))
-        k, k0 = int(i1 - i0), int(j1 - j0)  # this window's span; the unwidened one's
-        if 4 * k0 > n_cells:
-            return None, None  # a large share even for a fresh table: every cell
-        if k > _LOOSE * k0 + 64:
-            return None  # loose: the blocks (a table is rebuilt when a normal repeats)
-        # the window's cells whose widened interval reaches d (hi0 >= its lowest end); every
-        # vertex's n . p by one product, for the exact test the candidates then take
-        keep = hi[i0:i1] >= (d - slack) / cos + c0
         dots = dot_columns(normal, self.verts_t)
-        rows = order[i0:i1].compress(keep)
-        return rows, dots
+        s = dots - depth
+        snap = 8 * _SNAP * (abs(depth) + self.scale)  # beyond the snap threshold
+        # the side away from the centre: a cap's band holds the cap, not the bulk beyond it
+        if depth < float(normal @ self.centre):
+            np.negative(s, out=s)
+        near = s >= -snap
+        near &= s <= self.reach
+        band = _nonzero(near)
+        # a vertex near the hyperplane (either side) is in the band, which starts below it
+        on_plane = bool(np.abs(s.take(band, mode="clip")).min(initial=np.inf) <= snap / 2)
+        start = self.vertex_start.take(band, mode="clip")
+        count = self.vertex_start.take(band + 1, mode="clip")
+        count -= start
+        total = int(count.sum())
+        if total > len(self.cells) and len(self.cells) > _SMALL:
+            return None, dots, on_plane  # a large share (cells counted up to 4 times): all
+        # the band's runs of vertex_cells, concatenated: run i's offset repeated, plus a count
+        ends = np.cumsum(count)
+        start -= ends
+        start += count
+        pos = np.repeat(start, count)
+        pos += _ARANGE.get(total)
+        cand = self.vertex_cells.take(pos, mode="clip")
+        # each cell once: the first of its occurrences (a scatter of positions, read back)
+        scratch = self.take_scratch()
+        seen = scratch.get("band", (len(self.cells),), self.vertex_cells.dtype)
+        order = _ARANGE.get(total)
+        seen[cand] = order  # total <= 4 max(cells, _SMALL): the positions fit its dtype
+        rows = cand.compress(seen.take(cand, mode="clip") == order)
+        self.give_scratch(scratch)
+        return rows, dots, on_plane
 
-    def _centre_radius(self) -> tuple[np.ndarray, float]:
-        """The vertices' bounding-box centre and their largest distance from it."""
-        cached = self.__dict__.get("_centre")
-        if cached is None:
-            if len(self.verts):
-                centre = (self.verts.min(axis=0) + self.verts.max(axis=0)) / 2
-                off = self.verts - centre
-                radius = float(np.sqrt(np.einsum("ij,ij->i", off, off).max()))
-            else:
-                centre, radius = np.zeros(4), 0.0
-            cached = self.__dict__["_centre"] = (centre, radius)
-        return cached
+    def interval_rows(self, normal: np.ndarray, depth: float
+                      ) -> tuple[np.ndarray | None, np.ndarray, bool] | None:
+        """(cell rows the hyperplane can reach (None: a large share, take every cell), every
+        vertex's n . p, whether a vertex may lie on it (within the snap threshold)) from the
+        interval table of `normal`, or None when it has none.
+
+        The table (cells sorted by their lowest n . p, with the largest extent) is built the
+        second time in a row a slice uses the same normal (a depth slider): one binary search
+        and one comparison then give nearly exactly the cut cells, with no pass over the
+        vertices. Any other normal is left to `band_rows`.
+        """
+        key = normal.tobytes()
+        table = self._intervals
+        if table is None or table[0] != key:
+            last, self._last_key = self._last_key, key
+            if last != key:
+                return None  # a normal not seen twice in a row: no build (it may not repeat)
+            table = self._intervals = self._interval_table(normal, key)
+        _, dots, lo, hi, order, extent, sorted_dots = table
+        scale = abs(depth) + self.scale
+        tol = 1e-9 * scale
+        # any vertex within the snap threshold (5 snaps: a superset, the general path decides)
+        j0, j1 = sorted_dots.searchsorted((depth - 5 * _SNAP * scale, depth + 5 * _SNAP * scale))
+        # a cell reaches depth iff lo <= depth <= hi, and hi <= lo + extent
+        i0, i1 = lo.searchsorted((depth - extent - tol, depth + tol))
+        if 4 * (i1 - i0) > len(lo) and len(lo) > _SMALL:
+            return None, dots, j1 > j0  # a large share: every cell (classifying all costs less)
+        return order[i0:i1].compress(hi[i0:i1] >= depth - tol), dots, j1 > j0
 
     def _interval_table(self, normal: np.ndarray, key: bytes) -> tuple:
         dots = dot_columns(normal, self.verts_t)
@@ -365,7 +352,44 @@ class SliceIndex:
             np.maximum(np.maximum(sc[0], sc[1]), np.maximum(sc[2], sc[3]), out=hi[part])
         extent = float((hi - lo).max(initial=0.0))
         order = np.argsort(lo)  # any order of ties will do (introsort: ~4x a stable sort)
-        return key, dots, lo[order], hi[order], order, extent, normal.copy()
+        return key, dots, lo[order], hi[order], order, extent, np.sort(dots)
+
+    def frame_map(self, frame: np.ndarray) -> np.ndarray:
+        """The matrix taking a `packed` row (position, normal, scalars in 4D) to the frame's
+        (position, normal in e1, e2, e3; scalars as they are), remembered for a few frames."""
+        key = frame.tobytes()
+        maps = self._frame_maps
+        found = maps.get(key)
+        if found is None:
+            f3 = frame[:3].T
+            n_scalar = len(self.scalars)
+            has_normals = self.normals is not None
+            found = np.zeros((self.packed.shape[1], 3 * (1 + has_normals) + n_scalar))
+            found[:4, :3] = f3
+            if has_normals:
+                found[4:8, 3:6] = f3
+            first = 8 if has_normals else 4
+            found[first:, found.shape[1] - n_scalar:] = np.eye(n_scalar)
+            if len(maps) >= 16:
+                maps.clear()
+            maps[key] = found
+        return found
+
+    def frame_rows(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(per-vertex rows for the cut points to interpolate, the matrix taking interpolated
+        rows into the frame, or None when they are in it already): the packed 4D rows, or for
+        a frame seen twice in a row (a depth slider, a still head) those rows mapped into it
+        once, so that its slices skip the product."""
+        key = frame.tobytes()
+        if self._mapped_key == key:
+            return self._mapped, None
+        matrix = self.frame_map(frame)
+        if self._last_frame_key != key:
+            self._last_frame_key = key
+            return self.packed, matrix
+        self._mapped = matmul_rows(self.packed, matrix)
+        self._mapped_key = key
+        return self._mapped, None
 
     def take_scratch(self) -> _Scratch:
         """Work buffers (the weld table and the fast path's temporaries), reused between slices.
@@ -381,45 +405,19 @@ class SliceIndex:
         """Return the work buffers for the next slice."""
         self.__dict__["_scratch"] = scratch
 
-    def candidate_cells(self, normal: np.ndarray, depth: float) -> np.ndarray | None:
-        """Cell rows whose block the hyperplane can reach (None: every block)."""
-        blocks = self.candidate_blocks(normal, depth)
-        if blocks is None:
-            return None
-        rows = (blocks[:, None] * self.block + np.arange(self.block)).ravel()
-        if len(blocks) and blocks[-1] == self.blocks.count - 1:
-            rows = rows[rows < len(self.cells)]
-        return rows
-
-    def candidate_blocks(self, normal: np.ndarray, depth: float) -> np.ndarray | None:
-        """Blocks (of `block` consecutive cells) the hyperplane can reach (None: every block).
-
-        Two levels: super-blocks of SUPER blocks first, then the blocks inside those hit.
-        """
-        if not len(self.cells):
-            return np.zeros(0, dtype=np.int64)
-        tol = 1e-9 * (abs(depth) + self.scale)
-        n_blocks = self.blocks.count
-        # very few blocks: test them all at once, skipping the super-block level
-        supers = self.supers.reached(normal, depth, tol) if n_blocks > 2 * SUPER else None
-        if supers is None or len(supers) == self.supers.count:
-            blocks = self.blocks.reached(normal, depth, tol)
-        else:  # the blocks of the super-blocks hit, gathered whole (super-major copy)
-            groups = np.take(self.blocks_by_super, supers, axis=0, mode="clip")
-            hit = _reached(normal, depth, tol, groups[:, :, :6], groups[:, :, 6])
-            blocks = np.take(supers, hit // SUPER, mode="clip")
-            blocks *= SUPER
-            blocks += hit % SUPER
-        if len(blocks) == n_blocks:
-            return None
-        return blocks
-
 
 class _Scratch:
     """Named work buffers that grow to the largest size asked for and are then reused."""
 
     def __init__(self) -> None:
         self.buffers: dict[str, np.ndarray] = {}
+
+    def vector(self, name: str, size: int) -> np.ndarray:
+        """An uninitialised int64 vector of `size` (`get` for the commonest case, cheaper)."""
+        buf = self.buffers.get(name)
+        if buf is None or buf.size < size or buf.dtype != np.int64:
+            buf = self.buffers[name] = np.empty(size, dtype=np.int64)
+        return buf[:size]
 
     def get(self, name: str, shape: tuple[int, ...], dtype: type) -> np.ndarray:
         """An uninitialised C-contiguous array of `shape` and `dtype` (a view of the buffer)."""
@@ -431,90 +429,29 @@ class _Scratch:
         return buf[:size].reshape(shape)
 
 
-class _Boxes:
-    """Axis-aligned and oriented 4D bounding boxes of consecutive groups of cells.
-
-    The oriented boxes use each group's principal axes: a patch of a curved 3-manifold is thin
-    across itself, which an axis-aligned box does not see. Both are conservative, so a group is
-    reachable only if both boxes' support intervals along n contain the depth. The per-group
-    vectors (AABB centre, OBB centre, the OBB's four half-axes) are stored coordinate-major,
-    (4, 6, groups), so one matrix product gives every support value as contiguous rows.
-    """
-
-    def __init__(self, verts: np.ndarray, cells: np.ndarray, size: int) -> None:
-        m = len(cells)
-        nb = -(-m // size)
-        self.count = nb
-        self.vectors = np.empty((4, 6, nb))
-        self.aabb_half = np.empty((4, nb))
-        per_chunk = max(1, (1 << 18) // size)  # groups per pass: bounded temporary memory
-        for g0 in range(0, nb, per_chunk):
-            g1 = min(nb, g0 + per_chunk)
-            corners = verts[cells[g0 * size:g1 * size]]
-            full = len(corners) // size
-            if full:
-                self._fill(slice(g0, g0 + full), corners[:full * size].reshape(full, -1, 4))
-            if g0 + full < g1:  # the last group, short (never padded: a block may exceed m)
-                self._fill(slice(g0 + full, g1), corners[full * size:].reshape(1, -1, 4))
-
-    def _fill(self, sel: slice, pts: np.ndarray) -> None:
-        bmin, bmax = pts.min(axis=1), pts.max(axis=1)
-        self.vectors[:, 0, sel] = ((bmin + bmax) / 2).T
-        self.aabb_half[:, sel] = ((bmax - bmin) / 2).T
-        mean = pts.mean(axis=1)
-        centred = pts - mean[:, None]
-        _, axes = np.linalg.eigh(np.einsum("bpi,bpj->bij", centred, centred))
-        local = np.einsum("bpi,bij->bpj", centred, axes)
-        lo, hi = local.min(axis=1), local.max(axis=1)
-        axis_rows = np.swapaxes(axes, 1, 2)  # rows are the axes
-        self.vectors[:, 1, sel] = (mean + np.einsum("bj,bjd->bd", (lo + hi) / 2, axis_rows)).T
-        half_axes = axis_rows * ((hi - lo) / 2)[:, :, None]  # (groups, axis, coordinate)
-        self.vectors[:, 2:, sel] = np.transpose(half_axes, (2, 1, 0))
-
-    def by_group(self, size: int) -> np.ndarray:
-        """The boxes as (ceil(count / size), 4, 7, size): per run of `size` consecutive groups,
-        the six vectors and the AABB half-extents, so a run is gathered as one contiguous row.
-        Padding groups have NaN vectors: no hyperplane reaches them."""
-        n_runs = -(-self.count // size)
-        out = np.full((4, 7, n_runs * size), np.nan)
-        out[:, :6, :self.count] = self.vectors
-        out[:, 6, :self.count] = self.aabb_half
-        return np.ascontiguousarray(out.reshape(4, 7, n_runs, size).transpose(2, 0, 1, 3))
-
-    def reached(self, normal: np.ndarray, depth: float, tol: float) -> np.ndarray:
-        """Indices of the groups n . x = depth can reach."""
-        return _reached(normal, depth, tol, self.vectors, self.aabb_half)
-
-
-def _reached(normal: np.ndarray, depth: float, tol: float, vectors: np.ndarray,
-             half: np.ndarray) -> np.ndarray:
-    """Flat indices of the boxes n . x = depth can reach, from their vectors and AABB
-    half-extents (see `_Boxes`): (4, 6, g) and (4, g), or runs of them (k, 4, 6, g), (k, 4, g).
-    """
-    if vectors.ndim == 3:
-        support = dot_columns(normal, vectors.reshape(4, -1)).reshape(6, -1)
-        reach = dot_columns(np.abs(normal), half)
-    else:
-        support = np.einsum("i,kijg->jkg", normal, vectors)
-        reach = np.einsum("i,kig->kg", np.abs(normal), half)
-    support[:2] -= depth
-    np.abs(support, out=support)
-    reach += tol
-    ok = support[0] <= reach
-    oreach = support[2] + support[3]
-    oreach += support[4]
-    oreach += support[5]
-    oreach += tol
-    ok &= support[1] <= oreach
-    return np.flatnonzero(ok)
-
-
 def _nonzero(mask: np.ndarray) -> np.ndarray:
     """np.flatnonzero of a 1-D mask, without the Python-level wrapper (small slices make
     dozens of such calls, where the wrappers add up)."""
     return mask.nonzero()[0]
 
 
+class _Aranges:
+    """np.arange(n) as a view of one cached array that grows as needed (a fresh arange per
+    call is a call and an allocation on every small slice)."""
+
+    def __init__(self) -> None:
+        self.values = np.arange(1 << 12)
+        self.values.flags.writeable = False
+
+    def get(self, n: int) -> np.ndarray:
+        """A read-only view of 0, 1, ..., n - 1."""
+        if n > len(self.values):
+            self.values = np.arange(max(n, 2 * len(self.values)))
+            self.values.flags.writeable = False
+        return self.values[:n]
+
+
+_ARANGE = _Aranges()
 _FEW = 1 << 15  # cut cells up to which the fast path builds triangles in one table pass
 
 
@@ -602,9 +539,10 @@ def slice_hyperplane(mesh: Mesh4, normal: np.ndarray, depth: float,
         length = float(np.linalg.norm(n))
         if length < 1e-12 or abs(f[3] @ (n / length) - 1) > 1e-9:
             raise GeometryError("frame[3] must be the (normalised) slicing normal")
-    if not np.isfinite(depth):
+    depth = float(depth)
+    if not math.isfinite(depth):
         raise GeometryError(f"slice depth must be finite, got {depth}")
-    return _slice(mesh, f, float(depth), index, left_handed)
+    return _slice(mesh, f, depth, index, left_handed)
 
 
 _FRAMES: dict[bytes, np.ndarray] = {}
@@ -625,8 +563,9 @@ def _default_frame(n: np.ndarray) -> np.ndarray:
 
 
 def _empty(mesh: Mesh4, k_out: int) -> Mesh3:
-    return Mesh3(np.zeros((0, 3)), np.zeros((0, k_out), dtype=np.int64),
-                 {name: np.zeros(0) for name in mesh.scalars}, name=f"{mesh.name} slice")
+    return Mesh3.trusted(np.zeros((0, 3)), np.zeros((0, k_out), dtype=np.int64),
+                         {name: np.zeros(0) for name in mesh.scalars}, None,
+                         name=f"{mesh.name} slice")
 
 
 def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | None,
@@ -647,30 +586,27 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     if index.mesh is not mesh:
         raise GeometryError("the slice index was built for another mesh")
     verts = index.verts  # the index's (Morton) vertex order; cells and edges index into it
-    blocks = rows = dots = None
-    found = index.interval_rows(normal, depth) if k == 4 else None
-    if found is not None:
-        rows, dots = found
-        if rows is not None and 4 * len(rows) > len(index.cells):
-            rows = None
-    else:
-        blocks = index.candidate_blocks(normal, depth)
-        if blocks is not None and 4 * len(blocks) * index.block > len(index.cells):
-            blocks = None  # gathering a large share of the cells costs more than classifying
+    # a slider's normal: its interval table (tetrahedra); any other: the vertices' band
+    rows = dots = found = None
+    near = True
+    if index.find_candidates:
+        found = index.interval_rows(normal, depth) if k == 4 else None
+        rows, dots, near = found or index.band_rows(normal, depth)
+    if rows is not None and 4 * len(rows) > len(index.cells) and len(index.cells) > _SMALL:
+        rows = None  # gathering a large share of the cells costs more than classifying
+    index.last_candidates = None if rows is None else len(rows)
     # |s| below the rounding error of the dot product means "on the hyperplane": snapping it
     # to 0 welds the cut at the vertex instead of leaving a cut point an ulp away from it
     snap = _SNAP * (abs(depth) + index.scale)
     if k == 4:
-        if blocks is None and rows is None:
-            fast = _slice_tets(mesh, index, frame, depth, snap, None, int(left_handed))
-        else:
-            fast = _slice_tet_subset(mesh, index, frame, depth, snap, int(left_handed),
-                                     blocks=blocks, rows=rows, dots=dots)
-        if fast is not None:
-            return fast
-    if blocks is not None:
-        rows = (blocks[:, None] * index.block + np.arange(index.block)).ravel()
-        rows = rows[rows < len(index.cells)]
+        if rows is None:
+            fast = _slice_tets(mesh, index, frame, depth, snap, int(left_handed))
+            if fast is not None:
+                return fast
+        elif not near:  # no vertex near the hyperplane: the candidates' fast path
+            # the band's candidates are about half cut, the interval table's nearly all
+            return _slice_tet_subset(mesh, index, frame, depth, int(left_handed), rows, dots,
+                                     compact=found is None)
     # the general path: any cell size, vertices on the hyperplane
     # np.take: row gathers several times faster than fancy indexing
     cells = index.cells if rows is None else np.take(index.cells, rows, axis=0)
@@ -784,14 +720,13 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
 
 
 def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float, snap: float,
-                rows: np.ndarray | None, flip: int) -> Mesh3 | None:
-    """Tetrahedra in generic position: the fast path (None if a candidate cell has a vertex on
-    the hyperplane, which the general path handles exactly).
+                flip: int) -> Mesh3 | None:
+    """Every tetrahedron in generic position: the fast path for large cuts (None if a vertex
+    lies on the hyperplane, which the general path handles exactly).
 
     With no vertex on the hyperplane every cut point lies inside a cut edge, so the welded
-    output vertices are the cut edges themselves. When every cell is a candidate they are
-    numbered in edge order by one pass over the mesh's edge table; for a subset of candidate
-    cells, by a scatter table over the edges they name (first occurrence wins). Triangles come
+    output vertices are the cut edges themselves, numbered in edge order by one pass over the
+    mesh's edge table. Triangles come
     from each cell's sign pattern through tables of local edges, the two-triangle and
     one-triangle cases apart (no compaction pass). Temporaries live in reused scratch buffers
     and gathers are clipped np.takes (indices are valid by construction), which skips numpy's
@@ -801,32 +736,14 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
     try:
         verts, normal = index.verts, frame[3]
         n_edges = len(index.edge_a)
-        s_all = None
-        # every vertex by one contiguous product (about 1 ns each) unless the candidate cells'
-        # corners are far fewer (gathered rows and a strided product cost several times that)
-        if rows is None or 16 * len(rows) > len(verts):
-            s_all, close = _signed_distance_all(index, normal, depth, snap)
-            pos_v = (s_all > 0).view(np.uint8)
-            on_plane = close and not s_all.all()  # any at all: the cells' test only if so
-            if rows is None:
-                if on_plane:
-                    return None
-                corner_ids = index.cells
-            else:
-                corner_ids = np.take(index.cells, rows, axis=0, mode="clip")
-                if on_plane and not np.take(s_all, corner_ids, mode="clip").all():
-                    return None
-            m = len(corner_ids)
-            corner = np.take(pos_v, corner_ids, mode="clip",
-                             out=scratch.get("corner", (m, 4), np.uint8))
-        else:  # few cells: only their corners, not every vertex of the mesh
-            corner_ids = np.take(index.cells, rows, axis=0, mode="clip")
-            sc = _signed_distance(np.take(verts, corner_ids, axis=0, mode="clip"), normal, depth,
-                                  snap)
-            if not sc.all():
-                return None
-            m = len(corner_ids)
-            corner = np.greater(sc, 0, out=scratch.get("corner", (m, 4), bool)).view(np.uint8)
+        # every vertex by one contiguous product (about 1 ns each)
+        s_all, close = _signed_distance_all(index, normal, depth, snap)
+        if close and not s_all.all():
+            return None
+        pos_v = (s_all > 0).view(np.uint8)
+        m = len(index.cells)
+        corner = np.take(pos_v, index.cells, mode="clip",
+                         out=scratch.get("corner", (m, 4), np.uint8))
         # four 0/1 bytes read as one little-endian uint32; the multiply gathers bit i of the
         # sign pattern into bit 24 + i without carries
         code = np.multiply(corner.view(np.uint32).reshape(m), np.uint32(0x01020408),
@@ -837,15 +754,13 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
         mixed = np.flatnonzero(count)
         if not len(mixed):
             return _empty(mesh, 3)
-        flat_edges = index.cell_edges.reshape(-1)
+        flat_edges = index.cell_edges_flat
         if len(mixed) <= _FEW:
             # few cut cells: one table pass for both cases and one compaction, which beats two
             # passes on per-call overhead (for many, the compaction pass costs more)
             code_m = np.take(code, mixed, mode="clip")
             local = np.take(TET_PAIR6[flip], code_m, axis=0, mode="clip")
-            cell_row = mixed if rows is None else np.take(rows, mixed, mode="clip")
-            cell_row *= 6
-            local += cell_row[:, None]
+            local += (mixed * 6)[:, None]
             present = np.take(TET_PRESENT, code_m, axis=0, mode="clip").reshape(-1)
             corners = np.compress(present, np.take(flat_edges, local, mode="clip").reshape(-1, 3),
                                   axis=0).reshape(-1)
@@ -865,32 +780,25 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
                 # flat positions in cell_edges: 6 * row + the case's local edge
                 local = np.take(table, np.take(code, sel, mode="clip"), axis=0, mode="clip",
                                 out=scratch.get("local", (len(sel), width), np.int64))
-                cell_row = sel if rows is None else np.take(rows, sel, mode="clip")
-                cell_row *= 6
-                local += cell_row[:, None]  # same dtypes, in place: no casting buffers
+                local += (sel * 6)[:, None]  # same dtypes, in place: no casting buffers
                 np.take(flat_edges, local, mode="clip",
                         out=corners[lo:lo + width * len(sel)].reshape(len(sel), width))
         # only the slots of cut edges are ever read, so the table needs no clearing
         vertex_of_edge = scratch.get("vertex_of_edge", (n_edges,), np.int64)
-        if rows is None:  # every cut edge of the mesh is used: number them in edge order
-            cut = np.not_equal(
-                np.take(pos_v, index.edge_a, out=scratch.get("pa", (n_edges,), np.uint8),
-                        mode="clip"),
-                np.take(pos_v, index.edge_b, out=scratch.get("pb", (n_edges,), np.uint8),
-                        mode="clip"),
-                out=scratch.get("cut", (n_edges,), bool))
-            cut_ids = np.flatnonzero(cut)
-        else:  # the first occurrence of each edge among the corners
-            order = np.arange(len(corners))
-            vertex_of_edge[corners] = order
-            first = np.flatnonzero(np.take(vertex_of_edge, corners, mode="clip") == order)
-            cut_ids = np.take(corners, first, mode="clip")
+        # every cut edge of the mesh is used: number them in edge order
+        cut = np.not_equal(
+            np.take(pos_v, index.edge_a, out=scratch.get("pa", (n_edges,), np.uint8),
+                    mode="clip"),
+            np.take(pos_v, index.edge_b, out=scratch.get("pb", (n_edges,), np.uint8),
+                    mode="clip"),
+            out=scratch.get("cut", (n_edges,), bool))
+        cut_ids = np.flatnonzero(cut)
         n_out = len(cut_ids)
         vertex_of_edge[cut_ids] = np.arange(n_out)
         out_cells = np.take(vertex_of_edge, corners, mode="clip").reshape(-1, 3)
 
         f3 = np.ascontiguousarray(frame[:3].T)
-        if rows is None and 2 * len(verts) < n_out:
+        if 2 * len(verts) < n_out:
             # many cut points: every vertex to frame coordinates once, ends gathered as rows
             a = np.take(index.edge_a, cut_ids, mode="clip")
             b = np.take(index.edge_b, cut_ids, mode="clip")
@@ -915,11 +823,7 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
                 return hi
         else:  # few: both ends of every cut edge in one gather per quantity
             ends = np.take(index.edges, cut_ids, axis=0, mode="clip")  # (n_out, 2)
-            if s_all is not None:
-                s_ends = np.take(s_all, ends, mode="clip")
-            else:
-                s_ends = _signed_distance(np.take(verts, ends, axis=0, mode="clip"), normal,
-                                          depth, snap)
+            s_ends = np.take(s_all, ends, mode="clip")
             t = s_ends[:, 0] / (s_ends[:, 0] - s_ends[:, 1])
             flat_ends = ends.reshape(-1)
 
@@ -950,120 +854,78 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
 
 
 def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
-                      snap: float, flip: int, *, blocks: np.ndarray | None = None,
-                      rows: np.ndarray | None = None, dots: np.ndarray | None = None
-                      ) -> Mesh3 | None:
-    """Tetrahedra of the candidate `blocks` (or cell `rows`) in generic position (None if one
-    of their cells has a vertex on the hyperplane, which the general path handles exactly).
-    `dots`: every vertex's n . p when known.
+                      flip: int, rows: np.ndarray, dots: np.ndarray, compact: bool = False
+                      ) -> Mesh3:
+    """Tetrahedra of the candidate cell `rows`, none with a vertex near the hyperplane (the
+    general path handles those exactly); `dots`: every vertex's n . p; `compact`: keep only
+    the cut candidates before the tables (worth it when many are not cut).
 
-    The small-slice path, where per-call overhead rules: whole blocks are gathered as rows of
-    the block-major cell table (padding cells are never cut), the cut test reads each cell's
-    four sign bytes as one word, only the cut cells get a case code and a row number, and the
-    cut points interpolate one packed row per edge end (position, normal, scalars) in 4D,
-    then map positions and normals into the frame. With `rows` from the interval table (and
-    its `dots`), only the candidate cells' corners are read; any of them near the hyperplane
-    sends the slice to the general path.
+    The small-slice path, where per-call overhead rules: the candidates are nearly all cut
+    (the interval table's or the band's), so every one gets a case code from its four sign
+    bytes read as one word and the tables' absent triangles are compressed away; the cut
+    points interpolate one packed row per edge end (position, normal, scalars) in 4D, mapped
+    into the frame by one product.
     """
-    verts, normal, width = index.verts, frame[3], index.block_width
-    if blocks is not None:
-        corner_ids = index.block_cells.take(blocks, axis=0, mode="clip").reshape(-1, 4)
-    else:
-        corner_ids = index.cells.take(rows, axis=0, mode="clip")
-    m = len(corner_ids)
-    s_all = None
-    if dots is not None:  # n . p known: the corners' values by one gather
-        s_all = None
-        sc = dots.take(corner_ids, mode="clip")
-        sc -= depth
-        # near the hyperplane (snapped to 0 or not): the general path decides, exactly
-        if np.abs(sc).min(initial=np.inf) <= 4 * snap:
-            return None
-        corner = np.greater(sc, 0).view(np.uint8)
-    elif 16 * m > len(verts):  # every vertex by one contiguous product
-        s_all, close = _signed_distance_all(index, normal, depth, snap, dots)
-        if close and not s_all.take(corner_ids, mode="clip").all():
-            return None
-        corner = np.take((s_all > 0).view(np.uint8), corner_ids, mode="clip")
-    else:  # few cells: only their corners
-        sc = _signed_distance(verts.take(corner_ids, axis=0, mode="clip"), normal, depth,
-                              snap)
-        if not sc.all():
-            return None
-        corner = np.greater(sc, 0).view(np.uint8)
-    # four 0/1 sign bytes as one little-endian word: 0 and 0x01010101 are the uncut cells,
-    # every cut one lies strictly between (so word - 1, wrapping, is below 0x01010100)
-    word = corner.view(np.uint32).reshape(m)
-    low = word - np.uint32(1)
-    mixed = _nonzero(low < np.uint32(0x01010100))
-    if not len(mixed):
+    if not len(rows):
         return _empty(mesh, 3)
-    code = word.take(mixed, mode="clip")
-    code *= np.uint32(0x01020408)  # gathers bit i of the pattern into bit 24 + i, no carries
+    sc = dots.take(index.cells.take(rows, axis=0, mode="clip"), mode="clip")
+    sc -= depth
+    # four 0/1 sign bytes as one little-endian word; the multiply gathers bit i of the sign
+    # pattern into bit 24 + i without carries
+    code = np.greater(sc, 0).view(np.uint32).reshape(len(rows)) * np.uint32(0x01020408)
     code >>= np.uint32(24)
-    # flat positions in cell_edges: 6 * global row + the case's local edge
-    if blocks is not None:
-        base = blocks.take(mixed // width, mode="clip")
-        base *= index.block
-        base += mixed % width
-    else:
-        base = rows.take(mixed, mode="clip")
-    base *= 6
-    flat_edges = index.cell_edges.reshape(-1)
-    # both triangles' local edges per cut cell, corner-major (6, K): the row offsets add as
-    # whole rows; first triangles of every cell, then the second ones of two-triangle cases
-    local = TET_PAIR6_T[flip].take(code, axis=1, mode="clip")
-    local += base
-    edge_of = flat_edges.take(local, mode="clip")
-    two = TET_COUNT_U8.take(code, mode="clip") == 2
-    corners = np.concatenate((edge_of[:3].T, edge_of[3:].T.compress(two, axis=0))).reshape(-1)
+    if compact:
+        cut = _nonzero(TET_COUNT_U8.take(code, mode="clip"))
+        code, rows = code.take(cut, mode="clip"), rows.take(cut, mode="clip")
+    # flat positions in cell_edges (6 * row + the case's local edges), both triangles per
+    # cell; the absent ones (one-triangle and uncut cases) compressed away
+    local = _PAIR6_BY_FLIP[flip].take(code, axis=0, mode="clip")
+    local += (rows * 6)[:, None]
+    present = TET_PRESENT.take(code, axis=0, mode="clip").reshape(-1)
+    corners = index.cell_edges_flat.take(local, mode="clip").reshape(-1, 3).compress(
+        present, axis=0).reshape(-1)
+    if not len(corners):
+        return _empty(mesh, 3)
     # weld: the first occurrence of each cut edge among the corners is its output vertex (only
     # the slots of these edges are read, so the scratch table needs no clearing)
     scratch = index.take_scratch()
-    vertex_of_edge = scratch.get("vertex_of_edge", (len(index.edge_a),), np.int64)
-    order = np.arange(len(corners))
+    vertex_of_edge = scratch.vector("vertex_of_edge", len(index.edge_a))
+    order = _ARANGE.get(len(corners))
     vertex_of_edge[corners] = order
-    first = _nonzero(vertex_of_edge.take(corners, mode="clip") == order)
-    cut_ids = corners.take(first, mode="clip")
+    cut_ids = corners.compress(vertex_of_edge.take(corners, mode="clip") == order)
     n_out = len(cut_ids)
-    vertex_of_edge[cut_ids] = np.arange(n_out)
+    vertex_of_edge[cut_ids] = _ARANGE.get(n_out)
     out_cells = vertex_of_edge.take(corners, mode="clip").reshape(-1, 3)
     index.give_scratch(scratch)
 
     # the ends as [every a..., every b...]: both halves of each gather below are contiguous
     ends = index.edges_t.take(cut_ids, axis=1, mode="clip").reshape(-1)
-    if s_all is not None:
-        s_ends = s_all.take(ends, mode="clip")
-    elif dots is not None:
-        s_ends = dots.take(ends, mode="clip")
-        s_ends -= depth  # the same values as the corners' (same product, same subtraction)
-    else:
-        s_ends = _signed_distance(verts.take(ends, axis=0, mode="clip"), normal, depth,
-                                  snap)
-    sa = s_ends[:n_out]
-    t = s_ends[n_out:] - sa
-    np.divide(sa, t, out=t)
-    np.negative(t, out=t)  # sa / (sa - sb), in (0, 1): the ends' signs differ
-    pair = index.packed.take(ends, axis=0, mode="clip")
+    # t = (n . a - depth) / (n . a - n . b), in (0, 1): the ends lie on either side
+    ends_dots = dots.take(ends, mode="clip")
+    t = ends_dots[:n_out] - depth
+    np.divide(t, ends_dots[:n_out] - ends_dots[n_out:], out=t)
+    # interpolated (position, normal, scalars: one packed row per end), then into the frame
+    # by one product (linear, so the order does not matter) unless the rows are in it already
+    source, matrix = index.frame_rows(frame)
+    pair = source.take(ends, axis=0, mode="clip")
     start = pair[:n_out]
-    values = pair[n_out:] - start
-    values *= t[:, None]
-    values += start
-    f3 = np.ascontiguousarray(frame[:3].T)
-    out_v = matmul_rows(values[:, :4], f3)  # interpolated in 4D, then into the frame (linear)
+    mapped = pair[n_out:] - start
+    mapped *= t[:, None]
+    mapped += start
+    if matrix is not None:
+        mapped = mapped @ matrix
+    out_v = mapped[:, :3]  # views of the interpolated rows (trusted meshes may be strided)
     normals = None
     if index.normals is not None:
-        n3 = matmul_rows(values[:, 4:8], f3)
+        n3 = mapped[:, 3:6]
         length = np.sqrt(np.einsum("ij,ij->i", n3, n3))
         np.maximum(length, 1e-300, out=length)  # a zero normal stays zero (0 / tiny)
-        n3 /= length[:, None]
-        normals = n3
-    first_scalar = 4 if index.normals is None else 8
-    scalars = {name: values[:, first_scalar + i].copy()
-               for i, name in enumerate(index.scalars)}
+        normals = n3 / length[:, None]
+    first_scalar = 3 if index.normals is None else 6
+    scalars = {name: mapped[:, first_scalar + i] for i, name in enumerate(index.scalars)}
     # valid by construction (finite: t in (0, 1) between finite vertices; every output vertex
     # is a cut edge of some cut cell, so every vertex is used)
-    return Mesh3.trusted(out_v, out_cells, scalars, normals, name=f"{mesh.name} slice")
+    return Mesh3.trusted(out_v, out_cells, scalars, normals, name=index.slice_name)
 
 
 def _drop_degenerate(cells: np.ndarray, ukeys: np.ndarray, n_vert: int) -> np.ndarray:

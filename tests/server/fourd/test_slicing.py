@@ -10,9 +10,19 @@ from scipy.spatial import ConvexHull
 
 from server.fourd import GeometryError, Mesh4, View4
 from server.fourd.shapes import build
-from server.fourd.slicing import hyperplane_from_equation, slice_hyperplane, slice_mesh
+from server.fourd.slicing import (
+    SliceIndex,
+    hyperplane_from_equation,
+    slice_hyperplane,
+    slice_index,
+    slice_mesh,
+)
 from server.fourd.transforms import frame_from_normal
-from tests.server.fourd.checks import assert_clean_closed_surface, enclosed_volume, surface_area
+from tests.server.fourd.checks import (
+    assert_clean_closed_surface,
+    enclosed_volume,
+    surface_area,
+)
 
 N1111 = np.array([1.0, 1, 1, 1]) / 2
 
@@ -165,20 +175,46 @@ def test_points_and_empty_slices():
     assert len(far.cells) == 0 and far.cells.shape == (0, 3)
 
 
-def test_skipping_blocks_changes_nothing():
-    from server.fourd.slicing import SliceIndex
+@pytest.mark.parametrize("name, res, part", [
+    ("3-sphere", 6, "solid"), ("gaussian", 6, "solid"), ("tesseract", 3, "solid"),
+    ("flat-torus", 12, "solid"), ("tesseract", 6, "faces"), ("tesseract", 6, "edges")])
+def test_the_vertex_band_changes_nothing(name, res, part):
+    """Slices through the band's candidate cells (tetrahedra of solids and a thickened
+    surface, triangles, segments) are the plain pass's, cell for cell; a hyperplane far away
+    examines none."""
+    mesh = build(name, res).meshes[part]
+    rng = np.random.default_rng(4)
+    plain = SliceIndex(mesh, find_candidates=False)
+    for _ in range(6):
+        normal = rng.normal(size=4)
+        normal /= np.linalg.norm(normal)
+        s = mesh.vertices @ normal
+        depth = float(np.quantile(s, rng.uniform(0.02, 0.98)))
+        banded = slice_hyperplane(mesh, normal, depth)
+        every = slice_hyperplane(mesh, normal, depth, index=plain)
+        assert len(banded.cells) == len(every.cells) > 0
+        assert np.allclose(np.sort(banded.vertices, axis=0), np.sort(every.vertices, axis=0),
+                           atol=1e-12)
+        if mesh.cell_size == 4:
+            assert enclosed_volume(banded) == pytest.approx(enclosed_volume(every), rel=1e-12)
+    index = slice_index(mesh)
+    far = slice_hyperplane(mesh, [1, 0, 0, 0], 50.0, index=index)
+    assert len(far.cells) == 0 and index.last_candidates == 0
+    assert far.cells.shape == (0, mesh.cell_size - 1)
 
-    mesh = build("3-sphere", 6).primary
+
+def test_the_band_holds_few_cells_for_a_thin_cut():
+    """A cap cut of the 3-sphere (about 1 % of its cells) examines under 3 % of them."""
+    mesh = build("3-sphere", 10).primary
+    index = SliceIndex(mesh)
     normal = np.array([0.1, 0.7, -0.2, 0.4])
     normal /= np.linalg.norm(normal)
-    with_index = slice_hyperplane(mesh, normal, 0.8)
-    coarse = SliceIndex(mesh, block=len(mesh.cells))  # one block: nothing can be skipped
-    without = slice_hyperplane(mesh, normal, 0.8, index=coarse)
-    assert len(with_index.cells) == len(without.cells)
-    assert enclosed_volume(with_index) == pytest.approx(enclosed_volume(without), rel=1e-12)
-    assert len(coarse.candidate_cells(normal, 0.8) or []) == 0
-    assert len(slice_hyperplane(mesh, normal, 0.8).cells) > 0
-    assert 0 < len(SliceIndex(mesh).candidate_cells(normal, 0.9)) < 0.5 * len(mesh.cells)
+    sc = (mesh.vertices @ normal)[mesh.cells]
+    depth = 0.96
+    cut = np.mean((sc.min(axis=1) < depth) & (sc.max(axis=1) > depth))
+    assert 0.002 < cut < 0.02
+    slice_hyperplane(mesh, normal, depth, index=index)
+    assert cut * len(mesh.cells) <= index.last_candidates < 3 * cut * len(mesh.cells)
 
 
 def test_signed_distance_is_bit_identical_in_any_gather():

@@ -1,7 +1,7 @@
 """The vectorised, welded slicer against a plain per-cell reference (in this file) on random
 hyperplanes in generic position: the same oriented triangles at the same points, the same
-interpolated scalars and normals, whichever path (every cell, candidate blocks, corners only)
-and frame handedness the slice takes."""
+interpolated scalars and normals, whichever path (every cell, the vertex band, a slider's
+interval table) and frame handedness the slice takes."""
 
 import numpy as np
 import pytest
@@ -122,36 +122,35 @@ def test_left_handed_frames_keep_the_winding_outward():
     check_against_reference(mesh, section, frame, 0.2)
 
 
-@pytest.mark.parametrize("block", [4, 32, 10**9])
-def test_every_candidate_path_matches_the_reference(block):
-    """Tiny blocks make a cap cut visit few cells (corners gathered, not every vertex); one
-    huge block makes every cell a candidate; the default sits between."""
-    rng = np.random.default_rng(block % 1000)
+@pytest.mark.parametrize("plain", [False, True])
+def test_every_candidate_path_matches_the_reference(plain):
+    """The band's candidates (a cap, a middle) and every cell (the plain pass) alike."""
+    rng = np.random.default_rng(plain)
     mesh = build("gaussian", 8, extent=1.5).primary
-    index = SliceIndex(mesh, block=block)
-    for normal, depth in ((np.array([0, 0, 0, 1.0]), 0.9 + 0.05 * rng.random()),
-                          (random_unit(rng), rng.uniform(-0.2, 0.4))):
+    index = SliceIndex(mesh, find_candidates=False) if plain else SliceIndex(mesh)
+    for cap, normal, depth in ((True, np.array([0, 0, 0, 1.0]), 0.9 + 0.05 * rng.random()),
+                               (False, random_unit(rng), rng.uniform(-0.2, 0.4))):
         frame = frame_from_normal(normal)
         section = slice_hyperplane(mesh, normal, depth, index=index)
         check_against_reference(mesh, section, frame, depth)
+        if plain or cap:  # a middle may cut a large share: then every cell is examined
+            assert (index.last_candidates is None) == plain
 
 
 @pytest.mark.parametrize("seed", [7, 8])
 @pytest.mark.parametrize("left_handed", [False, True])
-def test_candidate_block_path_matches_the_reference(seed, left_handed):
-    """A cap cut through small blocks takes the candidate-block path (every vertex's distance
-    by one product, whole blocks gathered); both windings."""
+def test_band_path_matches_the_reference(seed, left_handed):
+    """A cap cut along a new normal takes the band's few candidate cells; both windings."""
     rng = np.random.default_rng(seed + left_handed)
     mesh = build("3-sphere", 5).primary
-    index = SliceIndex(mesh, block=8)
+    index = SliceIndex(mesh)
     normal = random_unit(rng)
     depth = 0.85
-    blocks = index.candidate_blocks(normal, depth)
-    assert blocks is not None and 4 * len(blocks) * index.block <= len(index.cells)
     frame = frame_from_normal(normal)
     if left_handed:
         frame[[0, 1]] = frame[[1, 0]]
     section = slice_mesh(mesh, View4(frame=frame, mode="slice", slice_depth=depth), index=index)
+    assert 0 < index.last_candidates < 0.25 * len(mesh.cells)
     assert_clean_closed_surface(section)
     check_against_reference(mesh, section, frame, depth)
 
@@ -179,91 +178,65 @@ def turned(normal, axis, angle):
     return np.cos(angle) * normal + np.sin(angle) * u
 
 
-def test_turning_normal_interval_path_matches_the_reference():
-    """A head turning slowly (0.05 degrees per slice, then faster, 0.5 to 2.5 degrees): the
-    table of the slider's normal bounds the reach, widened, until the blocks take over; then
-    a far jump, and -n; every step gives the reference's triangles, caps and middles alike."""
+def test_turning_normal_band_path_matches_the_reference():
+    """A head turning slowly (0.05 degrees per slice, then faster, 0.5 to 2.5 degrees) after a
+    slider: every slice takes the band (no table is built for a normal that does not repeat),
+    then a far jump, and -n; every step gives the reference's triangles, caps and middles."""
     rng = np.random.default_rng(21)
     mesh = build("3-sphere", 5).primary
     index = SliceIndex(mesh)
     normal, axis = random_unit(rng), random_unit(rng)
     slice_hyperplane(mesh, normal, 0.5, index=index)
-    slice_hyperplane(mesh, normal, 0.5, index=index)  # a slider: the table for the walk's start
+    slice_hyperplane(mesh, normal, 0.5, index=index)  # a slider: its interval table
+    table = index._intervals
     step = np.radians(0.05)
     normals = [turned(normal, axis, i * step) for i in range(1, 25)]
     normals += [turned(normals[-1], axis, 10 * i * step) for i in range(1, 6)]
     jump = random_unit(rng)
-    normals += [jump, jump, turned(jump, axis, step), -turned(jump, axis, 2 * step)]
-    drifted = 0
+    normals += [jump, turned(jump, axis, step), -turned(jump, axis, 2 * step)]
     for i, n in enumerate(normals):
         depth = (0.88, -0.9, 0.6, 0.07)[i % 4]
-        frame = frame_from_normal(n)
-        table = index.__dict__.get("_intervals")
         section = slice_hyperplane(mesh, n, depth, index=index)
-        if index.last_candidates is not None and table[0] != n.tobytes():
-            drifted += 1  # served by another normal's table, widened
+        assert index._intervals is table  # the slider's table is kept, not rebuilt
+        if abs(depth) > 0.8:  # caps: the band's few cells
+            assert index.last_candidates < 0.25 * len(mesh.cells)
         assert_clean_closed_surface(section)
-        check_against_reference(mesh, section, frame, depth)
-    assert drifted >= 12  # the walk really took the widened-table path
+        check_against_reference(mesh, section, frame_from_normal(n), depth)
+    # back to the slider's normal: its table serves again (the band is not asked)
+    index.band_rows = None
+    section = slice_hyperplane(mesh, normal, 0.88, index=index)
+    assert index._intervals is table
+    check_against_reference(mesh, section, frame_from_normal(normal), 0.88)
 
 
-def test_long_slow_turn_rebuilds_the_table_and_stays_exact():
-    """A normal easing round slowly and steadily (a hand turning the slice) outlasts the
-    slider's table: once it has served a long drift, the table is rebuilt for the normal it lost
-    instead of leaving every later slice to the blocks; every slice still matches the reference.
-    """
-    rng = np.random.default_rng(33)
-    mesh = build("3-sphere", 5).primary
-    index = SliceIndex(mesh)
-    normal, axis = random_unit(rng), random_unit(rng)
-    slice_hyperplane(mesh, normal, 0.8, index=index)
-    slice_hyperplane(mesh, normal, 0.8, index=index)  # the slider's table
-    first = index.__dict__["_intervals"][6].copy()
-    built, on_blocks = [], 0
-    for i in range(1, 400):
-        n = turned(normal, axis, np.radians(0.1 * i))
-        section = slice_hyperplane(mesh, n, 0.8, index=index)
-        table_normal = index.__dict__["_intervals"][6]
-        if not np.array_equal(table_normal, built[-1] if built else first):
-            built.append(table_normal.copy())
-            assert np.array_equal(table_normal, n)  # rebuilt for the normal of this slice
-        on_blocks += index.last_candidates is None
-        if i % 40 == 0:
-            assert_clean_closed_surface(section)
-            check_against_reference(mesh, section, frame_from_normal(n), 0.8)
-    assert len(built) >= 2  # rebuilt more than once along the 40-degree turn
-    assert on_blocks < 100  # most slices came from a table, not the blocks
-
-
-def test_widened_candidates_hold_every_cut_cell():
-    """Along a turning walk (and after -n), the candidate rows include every cell whose corners
-    straddle the hyperplane: the exact bound misses none, at caps and in the middle."""
+def test_band_holds_every_cut_cell():
+    """For random normals (and -n) at caps, middles and just past the rim, the band's
+    candidate rows include every cell whose corners straddle or touch the hyperplane, each
+    once."""
     rng = np.random.default_rng(5)
     mesh = build("3-sphere", 6).primary
     index = SliceIndex(mesh)
-    normal, axis = random_unit(rng), random_unit(rng)
-    seen = mirrored = 0
-    index.interval_rows(normal, 0.2)
-    index.interval_rows(normal, 0.2)  # the table for the walk's start
+    seen = 0
     for i in range(40):
-        for j, depth in enumerate((0.93, -0.5, 0.01)):  # a new normal each call: no rebuild
-            n = turned(normal, axis, np.radians(0.01 * (3 * i + j))) * (1 if i < 30 else -1)
-            found = index.interval_rows(n, depth)
-            s = index.verts[index.cells] @ n - depth
+        n = random_unit(rng) * (1 if i < 30 else -1)
+        for depth in (0.93, -0.5, 0.01, 0.999, 1.0001):
+            rows, dots, _ = index.band_rows(n, depth)
+            assert np.array_equal(dots, index.verts @ n) or np.allclose(
+                dots, index.verts @ n, rtol=0, atol=1e-15)
+            s = dots[index.cells] - depth
             cut = np.flatnonzero((s.min(axis=1) <= 0) & (s.max(axis=1) >= 0))
-            if found is None or found[0] is None:
+            if rows is None:
                 continue
             seen += 1
-            mirrored += i >= 30
-            assert np.isin(cut, found[0]).all()
-    assert seen > 60
-    assert mirrored >= 10  # -n read the table of n, mirrored
+            assert len(np.unique(rows)) == len(rows)
+            assert np.isin(cut, rows).all()
+    assert seen > 150
 
 
 def test_turning_normal_with_vertices_on_the_hyperplane():
-    """Depths through vertices exactly (s == 0 for a corner) along a turning walk: the widened
-    table sends them to the exact general path, which matches slicing with a fresh index (no
-    table: the block path) triangle for triangle."""
+    """Depths through vertices exactly (s == 0 for a corner) along a turning walk: the band's
+    candidates go to the exact general path, which matches the plain pass over every cell
+    triangle for triangle."""
     rng = np.random.default_rng(9)
     mesh = build("3-sphere", 5).primary
     index = SliceIndex(mesh)
@@ -273,7 +246,7 @@ def test_turning_normal_with_vertices_on_the_hyperplane():
         vertex = mesh.vertices[rng.integers(len(mesh.vertices))]
         depth = float(vertex @ n)  # exactly on the plane (the same product the slicer uses)
         section = slice_hyperplane(mesh, n, depth, index=index)
-        plain = slice_hyperplane(mesh, n, depth, index=SliceIndex(mesh))
+        plain = slice_hyperplane(mesh, n, depth, index=SliceIndex(mesh, find_candidates=False))
         assert_clean_closed_surface(section)
         assert canonical(section.vertices[section.cells]) == canonical(
             plain.vertices[plain.cells])
