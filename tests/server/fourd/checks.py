@@ -39,4 +39,3 @@ def enclosed_volume(mesh) -> float:
 def surface_area(mesh) -> float:
     p = mesh.vertices[mesh.cells]
     return float(np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum() / 2)
-
