@@ -6,27 +6,17 @@ import cProfile
 import math
 import os
 import pstats
-import time
 
 import numpy as np
 
 from bench.results import results_dir, write_results
+from bench.timing import RoundRobin
 from server.fourd.refine import refine_section
 from server.fourd.shapes.gaussian import build_gaussian
 from server.fourd.slicing import slice_hyperplane, slice_index
 
 LEVEL = 0.5
 EXTENT = 2.0
-
-
-def best_ms(fn, repeats: int) -> tuple[float, object]:
-    """Best wall time of `repeats` calls in ms, and the last result."""
-    best, out = float("inf"), None
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best * 1e3, out
 
 
 def errors(vertices: np.ndarray, triangles: np.ndarray) -> tuple[float, float]:
@@ -93,12 +83,14 @@ def run(quick: bool) -> None:
 
     ours_grids = (4, 6, 8, 12, 16, 24, 32) if quick else (4, 6, 8, 12, 16, 24, 32, 48, 64)
     mc_grids = (8, 12, 16, 24, 32) if quick else (8, 12, 16, 24, 32, 48, 64, 96)
-    repeats = 9 if quick else 25
+    rounds = 4 if quick else 12
     frame = np.eye(4)
     results: dict[str, list[tuple]] = {"slice (BCC)": [], "slice (BCC), new normal": [],
                                        "slice (BCC) + refine": [], "slice (Kuhn)": [],
                                        "marching_cubes": []}
-    tilts = iter(np.random.default_rng(0).normal(scale=1e-9, size=(10**5, 4)))
+    tilts = iter(np.random.default_rng(0).normal(scale=1e-9, size=(2 * 10**5, 4)))
+    # every method at every grid timed in turn, round after round (see RoundRobin)
+    timer, sizes = RoundRobin(), {}
     meshes = {}
     for n in ours_grids:
         for method, lattice in (("slice (BCC)", "bcc"), ("slice (Kuhn)", "kuhn")):
@@ -106,38 +98,38 @@ def run(quick: bool) -> None:
             shape = build_gaussian(n, extent=EXTENT, lattice=lattice)
             mesh = shape.primary
             meshes[(n, lattice)] = shape
+            sizes[(method, n)] = (len(mesh.vertices), len(mesh.cells))
             slice_index(mesh)  # built once per mesh, reused by every depth
             for _ in range(2):  # the second slice along a normal builds its interval table
                 slice_hyperplane(mesh, [0, 0, 0, 1], LEVEL)
-            ms, section = best_ms(lambda m=mesh: slice_hyperplane(m, [0, 0, 0, 1], LEVEL),
-                                  repeats)
-            results[method].append((n, *errors(section.vertices, section.cells), ms,
-                                    len(section.cells), len(mesh.vertices), len(mesh.cells)))
+            timer.add((method, n), lambda m=mesh: slice_hyperplane(m, [0, 0, 0, 1], LEVEL))
             if lattice == "bcc":
                 # a distinct normal every call (w tilted by ~1e-9: the same section), so no
                 # per-normal interval table is ever built: the cost of a first slice
                 def tilted(m=mesh):
                     n = np.array([0.0, 0, 0, 1]) + next(tilts)
                     return slice_hyperplane(m, n / np.linalg.norm(n), LEVEL)
-                ms_c, cold = best_ms(tilted, repeats)
-                results["slice (BCC), new normal"].append(
-                    (n, *errors(cold.vertices, cold.cells), ms_c, len(cold.cells),
-                     len(mesh.vertices), len(mesh.cells)))
-                ms_r, refined = best_ms(lambda m=mesh, s=shape: refine_section(
-                    slice_hyperplane(m, [0, 0, 0, 1], LEVEL), s.implicit, frame, LEVEL),
-                    repeats)
-                results["slice (BCC) + refine"].append(
-                    (n, *errors(refined.vertices, refined.cells), ms_r, len(refined.cells),
-                     len(mesh.vertices), len(mesh.cells)))
+                timer.add(("slice (BCC), new normal", n), tilted)
+                sizes[("slice (BCC), new normal", n)] = sizes[(method, n)]
+                timer.add(("slice (BCC) + refine", n), lambda m=mesh, s=shape: refine_section(
+                    slice_hyperplane(m, [0, 0, 0, 1], LEVEL), s.implicit, frame, LEVEL))
+                sizes[("slice (BCC) + refine", n)] = sizes[(method, n)]
     for n in mc_grids:
         axis = np.linspace(-EXTENT, EXTENT, n + 1)
         x, y, z = np.meshgrid(axis, axis, axis, indexing="ij")
         volume = np.exp(-(x**2 + y**2 + z**2))
         h = 2 * EXTENT / n
-        ms_mc, (verts, faces, _, _) = best_ms(
-            lambda v=volume, h=h: marching_cubes(v, LEVEL, spacing=(h, h, h)), repeats)
-        results["marching_cubes"].append((n, *errors(verts - EXTENT, faces), ms_mc, len(faces),
-                                          volume.size, n**3))
+        timer.add(("marching_cubes", n),
+                  lambda v=volume, h=h: marching_cubes(v, LEVEL, spacing=(h, h, h)))
+        sizes[("marching_cubes", n)] = (volume.size, n**3)
+    timer.run(rounds)
+    for (method, n), out in timer.last.items():
+        if method == "marching_cubes":
+            verts, cells = out[0] - EXTENT, out[1]
+        else:
+            verts, cells = out.vertices, out.cells
+        results[method].append((n, *errors(verts, cells), timer.ms((method, n)), len(cells),
+                                *sizes[(method, n)]))
     rows = []
     for method, data in results.items():
         for n, e_v, e_s, ms, tris, samples, cells in data:
@@ -163,8 +155,10 @@ def run(quick: bool) -> None:
         "marching_cubes: skimage.measure.marching_cubes on the (n+1)^3 samples of the same "
         "field and box (sampling not timed, as the mesh build is not timed for the slice; "
         "its normals are computed, as refine's are)",
-        f"ms: best of {repeats} on a shared 2-core machine, one process; load average at the "
-        f"end of the run: {os.getloadavg()[0]:.2f}",
+        f"ms: best of every call over {rounds} rounds in which every method at every grid "
+        "is called in turn (a short one several times a round, ~4 ms' worth), so that a slow "
+        "spell of the shared 2-core machine falls on all alike; one process; load average "
+        f"at the end of the run: {os.getloadavg()[0]:.2f}",
     ]
     summary, best_rows = [], []
     for mc in results["marching_cubes"]:
@@ -212,43 +206,49 @@ def run(quick: bool) -> None:
         notes=["> 1: faster than marching_cubes at the same error (the depth-slider case: "
                "interval table built; the new-normal slice is in the equal-error table)",
                "see gaussian_vs_marching_cubes_overhead for what a small slice costs"])
-    _overhead(marching_cubes, meshes, frame, repeats, quick)
+    _overhead(marching_cubes, meshes, frame, rounds, quick)
     _chart(results)
 
 
-def _overhead(marching_cubes, meshes: dict, frame: np.ndarray, repeats: int,
+def _overhead(marching_cubes, meshes: dict, frame: np.ndarray, rounds: int,
               quick: bool) -> None:
     """Fixed per-call costs (tiny grids, an empty slice) and where a small slice's time goes."""
-    rows = []
     tiny = np.exp(-np.sum(np.stack(np.meshgrid(*[np.linspace(-2, 2, 3)] * 3, indexing="ij"))
                           ** 2, axis=0))
-    ms, _ = best_ms(lambda: marching_cubes(tiny, LEVEL), 4 * repeats)
-    rows.append(["marching_cubes, grid 2 (fixed cost)", ms])
     small = build_gaussian(2, extent=EXTENT)
     m2 = small.primary
     slice_index(m2)
     for _ in range(2):
         slice_hyperplane(m2, [0, 0, 0, 1], LEVEL)
-    ms, sec2 = best_ms(lambda: slice_hyperplane(m2, [0, 0, 0, 1], LEVEL), 4 * repeats)
-    rows.append([f"slice, BCC grid 2 ({len(sec2.vertices)} vertices; fixed cost)", ms])
     m8 = meshes[(8, "bcc")].primary
-    ms, _ = best_ms(lambda: slice_hyperplane(m8, [0, 0, 0, 1], 3.0), 4 * repeats)
-    rows.append(["slice, BCC grid 8, w = 3 (nothing cut)", ms])
-    ms, sec8 = best_ms(lambda: slice_hyperplane(m8, [0, 0, 0, 1], LEVEL), 4 * repeats)
-    rows.append([f"slice, BCC grid 8 ({len(sec8.vertices)} vertices)", ms])
-    ms, _ = best_ms(lambda: refine_section(sec2, small.implicit, frame, LEVEL), 4 * repeats)
-    rows.append([f"refine, {len(sec2.vertices)} vertices (fixed cost)", ms])
+    sec2 = slice_hyperplane(m2, [0, 0, 0, 1], LEVEL)
+    sec8 = slice_hyperplane(m8, [0, 0, 0, 1], LEVEL)
     shape8 = meshes[(8, "bcc")]
-    ms, _ = best_ms(lambda: refine_section(sec8, shape8.implicit, frame, LEVEL), 4 * repeats)
-    rows.append([f"refine, {len(sec8.vertices)} vertices (grid 8)", ms])
     implicit = shape8.implicit
     pts = np.random.default_rng(1).uniform(-1, 1, size=(4, len(sec8.vertices)))
-    ms, _ = best_ms(lambda: implicit.value_t(pts), 4 * repeats)
-    rows.append([f"one evaluation of the object's F, {len(sec8.vertices)} points", ms])
+    timer = RoundRobin()
+    cases = [
+        ("marching_cubes, grid 2 (fixed cost)", lambda: marching_cubes(tiny, LEVEL)),
+        (f"slice, BCC grid 2 ({len(sec2.vertices)} vertices; fixed cost)",
+         lambda: slice_hyperplane(m2, [0, 0, 0, 1], LEVEL)),
+        ("slice, BCC grid 8, w = 3 (nothing cut)", lambda: slice_hyperplane(m8, [0, 0, 0, 1], 3.0)),
+        (f"slice, BCC grid 8 ({len(sec8.vertices)} vertices)",
+         lambda: slice_hyperplane(m8, [0, 0, 0, 1], LEVEL)),
+        (f"refine, {len(sec2.vertices)} vertices (fixed cost)",
+         lambda: refine_section(sec2, small.implicit, frame, LEVEL)),
+        (f"refine, {len(sec8.vertices)} vertices (grid 8)",
+         lambda: refine_section(sec8, shape8.implicit, frame, LEVEL)),
+        (f"one evaluation of the object's F, {len(sec8.vertices)} points",
+         lambda: implicit.value_t(pts))]
+    for label, fn in cases:
+        timer.add(label, fn)
+    timer.run(rounds)
+    rows = [[label, timer.ms(label)] for label, _ in cases]
     stages = profile_stages(lambda: slice_hyperplane(m8, [0, 0, 0, 1], LEVEL),
                             200 if quick else 1000)
-    notes = ["ms: best of repeats; the profile shares are of cProfile's own-time total for a "
-             "grid-8 slice (a profiler inflates small calls, so shares, not times)"]
+    notes = ["ms: best of every call over rounds of all of them in turn; the profile shares "
+             "are of cProfile's own-time total for a grid-8 slice (a profiler inflates small "
+             "calls, so shares, not times)"]
     notes += [f"grid-8 slice: {name}: {calls:g} call(s) per slice, {share:.0%} of the time"
               for name, calls, share in stages]
     write_results("gaussian_vs_marching_cubes_overhead", ["what", "ms"], rows,
