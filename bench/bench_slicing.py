@@ -117,7 +117,8 @@ def run(quick: bool) -> None:
         plain = SliceIndex(sphere, find_candidates=False)  # every cell examined
         d = depth_cutting(sphere, 0.01)
         cases = [("3-sphere mid slice, every cell examined", 0.0, plain, "same"),
-                 ("3-sphere mid slice, a new normal (vertex band)", 0.0, index, "tilt"),
+                 ("3-sphere mid slice, a new normal (a thick band: cell blocks)", 0.0, index,
+                  "tilt"),
                  (f"1 % cut: 3-sphere at depth {d:.3f}, same normal each slice (a depth "
                   "slider: interval table)", d, index, "same"),
                  (f"1 % cut: 3-sphere at depth {d:.3f}, a new normal each slice, tilted 1e-9 "
@@ -187,7 +188,8 @@ def run(quick: bool) -> None:
                "whose corners the slice reads (the rest are never visited): with a depth "
                "slider's interval table (built the second time in a row a normal is used) "
                "nearly only the cut ones; for any other normal, the cells of the vertices "
-               "within an edge of the hyperplane on one side (the vertex band)",
+               "within an edge of the hyperplane on one side (the vertex band), or where that "
+               "band is thick the blocks of 32 cells whose bounding boxes reach the hyperplane",
                "'x faster' compares time per mesh cell with the full cut of the same size, "
                "timed in turn with each case (the full cut's best over those calls), so that "
                "both meet the same state of the shared machine",

@@ -24,7 +24,11 @@ the mesh's unique edges, the cells of each vertex and each vertex's reach (its l
 A cut cell has a vertex within its reach of the hyperplane on each side (every pair of a
 simplex's corners is an edge), so for any normal the cells of the vertices in that one-sided
 band hold every cut cell: one pass over the vertices and a gather of the band's cells, and the
-cells far from the hyperplane are never visited (`SliceIndex.band_rows`). When a slice uses
+cells far from the hyperplane are never visited (`SliceIndex.band_rows`). Where the band is
+thick (a slice through the middle), gathering its cells one by one costs more than reading
+whole blocks of Morton-consecutive cells, so the blocks are chosen by 4D bounding boxes per
+block of cells (a box's support interval [c . n - h . |n|, c . n + h . |n|] says whether the
+hyperplane can reach it; `SliceIndex.candidate_blocks`). When a slice uses
 the same normal as the one before (a depth slider), an interval table over the cells' extents
 along it (sorted lowest ends, largest extent) gives nearly exactly the cut cells by one binary
 search and one comparison, with no pass over the vertices; a frame seen twice in a row also
@@ -49,6 +53,8 @@ from server.fourd.view import View4
 log = logging.getLogger(__name__)
 
 LOCAL_EDGES = {k: list(itertools.combinations(range(k), 2)) for k in (2, 3, 4)}
+BLOCK = 32  # cells per block (Morton-consecutive), the unit a thick band is gathered in
+SUPER = 32  # blocks per super-block
 _CHUNK = 1 << 20
 # cells up to which a mesh's large-share slices still take the candidates' path (cheaper per
 # call than the full pass's, which pays off only for many cells)
@@ -156,7 +162,8 @@ def _cell_measure_sq(p: np.ndarray) -> np.ndarray:
 
 class SliceIndex:
     """Per-mesh slicing acceleration: cells and vertices in Morton order, unique edges, the
-    vertex -> cells table with every vertex's reach, and a depth slider's interval table.
+    vertex -> cells table with every vertex's reach, per-block 4D boxes, and a depth slider's
+    interval table.
 
     Built once per mesh (`slice_index(mesh)` caches it); valid for every hyperplane. With
     `find_candidates=False` every slice examines every cell (the plain pass: a reference for
@@ -203,7 +210,21 @@ class SliceIndex:
             cells = np.ascontiguousarray(cells[order])
         del centroids
         m = len(cells)
-        self.cells = cells
+        # block-major copy, the last block padded with cells on vertex 0 alone (all corners on
+        # one side: never cut): candidate blocks are gathered whole, as rows of width * k ids
+        # (width: the cells in a block, a block larger than the mesh holds all of them)
+        self.block = BLOCK
+        self.block_width = width = max(1, min(BLOCK, m))
+        padded = np.zeros((-(-m // width) * width, k), dtype=cells.dtype)
+        padded[:m] = cells
+        self.block_cells = padded.reshape(-1, width * k)
+        self.cells = padded[:m]
+        if m:
+            self.blocks = _Boxes(verts, cells, BLOCK)
+            self.supers = _Boxes(verts, cells, BLOCK * SUPER)
+            self.blocks_by_super = self.blocks.by_group(SUPER)
+        else:
+            self.blocks = self.supers = self.blocks_by_super = None
         self.scale = float(np.abs(verts).max()) if len(verts) else 1.0
         if k >= 2 and m:
             pairs = np.array(LOCAL_EDGES[k])
@@ -292,8 +313,10 @@ class SliceIndex:
         count = self.vertex_start.take(band + 1, mode="clip")
         count -= start
         total = int(count.sum())
-        if total > len(self.cells) and len(self.cells) > _SMALL:
-            return None, dots, on_plane  # a large share (cells counted up to 4 times): all
+        if 8 * total > len(self.cells) and len(self.cells) > _SMALL:
+            # a thick band (cells counted up to four times): gathering its cells one by one
+            # costs more than the blocks that hold them (`candidate_blocks`)
+            return None, dots, on_plane
         # the band's runs of vertex_cells, concatenated: run i's offset repeated, plus a count
         ends = np.cumsum(count)
         start -= ends
@@ -353,6 +376,29 @@ class SliceIndex:
         extent = float((hi - lo).max(initial=0.0))
         order = np.argsort(lo)  # any order of ties will do (introsort: ~4x a stable sort)
         return key, dots, lo[order], hi[order], order, extent, np.sort(dots)
+
+    def candidate_blocks(self, normal: np.ndarray, depth: float) -> np.ndarray | None:
+        """Blocks (of `block` consecutive cells) the hyperplane can reach (None: every block).
+
+        Two levels: super-blocks of SUPER blocks first, then the blocks inside those hit.
+        """
+        if not len(self.cells):
+            return np.zeros(0, dtype=np.int64)
+        tol = 1e-9 * (abs(depth) + self.scale)
+        n_blocks = self.blocks.count
+        # very few blocks: test them all at once, skipping the super-block level
+        supers = self.supers.reached(normal, depth, tol) if n_blocks > 2 * SUPER else None
+        if supers is None or len(supers) == self.supers.count:
+            blocks = self.blocks.reached(normal, depth, tol)
+        else:  # the blocks of the super-blocks hit, gathered whole (super-major copy)
+            groups = np.take(self.blocks_by_super, supers, axis=0, mode="clip")
+            hit = _reached(normal, depth, tol, groups[:, :, :6], groups[:, :, 6])
+            blocks = np.take(supers, hit // SUPER, mode="clip")
+            blocks *= SUPER
+            blocks += hit % SUPER
+        if len(blocks) == n_blocks:
+            return None
+        return blocks
 
     def frame_map(self, frame: np.ndarray) -> np.ndarray:
         """The matrix taking a `packed` row (position, normal, scalars in 4D) to the frame's
@@ -427,6 +473,84 @@ class _Scratch:
             buf = np.empty(size, dtype=dtype)
             self.buffers[name] = buf
         return buf[:size].reshape(shape)
+
+
+class _Boxes:
+    """Axis-aligned and oriented 4D bounding boxes of consecutive groups of cells.
+
+    The oriented boxes use each group's principal axes: a patch of a curved 3-manifold is thin
+    across itself, which an axis-aligned box does not see. Both are conservative, so a group is
+    reachable only if both boxes' support intervals along n contain the depth. The per-group
+    vectors (AABB centre, OBB centre, the OBB's four half-axes) are stored coordinate-major,
+    (4, 6, groups), so one matrix product gives every support value as contiguous rows.
+    """
+
+    def __init__(self, verts: np.ndarray, cells: np.ndarray, size: int) -> None:
+        m = len(cells)
+        nb = -(-m // size)
+        self.count = nb
+        self.vectors = np.empty((4, 6, nb))
+        self.aabb_half = np.empty((4, nb))
+        per_chunk = max(1, (1 << 18) // size)  # groups per pass: bounded temporary memory
+        for g0 in range(0, nb, per_chunk):
+            g1 = min(nb, g0 + per_chunk)
+            corners = verts[cells[g0 * size:g1 * size]]
+            full = len(corners) // size
+            if full:
+                self._fill(slice(g0, g0 + full), corners[:full * size].reshape(full, -1, 4))
+            if g0 + full < g1:  # the last group, short (never padded: a block may exceed m)
+                self._fill(slice(g0 + full, g1), corners[full * size:].reshape(1, -1, 4))
+
+    def _fill(self, sel: slice, pts: np.ndarray) -> None:
+        bmin, bmax = pts.min(axis=1), pts.max(axis=1)
+        self.vectors[:, 0, sel] = ((bmin + bmax) / 2).T
+        self.aabb_half[:, sel] = ((bmax - bmin) / 2).T
+        mean = pts.mean(axis=1)
+        centred = pts - mean[:, None]
+        _, axes = np.linalg.eigh(np.einsum("bpi,bpj->bij", centred, centred))
+        local = np.einsum("bpi,bij->bpj", centred, axes)
+        lo, hi = local.min(axis=1), local.max(axis=1)
+        axis_rows = np.swapaxes(axes, 1, 2)  # rows are the axes
+        self.vectors[:, 1, sel] = (mean + np.einsum("bj,bjd->bd", (lo + hi) / 2, axis_rows)).T
+        half_axes = axis_rows * ((hi - lo) / 2)[:, :, None]  # (groups, axis, coordinate)
+        self.vectors[:, 2:, sel] = np.transpose(half_axes, (2, 1, 0))
+
+    def by_group(self, size: int) -> np.ndarray:
+        """The boxes as (ceil(count / size), 4, 7, size): per run of `size` consecutive groups,
+        the six vectors and the AABB half-extents, so a run is gathered as one contiguous row.
+        Padding groups have NaN vectors: no hyperplane reaches them."""
+        n_runs = -(-self.count // size)
+        out = np.full((4, 7, n_runs * size), np.nan)
+        out[:, :6, :self.count] = self.vectors
+        out[:, 6, :self.count] = self.aabb_half
+        return np.ascontiguousarray(out.reshape(4, 7, n_runs, size).transpose(2, 0, 1, 3))
+
+    def reached(self, normal: np.ndarray, depth: float, tol: float) -> np.ndarray:
+        """Indices of the groups n . x = depth can reach."""
+        return _reached(normal, depth, tol, self.vectors, self.aabb_half)
+
+
+def _reached(normal: np.ndarray, depth: float, tol: float, vectors: np.ndarray,
+             half: np.ndarray) -> np.ndarray:
+    """Flat indices of the boxes n . x = depth can reach, from their vectors and AABB
+    half-extents (see `_Boxes`): (4, 6, g) and (4, g), or runs of them (k, 4, 6, g), (k, 4, g).
+    """
+    if vectors.ndim == 3:
+        support = dot_columns(normal, vectors.reshape(4, -1)).reshape(6, -1)
+        reach = dot_columns(np.abs(normal), half)
+    else:
+        support = np.einsum("i,kijg->jkg", normal, vectors)
+        reach = np.einsum("i,kig->kg", np.abs(normal), half)
+    support[:2] -= depth
+    np.abs(support, out=support)
+    reach += tol
+    ok = support[0] <= reach
+    oreach = support[2] + support[3]
+    oreach += support[4]
+    oreach += support[5]
+    oreach += tol
+    ok &= support[1] <= oreach
+    return np.flatnonzero(ok)
 
 
 def _nonzero(mask: np.ndarray) -> np.ndarray:
@@ -587,26 +711,37 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
         raise GeometryError("the slice index was built for another mesh")
     verts = index.verts  # the index's (Morton) vertex order; cells and edges index into it
     # a slider's normal: its interval table (tetrahedra); any other: the vertices' band
-    rows = dots = found = None
+    rows = dots = found = blocks = None
     near = True
     if index.find_candidates:
         found = index.interval_rows(normal, depth) if k == 4 else None
         rows, dots, near = found or index.band_rows(normal, depth)
+        if rows is None and found is None:  # a thick band: the blocks that can hold its cells
+            blocks = index.candidate_blocks(normal, depth)
+            if blocks is not None and 4 * len(blocks) * index.block > len(index.cells):
+                blocks = None  # a large share: classifying every cell costs less
     if rows is not None and 4 * len(rows) > len(index.cells) and len(index.cells) > _SMALL:
         rows = None  # gathering a large share of the cells costs more than classifying
-    index.last_candidates = None if rows is None else len(rows)
+    index.last_candidates = len(rows) if rows is not None else \
+        None if blocks is None else len(blocks) * index.block
     # |s| below the rounding error of the dot product means "on the hyperplane": snapping it
     # to 0 welds the cut at the vertex instead of leaving a cut point an ulp away from it
     snap = _SNAP * (abs(depth) + index.scale)
     if k == 4:
-        if rows is None:
+        if rows is None and blocks is None:
             fast = _slice_tets(mesh, index, frame, depth, snap, int(left_handed))
             if fast is not None:
                 return fast
         elif not near:  # no vertex near the hyperplane: the candidates' fast path
+            if blocks is not None:
+                rows = (index.block_cells.take(blocks, axis=0, mode="clip").reshape(-1, 4),
+                        blocks)
             # the band's candidates are about half cut, the interval table's nearly all
             return _slice_tet_subset(mesh, index, frame, depth, int(left_handed), rows, dots,
                                      compact=found is None)
+    if blocks is not None:
+        rows = (blocks[:, None] * index.block + np.arange(index.block)).ravel()
+        rows = rows[rows < len(index.cells)]
     # the general path: any cell size, vertices on the hyperplane
     # np.take: row gathers several times faster than fancy indexing
     cells = index.cells if rows is None else np.take(index.cells, rows, axis=0)
@@ -854,11 +989,12 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
 
 
 def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
-                      flip: int, rows: np.ndarray, dots: np.ndarray, compact: bool = False
-                      ) -> Mesh3:
-    """Tetrahedra of the candidate cell `rows`, none with a vertex near the hyperplane (the
-    general path handles those exactly); `dots`: every vertex's n . p; `compact`: keep only
-    the cut candidates before the tables (worth it when many are not cut).
+                      flip: int, rows: np.ndarray | tuple[np.ndarray, np.ndarray],
+                      dots: np.ndarray, compact: bool = False) -> Mesh3:
+    """Tetrahedra of the candidate cell `rows` (or, as (their corners, blocks), whole blocks
+    of cells), none with a vertex near the hyperplane (the general path handles those
+    exactly); `dots`: every vertex's n . p; `compact`: keep only the cut candidates before the
+    tables (worth it when many are not cut; always done for blocks).
 
     The small-slice path, where per-call overhead rules: the candidates are nearly all cut
     (the interval table's or the band's), so every one gets a case code from its four sign
@@ -866,15 +1002,26 @@ def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: 
     points interpolate one packed row per edge end (position, normal, scalars) in 4D, mapped
     into the frame by one product.
     """
-    if not len(rows):
+    if isinstance(rows, tuple):  # whole blocks: padding cells are never cut
+        corner_ids, blocks = rows
+    else:
+        corner_ids, blocks = index.cells.take(rows, axis=0, mode="clip"), None
+    if not len(corner_ids):
         return _empty(mesh, 3)
-    sc = dots.take(index.cells.take(rows, axis=0, mode="clip"), mode="clip")
+    sc = dots.take(corner_ids, mode="clip")
     sc -= depth
     # four 0/1 sign bytes as one little-endian word; the multiply gathers bit i of the sign
     # pattern into bit 24 + i without carries
-    code = np.greater(sc, 0).view(np.uint32).reshape(len(rows)) * np.uint32(0x01020408)
+    code = np.greater(sc, 0).view(np.uint32).reshape(len(sc)) * np.uint32(0x01020408)
     code >>= np.uint32(24)
-    if compact:
+    if blocks is not None:
+        cut = _nonzero(TET_COUNT_U8.take(code, mode="clip"))
+        code = code.take(cut, mode="clip")
+        width = index.block_width
+        rows = blocks.take(cut // width, mode="clip")
+        rows *= index.block
+        rows += cut % width
+    elif compact:
         cut = _nonzero(TET_COUNT_U8.take(code, mode="clip"))
         code, rows = code.take(cut, mode="clip"), rows.take(cut, mode="clip")
     # flat positions in cell_edges (6 * row + the case's local edges), both triangles per

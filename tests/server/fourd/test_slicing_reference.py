@@ -140,12 +140,13 @@ def test_every_candidate_path_matches_the_reference(plain):
 @pytest.mark.parametrize("seed", [7, 8])
 @pytest.mark.parametrize("left_handed", [False, True])
 def test_band_path_matches_the_reference(seed, left_handed):
-    """A cap cut along a new normal takes the band's few candidate cells; both windings."""
+    """A thin cap cut along a new normal takes the band's few candidate cells; both
+    windings."""
     rng = np.random.default_rng(seed + left_handed)
     mesh = build("3-sphere", 5).primary
     index = SliceIndex(mesh)
     normal = random_unit(rng)
-    depth = 0.85
+    depth = 0.92
     frame = frame_from_normal(normal)
     if left_handed:
         frame[[0, 1]] = frame[[1, 0]]
@@ -209,28 +210,32 @@ def test_turning_normal_band_path_matches_the_reference():
     check_against_reference(mesh, section, frame_from_normal(normal), 0.88)
 
 
-def test_band_holds_every_cut_cell():
-    """For random normals (and -n) at caps, middles and just past the rim, the band's
-    candidate rows include every cell whose corners straddle or touch the hyperplane, each
-    once."""
+def test_band_and_blocks_hold_every_cut_cell():
+    """For random normals (and -n) at caps, middles and just past the rim, the candidates
+    include every cell whose corners straddle or touch the hyperplane: the band's rows (each
+    once) where it is thin, the blocks' cells where it is thick."""
     rng = np.random.default_rng(5)
     mesh = build("3-sphere", 6).primary
     index = SliceIndex(mesh)
-    seen = 0
+    thin = thick = 0
     for i in range(40):
         n = random_unit(rng) * (1 if i < 30 else -1)
         for depth in (0.93, -0.5, 0.01, 0.999, 1.0001):
             rows, dots, _ = index.band_rows(n, depth)
-            assert np.array_equal(dots, index.verts @ n) or np.allclose(
-                dots, index.verts @ n, rtol=0, atol=1e-15)
+            assert np.allclose(dots, index.verts @ n, rtol=0, atol=1e-15)
             s = dots[index.cells] - depth
             cut = np.flatnonzero((s.min(axis=1) <= 0) & (s.max(axis=1) >= 0))
             if rows is None:
+                thick += 1
+                blocks = index.candidate_blocks(n, depth)
+                if blocks is not None:
+                    rows = (blocks[:, None] * index.block + np.arange(index.block)).ravel()
+                    assert np.isin(cut, rows).all()
                 continue
-            seen += 1
+            thin += 1
             assert len(np.unique(rows)) == len(rows)
             assert np.isin(cut, rows).all()
-    assert seen > 150
+    assert thin > 100 and thick > 60
 
 
 def test_turning_normal_with_vertices_on_the_hyperplane():
