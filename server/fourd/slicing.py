@@ -327,8 +327,9 @@ class SliceIndex:
         # each cell once: the first of its occurrences (a scatter of positions, read back)
         scratch = self.take_scratch()
         seen = scratch.get("band", (len(self.cells),), self.vertex_cells.dtype)
-        order = _ARANGE.get(total)
-        seen[cand] = order  # total <= 4 max(cells, _SMALL): the positions fit its dtype
+        # positions in the cells' dtype (no cast per element): total <= 4 max(cells, _SMALL)
+        order = (_ARANGE if seen.dtype == np.int64 else _ARANGE32).get(total)
+        seen[cand] = order
         rows = cand.compress(seen.take(cand, mode="clip") == order)
         self.give_scratch(scratch)
         return rows, dots, on_plane
@@ -563,19 +564,21 @@ class _Aranges:
     """np.arange(n) as a view of one cached array that grows as needed (a fresh arange per
     call is a call and an allocation on every small slice)."""
 
-    def __init__(self) -> None:
-        self.values = np.arange(1 << 12)
+    def __init__(self, dtype: type = np.int64) -> None:
+        self.dtype = dtype
+        self.values = np.arange(1 << 12, dtype=dtype)
         self.values.flags.writeable = False
 
     def get(self, n: int) -> np.ndarray:
         """A read-only view of 0, 1, ..., n - 1."""
         if n > len(self.values):
-            self.values = np.arange(max(n, 2 * len(self.values)))
+            self.values = np.arange(max(n, 2 * len(self.values)), dtype=self.dtype)
             self.values.flags.writeable = False
         return self.values[:n]
 
 
 _ARANGE = _Aranges()
+_ARANGE32 = _Aranges(np.int32)
 _FEW = 1 << 15  # cut cells up to which the fast path builds triangles in one table pass
 
 
