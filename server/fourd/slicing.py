@@ -60,6 +60,8 @@ _CHUNK = 1 << 20
 # call than the full pass's, which pays off only for many cells)
 _SMALL = 4096
 _SNAP = 64 * np.finfo(np.float64).eps
+
+
 def _edge_id(k: int, a: int, b: int) -> int:
     return LOCAL_EDGES[k].index((min(a, b), max(a, b)))
 
@@ -257,8 +259,8 @@ class SliceIndex:
         self._mapped_key: bytes | None = None
         self._mapped: np.ndarray | None = None
         self.slice_name = f"{mesh.name} slice"
-        # how many candidate rows the last tetrahedron slice examined (None: every cell), for
-        # benchmarks and diagnostics
+        # how many candidate cells the last slice examined (None: every cell), for benchmarks
+        # and diagnostics
         self.last_candidates: int | None = None
 
     def _build_band(self, cells: np.ndarray) -> None:
@@ -286,9 +288,9 @@ class SliceIndex:
 
     def band_rows(self, normal: np.ndarray, depth: float
                   ) -> tuple[np.ndarray | None, np.ndarray, bool]:
-        """(the rows of every cell n . x = depth can cut (None: a large share, take every
-        cell), every vertex's n . p, whether a vertex lies within the snap threshold of the
-        hyperplane) for any normal, from the vertices near the hyperplane.
+        """(the rows of every cell n . x = depth can cut (None: a thick band, left to
+        `candidate_blocks`), every vertex's n . p, whether a vertex lies within the snap
+        threshold of the hyperplane) for any normal, from the vertices near the hyperplane.
 
         A cut cell has a vertex u below the hyperplane and one v on or above it; u and v share
         an edge (every pair of a simplex's corners does), so 0 <= s_v <= s_v - s_u <=
@@ -579,6 +581,7 @@ class _Aranges:
 
 _ARANGE = _Aranges()
 _ARANGE32 = _Aranges(np.int32)
+
 _FEW = 1 << 15  # cut cells up to which the fast path builds triangles in one table pass
 
 
@@ -713,7 +716,8 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     if index.mesh is not mesh:
         raise GeometryError("the slice index was built for another mesh")
     verts = index.verts  # the index's (Morton) vertex order; cells and edges index into it
-    # a slider's normal: its interval table (tetrahedra); any other: the vertices' band
+    # a slider's normal: its interval table (tetrahedra); any other: the vertices' band, or
+    # where that is thick the cell blocks
     rows = dots = found = blocks = None
     near = True
     if index.find_candidates:
@@ -732,7 +736,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     snap = _SNAP * (abs(depth) + index.scale)
     if k == 4:
         if rows is None and blocks is None:
-            fast = _slice_tets(mesh, index, frame, depth, snap, int(left_handed))
+            fast = _slice_tets(mesh, index, frame, depth, snap, int(left_handed), dots)
             if fast is not None:
                 return fast
         elif not near:  # no vertex near the hyperplane: the candidates' fast path
@@ -858,24 +862,25 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
 
 
 def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float, snap: float,
-                flip: int) -> Mesh3 | None:
+                flip: int, dots: np.ndarray | None = None) -> Mesh3 | None:
     """Every tetrahedron in generic position: the fast path for large cuts (None if a vertex
-    lies on the hyperplane, which the general path handles exactly).
+    lies on the hyperplane, which the general path handles exactly); `dots`: every vertex's
+    n . p when a candidate finder has it already.
 
     With no vertex on the hyperplane every cut point lies inside a cut edge, so the welded
     output vertices are the cut edges themselves, numbered in edge order by one pass over the
-    mesh's edge table. Triangles come
-    from each cell's sign pattern through tables of local edges, the two-triangle and
-    one-triangle cases apart (no compaction pass). Temporaries live in reused scratch buffers
-    and gathers are clipped np.takes (indices are valid by construction), which skips numpy's
-    bounds check and output buffering: large slices are dominated by page faults otherwise.
+    mesh's edge table. Triangles come from each cell's sign pattern through tables of local
+    edges, the two-triangle and one-triangle cases apart (no compaction pass). Temporaries
+    live in reused scratch buffers and gathers are clipped np.takes (indices are valid by
+    construction), which skips numpy's bounds check and output buffering: large slices are
+    dominated by page faults otherwise.
     """
     scratch = index.take_scratch()
     try:
         verts, normal = index.verts, frame[3]
         n_edges = len(index.edge_a)
         # every vertex by one contiguous product (about 1 ns each)
-        s_all, close = _signed_distance_all(index, normal, depth, snap)
+        s_all, close = _signed_distance_all(index, normal, depth, snap, dots)
         if close and not s_all.all():
             return None
         pos_v = (s_all > 0).view(np.uint8)
@@ -999,11 +1004,11 @@ def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: 
     exactly); `dots`: every vertex's n . p; `compact`: keep only the cut candidates before the
     tables (worth it when many are not cut; always done for blocks).
 
-    The small-slice path, where per-call overhead rules: the candidates are nearly all cut
-    (the interval table's or the band's), so every one gets a case code from its four sign
-    bytes read as one word and the tables' absent triangles are compressed away; the cut
+    The small-slice path, where per-call overhead rules: every candidate gets a case code from
+    its four sign bytes read as one word, the uncut ones are dropped (unless nearly all are cut,
+    as the interval table's are) and the tables' absent triangles compressed away; the cut
     points interpolate one packed row per edge end (position, normal, scalars) in 4D, mapped
-    into the frame by one product.
+    into the frame by one product (none for a frame whose rows are kept mapped).
     """
     if isinstance(rows, tuple):  # whole blocks: padding cells are never cut
         corner_ids, blocks = rows
