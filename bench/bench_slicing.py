@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import itertools
 import os
 import statistics
@@ -105,7 +106,8 @@ def run(quick: bool) -> None:
             return slice_hyperplane(s, [0, 0, 0, 1], 0.0, index=ix)
 
         all_best, all_med, out = timed(full, repeats)
-        rows.append([len(slab.cells), "full cut: every cell cut (2 triangles each)", 1.0, 1.0,
+        rows.append([len(slab.cells), "full cut: every cell cut (2 triangles each)",
+                     slab_index.last_finder, 1.0, 1.0,
                      all_best * 1e3, all_med * 1e3, len(slab.cells) / all_best, len(out.cells),
                      slab_build, 1.0])
         sphere = build("3-sphere", max(1, round((size / 48) ** (1 / 3)))).primary
@@ -117,16 +119,15 @@ def run(quick: bool) -> None:
         plain = SliceIndex(sphere, find_candidates=False)  # every cell examined
         d = depth_cutting(sphere, 0.01)
         cases = [("3-sphere mid slice, every cell examined", 0.0, plain, "same"),
-                 ("3-sphere mid slice, a new normal (a thick band: cell blocks)", 0.0, index,
-                  "tilt"),
+                 ("3-sphere mid slice, a new normal each slice", 0.0, index, "tilt"),
                  (f"1 % cut: 3-sphere at depth {d:.3f}, same normal each slice (a depth "
                   "slider: interval table)", d, index, "same"),
                  (f"1 % cut: 3-sphere at depth {d:.3f}, a new normal each slice, tilted 1e-9 "
-                  "(vertex band)", d, index, "tilt"),
-                 (f"1 % cut: 3-sphere at depth {d:.3f}, a random normal each slice (vertex "
-                  "band)", d, index, "random")]
+                  "(a still head)", d, index, "tilt"),
+                 (f"1 % cut: 3-sphere at depth {d:.3f}, a random normal each slice", d,
+                  index, "random")]
         cases += [(f"1 % cut: 3-sphere at depth {d:.3f}, normal turning {turn} degrees per "
-                   "slice from a slider's (vertex band)", d, index, turn)
+                   "slice from a slider's", d, index, turn)
                   for turn in (0.5, 0.2, 0.05)]
         for label, depth, ix, how in cases:
             if how == "same":
@@ -157,6 +158,7 @@ def run(quick: bool) -> None:
                 # slice's best, then their mean is 'best ms' (what a frame costs along the walk)
                 # and the median of every slice 'median ms'; a full cut every 24 slices
                 times, visits, fulls = np.empty((walks, walk_slices)), [], []
+                finders: collections.Counter = collections.Counter()
                 for w in range(walks):
                     call = walker(sphere, depth, how)
                     for i in range(walk_slices):
@@ -167,19 +169,24 @@ def run(quick: bool) -> None:
                         times[w, i] = time.perf_counter() - t
                         visits.append(m if call.index.last_candidates is None
                                       else call.index.last_candidates)
+                        finders[call.index.last_finder] += 1
                 best, med = float(times.min(axis=0).mean()), float(np.median(times))
                 full_best, visited = min(fulls), statistics.fmean(visits) / m
+                finder = ", ".join(f"{name} {count / sum(finders.values()):.0%}"
+                                   for name, count in finders.most_common())
             else:
                 # a short case gets many calls per full cut (its best needs them)
                 per_round = max(1, min(40, int(0.02 / max(timed(call, 3)[0], 1e-6))))
                 best, med, full_best, out = interleaved(call, full, repeats, per_round)
                 visited = 1.0 if ix.last_candidates is None else ix.last_candidates / m
-            rows.append([m, label, cut, visited, best * 1e3, med * 1e3, m / best,
+                finder = ix.last_finder
+            rows.append([m, label, finder, cut, visited, best * 1e3, med * 1e3, m / best,
                          len(out.cells), build_s,
                          (full_best / len(slab.cells)) / (best / m)])
     write_results(
         "slicing",
-        ["tetrahedra", "case", "cut", "examined", "best ms", "median ms", "tets/s",
+        ["tetrahedra", "case", "candidates from", "cut", "examined", "best ms", "median ms",
+         "tets/s",
          "triangles out", "index build s", "x faster than full cut"],
         rows,
         title="Slicing throughput (tetrahedra per second of mesh size, one process)",
@@ -187,9 +194,12 @@ def run(quick: bool) -> None:
                "'cut' = fraction of cells the hyperplane crosses; 'examined' = fraction of cells "
                "whose corners the slice reads (the rest are never visited): with a depth "
                "slider's interval table (built the second time in a row a normal is used) "
-               "nearly only the cut ones; for any other normal, the cells of the vertices "
-               "within an edge of the hyperplane on one side (the vertex band), or where that "
-               "band is thick the blocks of 32 cells whose bounding boxes reach the hyperplane",
+               "nearly only the cut ones; for a normal near that one, its window widened by "
+               "the tilt ('drifted table'); for any other, the cells of the vertices within an "
+               "edge of the hyperplane on one side ('band'), or where that band is thick the "
+               "blocks of 32 cells whose bounding boxes reach the hyperplane ('blocks')",
+               "'candidates from': the finder of the case's last slice (turning rows: the share "
+               "of the walk's slices each served)",
                "'x faster' compares time per mesh cell with the full cut of the same size, "
                "timed in turn with each case (the full cut's best over those calls), so that "
                "both meet the same state of the shared machine",

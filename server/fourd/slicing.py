@@ -31,9 +31,12 @@ block of cells (a box's support interval [c . n - h . |n|, c . n + h . |n|] says
 hyperplane can reach it; `SliceIndex.candidate_blocks`). When a slice uses
 the same normal as the one before (a depth slider), an interval table over the cells' extents
 along it (sorted lowest ends, largest extent) gives nearly exactly the cut cells by one binary
-search and one comparison, with no pass over the vertices; a frame seen twice in a row also
-keeps the vertices' rows mapped into it, so the slider's slices skip that product. Welding uses
-the unique edge list and a scatter table, not a sort.
+search and one comparison, with no pass over the vertices. A normal turned a little from the
+table's (a still head's jitter, a slow turn) reuses it with the window shifted and widened by
+a bound on how far any vertex's n . p can have moved (a superset of the cut cells, which the
+exact test sorts out) until the band costs less. A frame seen twice in a row also keeps the
+vertices' rows mapped into it, so the slider's slices skip that product. Welding uses the
+unique edge list and a scatter table, not a sort.
 """
 
 from __future__ import annotations
@@ -60,6 +63,10 @@ _CHUNK = 1 << 20
 # call than the full pass's, which pays off only for many cells)
 _SMALL = 4096
 _SNAP = 64 * np.finfo(np.float64).eps
+# a widened window (see `SliceIndex.interval_rows`) is used while it spans at most this many
+# times the cells of the unwidened one (plus a few): beyond that the band costs less (measured:
+# a still head's window saves 15-35 % of a band slice; at 1.25 times it already costs more)
+_LOOSE = 1.1
 
 
 def _edge_id(k: int, a: int, b: int) -> int:
@@ -259,9 +266,11 @@ class SliceIndex:
         self._mapped_key: bytes | None = None
         self._mapped: np.ndarray | None = None
         self.slice_name = f"{mesh.name} slice"
-        # how many candidate cells the last slice examined (None: every cell), for benchmarks
+        # how many candidate cells the last slice examined (None: every cell) and which finder
+        # gave them ('table', 'drifted table', 'band', 'blocks', 'every cell'), for benchmarks
         # and diagnostics
         self.last_candidates: int | None = None
+        self.last_finder = "every cell"
 
     def _build_band(self, cells: np.ndarray) -> None:
         """The vertex -> cells table and every vertex's reach (its longest edge) for
@@ -285,6 +294,8 @@ class SliceIndex:
         self.reach = reach * (1 + 1e-6) + 1e-12 * self.scale
         self.centre = (self.verts.min(axis=0) + self.verts.max(axis=0)) / 2 if n_vert \
             else np.zeros(4)
+        off = self.verts - self.centre
+        self.radius = float(np.sqrt(np.einsum("ij,ij->i", off, off).max(initial=0.0)))
 
     def band_rows(self, normal: np.ndarray, depth: float
                   ) -> tuple[np.ndarray | None, np.ndarray, bool]:
@@ -334,36 +345,91 @@ class SliceIndex:
         seen[cand] = order
         rows = cand.compress(seen.take(cand, mode="clip") == order)
         self.give_scratch(scratch)
+        self.last_finder = "band"
         return rows, dots, on_plane
 
     def interval_rows(self, normal: np.ndarray, depth: float
-                      ) -> tuple[np.ndarray | None, np.ndarray, bool] | None:
+                      ) -> tuple[np.ndarray | None, np.ndarray | None, bool] | None:
         """(cell rows the hyperplane can reach (None: a large share, take every cell), every
-        vertex's n . p, whether a vertex may lie on it (within the snap threshold)) from the
-        interval table of `normal`, or None when it has none.
+        vertex's n . p (None: not known), whether a vertex may lie on it (within the snap
+        threshold)) from the interval table of `normal` or of a nearby normal, or None when
+        there is none that helps.
 
-        The table (cells sorted by their lowest n . p, with the largest extent) is built the
+        The table (cells sorted by their lowest n0 . p, with the largest extent) is built the
         second time in a row a slice uses the same normal (a depth slider): one binary search
         and one comparison then give nearly exactly the cut cells, with no pass over the
-        vertices. Any other normal is left to `band_rows`.
+        vertices. For a new normal n near n0 (a still head's frame jittering, a slow turn) it
+        still bounds the reach: n . p - n0 . p = (n - n0) . c + (n - n0) . (p - c), the last
+        term at most |n - n0| R (R: the vertices' radius about their box centre c), so the
+        cells the hyperplane can cut are those whose interval, shifted and widened by that
+        much, holds the depth (a superset, with every vertex's n . p by one product). Once the
+        window spans more than _LOOSE times the unwidened one the band takes over (a rebuild
+        for a turning normal would not pay for itself: 4 ms at 10^5 cells, 60 ms at 10^6, each
+        about 10-15 band slices, against the few tight slices it would serve). -n reads the
+        table mirrored.
         """
         key = normal.tobytes()
         table = self._intervals
+        last, self._last_key = self._last_key, key
+        if table is not None and table[0] != key:
+            found = self._drifted_rows(table, normal, depth)
+            if found is not None:
+                return found
         if table is None or table[0] != key:
-            last, self._last_key = self._last_key, key
             if last != key:
                 return None  # a normal not seen twice in a row: no build (it may not repeat)
             table = self._intervals = self._interval_table(normal, key)
-        _, dots, lo, hi, order, extent, sorted_dots = table
+        _, dots, lo, hi, order, extent, sorted_dots, _ = table
         scale = abs(depth) + self.scale
         tol = 1e-9 * scale
         # any vertex within the snap threshold (5 snaps: a superset, the general path decides)
         j0, j1 = sorted_dots.searchsorted((depth - 5 * _SNAP * scale, depth + 5 * _SNAP * scale))
         # a cell reaches depth iff lo <= depth <= hi, and hi <= lo + extent
         i0, i1 = lo.searchsorted((depth - extent - tol, depth + tol))
+        self.last_finder = "table"
         if 4 * (i1 - i0) > len(lo) and len(lo) > _SMALL:
             return None, dots, j1 > j0  # a large share: every cell (classifying all costs less)
         return order[i0:i1].compress(hi[i0:i1] >= depth - tol), dots, j1 > j0
+
+    def _drifted_rows(self, table: tuple, normal: np.ndarray, depth: float
+                      ) -> tuple[np.ndarray | None, np.ndarray | None, bool] | None:
+        """`interval_rows` for `normal` from the table of another normal n0, or None when the
+        band should be used instead."""
+        _, _, lo, hi, order, extent, sorted_dots, n0 = table
+        sign = 1.0 if float(normal @ n0) >= 0 else -1.0
+        turned = sign * normal  # s along -n0 is -(s along n0): the same table, mirrored
+        # about the centre c (p' = p - c, s0' = n0 . p'): n . p' = cos s0' + u . p' with
+        # cos = n . n0, u = n - cos n0 (|u| = sin) orthogonal to n0, so |u . p'| <= sin R
+        cos = min(float(turned @ n0), 1.0)
+        if cos < 0.5:
+            return None
+        u = turned - cos * n0
+        sin = float(np.sqrt(u @ u)) * (1 + 1e-9)
+        scale = abs(depth) + self.scale
+        c0 = float(n0 @ self.centre)
+        d = sign * depth - float(turned @ self.centre)  # the depth of n . p' = d
+        tol = 1e-9 * scale
+        slack = sin * self.radius + tol
+        if 2 * slack > extent:  # the window at least twice the unwidened one: loose, surely
+            return None
+        # global window first: cos lo0' - sin R <= d <= cos hi0' + sin R, hi0 <= lo0 + extent
+        i0, i1, j0, j1 = lo.searchsorted(((d - slack) / cos + c0 - extent, (d + slack) / cos + c0,
+                                          d / cos + c0 - extent - tol, d / cos + c0 + tol))
+        k, k0 = int(i1 - i0), int(j1 - j0)  # this window's span; the unwidened one's
+        if 4 * k0 > len(lo) and len(lo) > _SMALL:
+            self.last_finder = "drifted table"
+            return None, None, True  # a large share even for a fresh table: every cell
+        if k > _LOOSE * k0 + 64:
+            return None  # loose: the band
+        # a vertex within the snap threshold of the hyperplane has n0 . p within the window
+        # widened by the same slack
+        near = 5 * _SNAP * scale + slack
+        v0, v1 = sorted_dots.searchsorted(((d - near) / cos + c0, (d + near) / cos + c0))
+        # the window's cells whose widened interval reaches d (hi0 >= its lowest end); every
+        # vertex's n . p by one product, for the exact test the candidates then take
+        keep = hi[i0:i1] >= (d - slack) / cos + c0
+        self.last_finder = "drifted table"
+        return order[i0:i1].compress(keep), dot_columns(normal, self.verts_t), v1 > v0
 
     def _interval_table(self, normal: np.ndarray, key: bytes) -> tuple:
         dots = dot_columns(normal, self.verts_t)
@@ -378,7 +444,7 @@ class SliceIndex:
             np.maximum(np.maximum(sc[0], sc[1]), np.maximum(sc[2], sc[3]), out=hi[part])
         extent = float((hi - lo).max(initial=0.0))
         order = np.argsort(lo)  # any order of ties will do (introsort: ~4x a stable sort)
-        return key, dots, lo[order], hi[order], order, extent, np.sort(dots)
+        return key, dots, lo[order], hi[order], order, extent, np.sort(dots), normal.copy()
 
     def candidate_blocks(self, normal: np.ndarray, depth: float) -> np.ndarray | None:
         """Blocks (of `block` consecutive cells) the hyperplane can reach (None: every block).
@@ -720,6 +786,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     # where that is thick the cell blocks
     rows = dots = found = blocks = None
     near = True
+    index.last_finder = "every cell"
     if index.find_candidates:
         found = index.interval_rows(normal, depth) if k == 4 else None
         rows, dots, near = found or index.band_rows(normal, depth)
@@ -727,8 +794,10 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
             blocks = index.candidate_blocks(normal, depth)
             if blocks is not None and 4 * len(blocks) * index.block > len(index.cells):
                 blocks = None  # a large share: classifying every cell costs less
+            index.last_finder = "every cell" if blocks is None else "blocks"
     if rows is not None and 4 * len(rows) > len(index.cells) and len(index.cells) > _SMALL:
         rows = None  # gathering a large share of the cells costs more than classifying
+        index.last_finder = "every cell"
     index.last_candidates = len(rows) if rows is not None else \
         None if blocks is None else len(blocks) * index.block
     # |s| below the rounding error of the dot product means "on the hyperplane": snapping it
@@ -745,7 +814,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
                         blocks)
             # the band's candidates are about half cut, the interval table's nearly all
             return _slice_tet_subset(mesh, index, frame, depth, int(left_handed), rows, dots,
-                                     compact=found is None)
+                                     compact=index.last_finder != "table")
     if blocks is not None:
         rows = (blocks[:, None] * index.block + np.arange(index.block)).ravel()
         rows = rows[rows < len(index.cells)]

@@ -181,8 +181,9 @@ def turned(normal, axis, angle):
 
 def test_turning_normal_band_path_matches_the_reference():
     """A head turning slowly (0.05 degrees per slice, then faster, 0.5 to 2.5 degrees) after a
-    slider: every slice takes the band (no table is built for a normal that does not repeat),
-    then a far jump, and -n; every step gives the reference's triangles, caps and middles."""
+    slider, then a far jump, and -n: the slider's table (widened while that stays tight, then
+    the band) is kept, not rebuilt for normals that do not repeat, and serves again when the
+    slider's normal comes back; every step gives the reference's triangles."""
     rng = np.random.default_rng(21)
     mesh = build("3-sphere", 5).primary
     index = SliceIndex(mesh)
@@ -208,6 +209,58 @@ def test_turning_normal_band_path_matches_the_reference():
     section = slice_hyperplane(mesh, normal, 0.88, index=index)
     assert index._intervals is table
     check_against_reference(mesh, section, frame_from_normal(normal), 0.88)
+
+
+def test_still_head_jitter_takes_the_widened_table_and_stays_exact():
+    """A slider's normal, then a still head's frame jittering by ~1e-5 (every slice a new
+    normal, never repeated) and -n: the slider's table, widened by the tilt, serves them, and
+    every slice gives the reference's triangles."""
+    rng = np.random.default_rng(23)
+    mesh = build("3-sphere", 5).primary
+    index = SliceIndex(mesh)
+    normal = random_unit(rng)
+    slice_hyperplane(mesh, normal, 0.5, index=index)
+    slice_hyperplane(mesh, normal, 0.5, index=index)  # the slider's table
+    drifted = 0
+    for i in range(24):
+        n = normal + rng.normal(scale=1e-5, size=4)
+        n = n / np.linalg.norm(n) * (1 if i < 18 else -1)
+        depth = (0.9, -0.88, 0.3)[i % 3]
+        section = slice_hyperplane(mesh, n, depth, index=index)
+        drifted += index.last_finder == "drifted table"
+        assert_clean_closed_surface(section)
+        check_against_reference(mesh, section, frame_from_normal(n), depth)
+    assert drifted >= 20
+
+
+def test_widened_candidates_hold_every_cut_cell():
+    """Along a slow turn (and after -n), the widened table's candidate rows include every cell
+    whose corners straddle the hyperplane, at caps and in the middle, and it says so when a
+    vertex may lie on the hyperplane."""
+    rng = np.random.default_rng(5)
+    mesh = build("3-sphere", 6).primary
+    index = SliceIndex(mesh)
+    normal, axis = random_unit(rng), random_unit(rng)
+    seen = mirrored = 0
+    index.interval_rows(normal, 0.2)
+    index.interval_rows(normal, 0.2)  # the table for the walk's start
+    for i in range(40):
+        for j, depth in enumerate((0.93, -0.5, 0.01)):  # a new normal each call: no rebuild
+            n = turned(normal, axis, np.radians(0.01 * (3 * i + j))) * (1 if i < 30 else -1)
+            found = index.interval_rows(n, depth)
+            s = index.verts[index.cells] @ n - depth
+            cut = np.flatnonzero((s.min(axis=1) <= 0) & (s.max(axis=1) >= 0))
+            if found is None or found[0] is None:
+                continue
+            seen += 1
+            mirrored += i >= 30
+            assert np.isin(cut, found[0]).all()
+            assert np.allclose(found[1], index.verts @ n, rtol=0, atol=1e-15)
+        vertex = index.verts[rng.integers(len(index.verts))]
+        found = index.interval_rows(n, float(vertex @ n))  # through a vertex: near is said
+        assert found is None or found[2]
+    assert seen > 60
+    assert mirrored >= 10  # -n read the table of n, mirrored
 
 
 def test_band_and_blocks_hold_every_cut_cell():
