@@ -786,7 +786,6 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     # where that is thick the cell blocks
     rows = dots = found = blocks = None
     near = True
-    index.last_finder = "every cell"
     if index.find_candidates:
         found = index.interval_rows(normal, depth) if k == 4 else None
         rows, dots, near = found or index.band_rows(normal, depth)
@@ -794,12 +793,13 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
             blocks = index.candidate_blocks(normal, depth)
             if blocks is not None and 4 * len(blocks) * index.block > len(index.cells):
                 blocks = None  # a large share: classifying every cell costs less
-            index.last_finder = "every cell" if blocks is None else "blocks"
+            index.last_finder = "blocks"
     if rows is not None and 4 * len(rows) > len(index.cells) and len(index.cells) > _SMALL:
         rows = None  # gathering a large share of the cells costs more than classifying
-        index.last_finder = "every cell"
     index.last_candidates = len(rows) if rows is not None else \
         None if blocks is None else len(blocks) * index.block
+    if index.last_candidates is None:
+        index.last_finder = "every cell"
     # |s| below the rounding error of the dot product means "on the hyperplane": snapping it
     # to 0 welds the cut at the vertex instead of leaving a cut point an ulp away from it
     snap = _SNAP * (abs(depth) + index.scale)
