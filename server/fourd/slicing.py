@@ -782,8 +782,8 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     if index.mesh is not mesh:
         raise GeometryError("the slice index was built for another mesh")
     verts = index.verts  # the index's (Morton) vertex order; cells and edges index into it
-    # a slider's normal: its interval table (tetrahedra); any other: the vertices' band, or
-    # where that is thick the cell blocks
+    # a slider's normal: its interval table (tetrahedra), widened for a nearby normal; any
+    # other: the vertices' band, or where that is thick the cell blocks
     rows = dots = found = blocks = None
     near = True
     if index.find_candidates:
