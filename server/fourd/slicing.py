@@ -261,7 +261,6 @@ class SliceIndex:
             self._build_band(cells)
         self._intervals: tuple | None = None  # the interval table: its normal's bytes first
         self._last_key: bytes | None = None  # the normal of the last `interval_rows` call
-        self._frame_maps: dict[bytes, np.ndarray] = {}  # see `frame_map`
         self._last_frame_key: bytes | None = None  # see `frame_rows`
         self._mapped_key: bytes | None = None
         self._mapped: np.ndarray | None = None
@@ -417,7 +416,6 @@ class SliceIndex:
                                           d / cos + c0 - extent - tol, d / cos + c0 + tol))
         k, k0 = int(i1 - i0), int(j1 - j0)  # this window's span; the unwidened one's
         if 4 * k0 > len(lo) and len(lo) > _SMALL:
-            self.last_finder = "drifted table"
             return None, None, True  # a large share even for a fresh table: every cell
         if k > _LOOSE * k0 + 64:
             return None  # loose: the band
@@ -469,26 +467,19 @@ class SliceIndex:
             return None
         return blocks
 
-    def frame_map(self, frame: np.ndarray) -> np.ndarray:
+    def _frame_map(self, frame: np.ndarray) -> np.ndarray:
         """The matrix taking a `packed` row (position, normal, scalars in 4D) to the frame's
-        (position, normal in e1, e2, e3; scalars as they are), remembered for a few frames."""
-        key = frame.tobytes()
-        maps = self._frame_maps
-        found = maps.get(key)
-        if found is None:
-            f3 = frame[:3].T
-            n_scalar = len(self.scalars)
-            has_normals = self.normals is not None
-            found = np.zeros((self.packed.shape[1], 3 * (1 + has_normals) + n_scalar))
-            found[:4, :3] = f3
-            if has_normals:
-                found[4:8, 3:6] = f3
-            first = 8 if has_normals else 4
-            found[first:, found.shape[1] - n_scalar:] = np.eye(n_scalar)
-            if len(maps) >= 16:
-                maps.clear()
-            maps[key] = found
-        return found
+        (position, normal in e1, e2, e3; scalars as they are)."""
+        f3 = frame[:3].T
+        n_scalar = len(self.scalars)
+        has_normals = self.normals is not None
+        matrix = np.zeros((self.packed.shape[1], 3 * (1 + has_normals) + n_scalar))
+        matrix[:4, :3] = f3
+        if has_normals:
+            matrix[4:8, 3:6] = f3
+        first = 8 if has_normals else 4
+        matrix[first:, matrix.shape[1] - n_scalar:] = np.eye(n_scalar)
+        return matrix
 
     def frame_rows(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """(per-vertex rows for the cut points to interpolate, the matrix taking interpolated
@@ -498,7 +489,7 @@ class SliceIndex:
         key = frame.tobytes()
         if self._mapped_key == key:
             return self._mapped, None
-        matrix = self.frame_map(frame)
+        matrix = self._frame_map(frame)
         if self._last_frame_key != key:
             self._last_frame_key = key
             return self.packed, matrix
@@ -526,13 +517,6 @@ class _Scratch:
 
     def __init__(self) -> None:
         self.buffers: dict[str, np.ndarray] = {}
-
-    def vector(self, name: str, size: int) -> np.ndarray:
-        """An uninitialised int64 vector of `size` (`get` for the commonest case, cheaper)."""
-        buf = self.buffers.get(name)
-        if buf is None or buf.size < size or buf.dtype != np.int64:
-            buf = self.buffers[name] = np.empty(size, dtype=np.int64)
-        return buf[:size]
 
     def get(self, name: str, shape: tuple[int, ...], dtype: type) -> np.ndarray:
         """An uninitialised C-contiguous array of `shape` and `dtype` (a view of the buffer)."""
@@ -809,12 +793,9 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
             if fast is not None:
                 return fast
         elif not near:  # no vertex near the hyperplane: the candidates' fast path
-            if blocks is not None:
-                rows = (index.block_cells.take(blocks, axis=0, mode="clip").reshape(-1, 4),
-                        blocks)
             # the band's candidates are about half cut, the interval table's nearly all
             return _slice_tet_subset(mesh, index, frame, depth, int(left_handed), rows, dots,
-                                     compact=index.last_finder != "table")
+                                     blocks=blocks, compact=index.last_finder != "table")
     if blocks is not None:
         rows = (blocks[:, None] * index.block + np.arange(index.block)).ravel()
         rows = rows[rows < len(index.cells)]
@@ -927,7 +908,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
                 scalars = {name: v[used] for name, v in scalars.items()}
                 normals = None if normals is None else normals[used]
     # valid by construction (finite: |t| <= 1 between finite vertices; indices compacted)
-    return Mesh3.trusted(out_v, out_cells, scalars, normals, name=f"{mesh.name} slice")
+    return Mesh3.trusted(out_v, out_cells, scalars, normals, name=index.slice_name)
 
 
 def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float, snap: float,
@@ -1060,18 +1041,18 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
             normals = n3 / np.where(length > 0, length, 1.0)
         # valid by construction (finite: t in [0, 1] between finite vertices; every output
         # vertex is a cut edge of some mixed cell, so every vertex is used)
-        return Mesh3.trusted(out_v, out_cells, scalars, normals, name=f"{mesh.name} slice")
+        return Mesh3.trusted(out_v, out_cells, scalars, normals, name=index.slice_name)
     finally:
         index.give_scratch(scratch)
 
 
 def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
-                      flip: int, rows: np.ndarray | tuple[np.ndarray, np.ndarray],
-                      dots: np.ndarray, compact: bool = False) -> Mesh3:
-    """Tetrahedra of the candidate cell `rows` (or, as (their corners, blocks), whole blocks
-    of cells), none with a vertex near the hyperplane (the general path handles those
-    exactly); `dots`: every vertex's n . p; `compact`: keep only the cut candidates before the
-    tables (worth it when many are not cut; always done for blocks).
+                      flip: int, rows: np.ndarray | None, dots: np.ndarray, *,
+                      blocks: np.ndarray | None = None, compact: bool = False) -> Mesh3:
+    """Tetrahedra of the candidate cell `rows` (or of whole `blocks` of cells), none with a
+    vertex near the hyperplane (the general path handles those exactly); `dots`: every
+    vertex's n . p; `compact`: keep only the cut candidates before the tables (worth it when
+    many are not cut; always done for blocks).
 
     The small-slice path, where per-call overhead rules: every candidate gets a case code from
     its four sign bytes read as one word, the uncut ones are dropped (unless nearly all are cut,
@@ -1079,10 +1060,10 @@ def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: 
     points interpolate one packed row per edge end (position, normal, scalars) in 4D, mapped
     into the frame by one product (none for a frame whose rows are kept mapped).
     """
-    if isinstance(rows, tuple):  # whole blocks: padding cells are never cut
-        corner_ids, blocks = rows
+    if blocks is not None:  # whole blocks: padding cells are never cut
+        corner_ids = index.block_cells.take(blocks, axis=0, mode="clip").reshape(-1, 4)
     else:
-        corner_ids, blocks = index.cells.take(rows, axis=0, mode="clip"), None
+        corner_ids = index.cells.take(rows, axis=0, mode="clip")
     if not len(corner_ids):
         return _empty(mesh, 3)
     sc = dots.take(corner_ids, mode="clip")
@@ -1091,16 +1072,16 @@ def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: 
     # pattern into bit 24 + i without carries
     code = np.greater(sc, 0).view(np.uint32).reshape(len(sc)) * np.uint32(0x01020408)
     code >>= np.uint32(24)
-    if blocks is not None:
+    if compact or blocks is not None:
         cut = _nonzero(TET_COUNT_U8.take(code, mode="clip"))
         code = code.take(cut, mode="clip")
-        width = index.block_width
-        rows = blocks.take(cut // width, mode="clip")
-        rows *= index.block
-        rows += cut % width
-    elif compact:
-        cut = _nonzero(TET_COUNT_U8.take(code, mode="clip"))
-        code, rows = code.take(cut, mode="clip"), rows.take(cut, mode="clip")
+        if blocks is None:
+            rows = rows.take(cut, mode="clip")
+        else:  # a cut cell's row from its block and its place in it
+            width = index.block_width
+            rows = blocks.take(cut // width, mode="clip")
+            rows *= index.block
+            rows += cut % width
     # flat positions in cell_edges (6 * row + the case's local edges), both triangles per
     # cell; the absent ones (one-triangle and uncut cases) compressed away
     local = _PAIR6_BY_FLIP[flip].take(code, axis=0, mode="clip")
@@ -1113,7 +1094,7 @@ def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: 
     # weld: the first occurrence of each cut edge among the corners is its output vertex (only
     # the slots of these edges are read, so the scratch table needs no clearing)
     scratch = index.take_scratch()
-    vertex_of_edge = scratch.vector("vertex_of_edge", len(index.edge_a))
+    vertex_of_edge = scratch.get("vertex_of_edge", (len(index.edge_a),), np.int64)
     order = _ARANGE.get(len(corners))
     vertex_of_edge[corners] = order
     cut_ids = corners.compress(vertex_of_edge.take(corners, mode="clip") == order)
