@@ -4,13 +4,13 @@ from a frame's arrival to its pixels."""
 from __future__ import annotations
 
 import asyncio
-import statistics
 import threading
 import time
 
 import numpy as np
 
 from bench.results import results_dir, write_results
+from bench.timing import RoundRobin
 
 SIZE = (1280, 720)
 BARE_VS = """
@@ -51,17 +51,11 @@ def sheet(triangles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def time_interleaved(variants: dict, finish, repeats: int) -> dict[str, float]:
     """Median milliseconds of each variant's draw()+finish(), taken in turns so that the load of
     a shared machine falls on all of them alike (one warm-up frame each)."""
-    times: dict[str, list[float]] = {name: [] for name in variants}
-    for draw in variants.values():
-        draw()
-        finish()
-    for _ in range(repeats):
-        for name, draw in variants.items():
-            t0 = time.perf_counter()
-            draw()
-            finish()
-            times[name].append((time.perf_counter() - t0) * 1e3)
-    return {name: statistics.median(t) for name, t in times.items()}
+    timer = RoundRobin(slot=0)
+    for name, draw in variants.items():
+        timer.add(name, lambda draw=draw: (draw(), finish()))
+    timer.run(repeats)
+    return {name: timer.median_ms(name) for name in variants}
 
 
 def _measure_size(ctx, off, wall, eye: np.ndarray, n: int, repeats: int) -> list:

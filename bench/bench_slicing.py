@@ -11,6 +11,7 @@ import time
 import numpy as np
 
 from bench.results import write_results
+from bench.timing import RoundRobin
 from server.fourd.mesh import Mesh4
 from server.fourd.shapes import build
 from server.fourd.shapes._lattice import grid_index, grid_tets
@@ -73,20 +74,6 @@ def walker(mesh: Mesh4, depth: float, turn: float):
 
     call.index = index
     return call
-
-
-def interleaved(case, full, rounds: int, per_round: int) -> tuple[float, float, float, object]:
-    """(best, median of `case`, best of `full`) seconds: `rounds` rounds of one `full` call
-    then `per_round` case calls, so that both meet the same states of a shared machine (and a
-    short case gets enough calls for its best to mean something), and case's last result."""
-    times, fulls, out = [], [], None
-    for _ in range(rounds):
-        fulls.append(timed(full, 1)[0])
-        for _ in range(per_round):
-            t = time.perf_counter()
-            out = case()
-            times.append(time.perf_counter() - t)
-    return min(times), statistics.median(times), min(fulls), out
 
 
 def run(quick: bool) -> None:
@@ -175,9 +162,14 @@ def run(quick: bool) -> None:
                 finder = ", ".join(f"{name} {count / sum(finders.values()):.0%}"
                                    for name, count in finders.most_common())
             else:
-                # a short case gets many calls per full cut (its best needs them)
-                per_round = max(1, min(40, int(0.02 / max(timed(call, 3)[0], 1e-6))))
-                best, med, full_best, out = interleaved(call, full, repeats, per_round)
+                # in rounds with the full cut, a short case getting many calls (its best
+                # needs them)
+                timer = RoundRobin(slot=0.02, most=40)
+                timer.add("full", full)
+                timer.add("case", call)
+                timer.run(repeats)
+                best, med = timer.ms("case") / 1e3, timer.median_ms("case") / 1e3
+                full_best, out = timer.ms("full") / 1e3, timer.last["case"]
                 visited = 1.0 if ix.last_candidates is None else ix.last_candidates / m
                 finder = ix.last_finder
             rows.append([m, label, finder, cut, visited, best * 1e3, med * 1e3, m / best,
@@ -208,8 +200,8 @@ def run(quick: bool) -> None:
                "times from a fresh index: 'best ms' (and 'x faster') is the mean over the "
                "slices of each slice's best, 'median ms' the median of every slice; "
                "'examined' is their mean",
-               "other rows: best and median of many calls, in rounds of one full cut and "
-               "then enough calls of the case to fill ~20 ms",
+               "other rows: best and median of many calls, in rounds of the full cut and then "
+               "enough calls of the case to fill ~20 ms (at most 40)",
                "random-normal row: 'cut' is along NORMAL (the 3-sphere is the same along any)",
                "shared 2-core machine: best of repeats is the figure to compare; load average "
                f"at the end of the run: {os.getloadavg()[0]:.2f}"])
