@@ -29,6 +29,20 @@ def matmul_rows(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> 
     return out
 
 
+def matmul_columns(a: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """a @ columns for a small (m, k) `a` and a wide (k, N) `columns` (coordinate-major, or
+    the transpose of an (N, k) array), block by block of columns (one thread)."""
+    if a.ndim != 2 or columns.ndim != 2 or a.shape[1] != columns.shape[0]:
+        raise GeometryError(f"cannot multiply {a.shape} by {columns.shape}")
+    n = columns.shape[1]
+    if n <= BLOCK_ROWS:
+        return a @ columns
+    out = np.empty((len(a), n), dtype=np.result_type(a, columns, np.float64))
+    for start in range(0, n, BLOCK_ROWS):  # straight into the rows: no block temporary
+        np.matmul(a, columns[:, start:start + BLOCK_ROWS], out=out[:, start:start + BLOCK_ROWS])
+    return out
+
+
 def dot_columns(vector: np.ndarray, columns: np.ndarray) -> np.ndarray:
     """vector @ columns for a (k,) vector and a coordinate-major (k, N) array, on one thread."""
     return np.einsum("i,ij->j", vector, columns)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
-from server.fourd.products import BLOCK_ROWS
+from server.fourd.products import matmul_columns
 from server.fourd.transforms import check_orthonormal
 from server.fourd.view import View4
 
@@ -44,14 +44,8 @@ _THREADED_ROWS = 1 << 18
 def _frame_rows(matrix: np.ndarray, points: np.ndarray, shift: np.ndarray | None) -> np.ndarray:
     """(4, N) = matrix @ points.T (+ shift per row), in blocks of columns (see BLOCK_ROWS) up
     to _THREADED_ROWS points."""
-    n = len(points)
-    if n <= BLOCK_ROWS or n >= _THREADED_ROWS:
-        rows = matrix @ points.T
-    else:
-        rows = np.empty((len(matrix), n))
-        for start in range(0, n, BLOCK_ROWS):  # straight into the rows: no block temporary
-            np.matmul(matrix, points[start:start + BLOCK_ROWS].T,
-                      out=rows[:, start:start + BLOCK_ROWS])
+    rows = matrix @ points.T if len(points) >= _THREADED_ROWS else \
+        matmul_columns(matrix, points.T)
     if shift is not None:
         rows += shift[:, None]
     return rows

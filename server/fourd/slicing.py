@@ -49,7 +49,7 @@ import weakref
 import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
-from server.fourd.products import dot_columns, matmul_rows
+from server.fourd.products import dot_columns, matmul_columns, matmul_rows
 from server.fourd.transforms import check_orthonormal, cross4, frame_from_normal
 from server.fourd.view import View4
 
@@ -468,24 +468,23 @@ class SliceIndex:
         return blocks
 
     def _frame_map(self, frame: np.ndarray) -> np.ndarray:
-        """The matrix taking a `packed` row (position, normal, scalars in 4D) to the frame's
-        (position, normal in e1, e2, e3; scalars as they are)."""
-        f3 = frame[:3].T
+        """The matrix taking a `packed` row, as a column, (position, normal, scalars in 4D) to
+        the frame's (position, normal in e1, e2, e3; scalars as they are)."""
         n_scalar = len(self.scalars)
         has_normals = self.normals is not None
-        matrix = np.zeros((self.packed.shape[1], 3 * (1 + has_normals) + n_scalar))
-        matrix[:4, :3] = f3
+        matrix = np.zeros((3 * (1 + has_normals) + n_scalar, self.packed.shape[1]))
+        matrix[:3, :4] = frame[:3]
         if has_normals:
-            matrix[4:8, 3:6] = f3
+            matrix[3:6, 4:8] = frame[:3]
         first = 8 if has_normals else 4
-        matrix[first:, matrix.shape[1] - n_scalar:] = np.eye(n_scalar)
+        matrix[len(matrix) - n_scalar:, first:] = np.eye(n_scalar)
         return matrix
 
     def frame_rows(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """(per-vertex rows for the cut points to interpolate, the matrix taking interpolated
-        rows into the frame, or None when they are in it already): the packed 4D rows, or for
-        a frame seen twice in a row (a depth slider, a still head) those rows mapped into it
-        once, so that its slices skip the product."""
+        rows, as columns, into the frame, or None when they are in it already): the packed 4D
+        rows, or for a frame seen twice in a row (a depth slider, a still head) those rows
+        mapped into it once, so that its slices skip the product."""
         key = frame.tobytes()
         if self._mapped_key == key:
             return self._mapped, None
@@ -493,7 +492,7 @@ class SliceIndex:
         if self._last_frame_key != key:
             self._last_frame_key = key
             return self.packed, matrix
-        self._mapped = matmul_rows(self.packed, matrix)
+        self._mapped = matmul_rows(self.packed, matrix.T)
         self._mapped_key = key
         return self._mapped, None
 
@@ -1109,8 +1108,9 @@ def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: 
     ends_dots = dots.take(ends, mode="clip")
     t = ends_dots[:n_out] - depth
     np.divide(t, ends_dots[:n_out] - ends_dots[n_out:], out=t)
-    # interpolated (position, normal, scalars: one packed row per end), then into the frame
-    # by one product (linear, so the order does not matter) unless the rows are in it already
+    # interpolated (position, normal, scalars: one packed row per end; random gathers read
+    # whole rows), then by one product into the frame and coordinate-major (linear, so the
+    # order does not matter; the normals' lengths then run along contiguous rows)
     source, matrix = index.frame_rows(frame)
     pair = source.take(ends, axis=0, mode="clip")
     start = pair[:n_out]
@@ -1118,16 +1118,23 @@ def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: 
     mapped *= t[:, None]
     mapped += start
     if matrix is not None:
-        mapped = mapped @ matrix
-    out_v = mapped[:, :3]  # views of the interpolated rows (trusted meshes may be strided)
+        mapped = matmul_columns(matrix, mapped.T)
+    elif index.normals is not None:
+        mapped = np.ascontiguousarray(mapped.T)
+    else:
+        mapped = mapped.T  # rows in the frame already: views of them
+    out_v = mapped[:3].T  # views (trusted meshes may be strided)
     normals = None
     if index.normals is not None:
-        n3 = mapped[:, 3:6]
-        length = np.sqrt(np.einsum("ij,ij->i", n3, n3))
+        nx, ny, nz = mapped[3:6]
+        length = nx * nx
+        length += ny * ny
+        length += nz * nz
+        np.sqrt(length, out=length)
         np.maximum(length, 1e-300, out=length)  # a zero normal stays zero (0 / tiny)
-        normals = n3 / length[:, None]
+        normals = (mapped[3:6] / length).T
     first_scalar = 3 if index.normals is None else 6
-    scalars = {name: mapped[:, first_scalar + i] for i, name in enumerate(index.scalars)}
+    scalars = {name: mapped[first_scalar + i] for i, name in enumerate(index.scalars)}
     # valid by construction (finite: t in (0, 1) between finite vertices; every output vertex
     # is a cut edge of some cut cell, so every vertex is used)
     return Mesh3.trusted(out_v, out_cells, scalars, normals, name=index.slice_name)

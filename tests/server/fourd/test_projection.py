@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from server.fourd import GeometryError, Mesh4, View4
-from server.fourd.products import BLOCK_ROWS, matmul_rows
+from server.fourd.products import BLOCK_ROWS, matmul_columns, matmul_rows
 from server.fourd.projection import project, project_vertices
 from server.fourd.shapes import build
 from server.fourd.transforms import frame_from_normal
@@ -124,6 +124,19 @@ def test_blocked_products_equal_the_plain_product():
         np.testing.assert_allclose(matmul_rows(a, b), a @ b, rtol=0, atol=1e-12)
     with pytest.raises(GeometryError):
         matmul_rows(np.ones((10, 3)), np.ones((4, 4)))
+
+
+def test_blocked_column_product_equals_the_plain_product():
+    # Across block boundaries, for coordinate-major columns and for a transposed (N, k) array.
+    rng = np.random.default_rng(13)
+    a = rng.normal(size=(7, 9))
+    for n in (5, BLOCK_ROWS, 3 * BLOCK_ROWS + 17):
+        rows = rng.normal(size=(n, 9))
+        for columns in (np.ascontiguousarray(rows.T), rows.T):
+            np.testing.assert_allclose(matmul_columns(a, columns), a @ columns, rtol=0,
+                                       atol=1e-12)
+    with pytest.raises(GeometryError):
+        matmul_columns(np.ones((3, 4)), np.ones((3, 10)))
 
 
 def test_a_placed_projection_equals_projecting_the_moved_points():
