@@ -11,6 +11,7 @@ from bench.results import results_dir, write_results
 from bench.timing import best_of
 from server.fourd.projection import project
 from server.fourd.shapes import build
+from server.fourd.shapes.expressions import compile_expression
 from server.fourd.slicing import slice_hyperplane, slice_index
 from server.fourd.transforms import frame_from_normal
 from server.fourd.view import View4
@@ -67,7 +68,8 @@ def measured_mesh_error(name: str, shape) -> float:
         return float(superquadric_distance(p, shape.params["g"], shape.params["r"]).max())
     if name == "gaussian":
         p = mesh_points(shape.primary)
-        return float(np.abs(p[:, 3] - np.exp(-np.sum(p[:, :3] ** 2, axis=1))).max())
+        field = compile_expression(shape.params["f"], ("x", "y", "z"))
+        return float(np.abs(p[:, 3] - field(p[:, 0], p[:, 1], p[:, 2])).max())
     if name == "complex":
         p = mesh_points(shape.primary, 8)
         return float(np.abs(1 / (p[:, 0] + 1j * p[:, 1]) - (p[:, 2] + 1j * p[:, 3])).max())
@@ -82,6 +84,8 @@ def error_bound_rows(quick: bool) -> list[list]:
     plans = [("3-sphere", {}, (3, 8)), ("superquadric", {"g": 4.0}, (3, 8)),
              ("superquadric", {"g": 1.5}, (4, 8)), ("gaussian", {}, (8, 16) if quick else
                                                      (8, 16, 32)),
+             # a user's field: bound by interval enclosures of its Hessian
+             ("gaussian", {"f": "sin(2*x)*cos(y)*exp(-z^2)"}, (8, 16) if quick else (8, 16, 32)),
              ("complex", {}, (64, 256) if quick else (64, 256, 1024)),
              ("flat-torus", {"radius": 0.0}, (16, 64)), ("flat-torus", {"radius": 0.1}, (12, 32))]
     rows = []
@@ -89,7 +93,8 @@ def error_bound_rows(quick: bool) -> list[list]:
         for n in resolutions:
             shape = build(name, n, **params)
             measured = measured_mesh_error(name, shape)
-            label = name + "".join(f" {k}={v:g}" for k, v in params.items())
+            label = name + "".join(f" {k}={v:g}" if isinstance(v, float) else f" {k}={v}"
+                                   for k, v in params.items())
             rows.append([label, n, shape.error, shape.error_kind, measured,
                          shape.error / measured])
     return rows
@@ -107,7 +112,8 @@ def run(quick: bool) -> None:
                "cell centroids and random barycentric points (graphs: the vertical gap, at "
                "least the distance; superquadric: distance from above, along a walk on the "
                "surface)",
-               "bound: rigorous (measured <= stated must hold); estimate: sampled or first-order "
+               "bound: rigorous (measured <= stated must hold; a user's field f: from interval "
+               "enclosures of its Hessian on each cell); estimate: sampled or first-order "
                "(the flat torus's tube: its surface bound plus the circle's chord error)"])
     plans = {
         "3-sphere": ({}, (3, 6) if quick else (3, 6, 10, 16, 24)),

@@ -23,8 +23,8 @@ _BINARY = {ast.Add: np.add, ast.Sub: np.subtract, ast.Mult: np.multiply,
            ast.Div: np.divide, ast.Pow: np.power}
 
 
-def compile_expression(text: str, variables: tuple[str, ...]) -> Callable[..., np.ndarray]:
-    """A function of `variables` (numpy arrays) computing the formula `text`."""
+def parse_expression(text: str, variables: tuple[str, ...]) -> ast.Expression:
+    """The syntax tree of the formula `text`, checked to hold only what is allowed."""
     if not isinstance(text, str) or not text.strip():
         raise GeometryError("a formula must be a non-empty string")
     try:
@@ -56,18 +56,26 @@ def compile_expression(text: str, variables: tuple[str, ...]) -> Callable[..., n
             raise GeometryError(f"formula {text!r}: {type(node).__name__} is not allowed")
 
     check(tree)
+    return tree
 
-    def evaluate(node: ast.AST, env: dict) -> np.ndarray:
-        if isinstance(node, ast.BinOp):
-            return _BINARY[type(node.op)](evaluate(node.left, env), evaluate(node.right, env))
-        if isinstance(node, ast.UnaryOp):
-            value = evaluate(node.operand, env)
-            return -value if isinstance(node.op, ast.USub) else value
-        if isinstance(node, ast.Call):
-            return FUNCTIONS[node.func.id](evaluate(node.args[0], env))
-        if isinstance(node, ast.Name):
-            return env[node.id] if node.id in env else CONSTANTS[node.id]
-        return node.value
+
+def evaluate(node: ast.AST, env: dict) -> np.ndarray:
+    """The value of a checked formula node, its variables taken from `env`."""
+    if isinstance(node, ast.BinOp):
+        return _BINARY[type(node.op)](evaluate(node.left, env), evaluate(node.right, env))
+    if isinstance(node, ast.UnaryOp):
+        value = evaluate(node.operand, env)
+        return -value if isinstance(node.op, ast.USub) else value
+    if isinstance(node, ast.Call):
+        return FUNCTIONS[node.func.id](evaluate(node.args[0], env))
+    if isinstance(node, ast.Name):
+        return env[node.id] if node.id in env else CONSTANTS[node.id]
+    return node.value
+
+
+def compile_expression(text: str, variables: tuple[str, ...]) -> Callable[..., np.ndarray]:
+    """A function of `variables` (numpy arrays) computing the formula `text`."""
+    tree = parse_expression(text, variables)
 
     def function(*args: np.ndarray) -> np.ndarray:
         env = dict(zip(variables, args, strict=True))

@@ -13,6 +13,7 @@ the same grid) and many more, better-shaped triangles, for twice the samples.
 from __future__ import annotations
 
 import itertools
+from functools import lru_cache
 
 import numpy as np
 
@@ -20,11 +21,14 @@ from server.fourd.mesh import GeometryError, Mesh4
 from server.fourd.refine import gaussian_graph_implicit, graph_implicit
 from server.fourd.shapes._lattice import enclosing_radius
 from server.fourd.shapes.base import Shape, parse_resolution, positive
-from server.fourd.shapes.expressions import compile_expression
+from server.fourd.shapes.expressions import compile_expression, parse_expression
+from server.fourd.shapes.intervals import hessian_norm_bound
 from server.fourd.transforms import cross4
 
 DEFAULT_FIELD = "exp(-(x^2 + y^2 + z^2))"
 _CHUNK = 1 << 20
+_BOX_CHUNK = 1 << 15  # boxes per interval evaluation: its jets hold ~40 arrays of 9 per box
+FIELD_VARIABLES = ("x", "y", "z")
 
 
 def kuhn_graph_tets(n: int) -> np.ndarray:
@@ -182,6 +186,105 @@ def gaussian_bound(vertices: np.ndarray, tets: np.ndarray, step: float) -> float
     return error
 
 
+def lattice_points(axis: np.ndarray, lattice: str) -> np.ndarray:
+    """The (x, y, z) vertices of the lattice on the grid `axis` (the tets' numbering): the
+    grid's corners, then for BCC its cube centres."""
+    grids = [np.meshgrid(axis, axis, axis, indexing="ij")]
+    if lattice == "bcc":
+        mid = (axis[:-1] + axis[1:]) / 2
+        grids.append(np.meshgrid(mid, mid, mid, indexing="ij"))
+    return np.concatenate([np.stack([g.ravel() for g in grid], axis=1) for grid in grids])
+
+
+def lattice_tets(n: int, lattice: str) -> np.ndarray:
+    """The lattice's tetrahedra on an n^3 grid."""
+    return bcc_graph_tets(n) if lattice == "bcc" else kuhn_graph_tets(n)
+
+
+def cell_cubes(xyz: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell (T, 4, 3) of a lattice on the grid `axis`, the first and the last grid cube it
+    meets along each axis (T, 3); every cell of either lattice meets at most two along one."""
+    n = len(axis) - 1
+    # vertices are grid points or cube centres: exact comparisons
+    first = np.clip(np.searchsorted(axis, xyz.min(axis=1), side="right") - 1, 0, n - 1)
+    last = np.clip(np.searchsorted(axis, xyz.max(axis=1), side="left") - 1, 0, n - 1)
+    if np.any(last - first > 1):
+        raise GeometryError("a graph cell spans more than two cubes of its grid")
+    return first, last
+
+
+@lru_cache(maxsize=16)
+def _cube_radii_on(n: int, lattice: str) -> np.ndarray:
+    """(n, n, n): per cube of an n^3 grid of unit step, the largest smallest-enclosing radius
+    of the lattice cells that meet it."""
+    axis = np.arange(n + 1, dtype=np.float64)
+    xyz = lattice_points(axis, lattice)[lattice_tets(n, lattice)]
+    radius = enclosing_radius(xyz)
+    first, last = cell_cubes(xyz, axis)
+    out = np.zeros((n, n, n))
+    for i, j, k in itertools.product(*zip(first.T, last.T, strict=True)):
+        np.maximum.at(out, (i, j, k), radius)
+    return out
+
+
+def cube_radii(n: int, lattice: str, step: float) -> np.ndarray:
+    """`_cube_radii_on` for an n^3 grid of `step`. The lattices repeat from cube to cube, so the
+    cells meeting a cube depend only on whether it lies first, inside or last along each axis:
+    from n = 3 on, those 27 classes are read off the 3^3 grid."""
+    if n <= 3:
+        return _cube_radii_on(n, lattice) * step
+    cls = np.ones(n, dtype=np.int64)
+    cls[0], cls[-1] = 0, 2
+    return _cube_radii_on(3, lattice)[np.ix_(cls, cls, cls)] * step
+
+
+def formula_bound(tree, axis: np.ndarray, lattice: str) -> float | None:
+    """Rigorous bound on |f - linear interpolant| for a user's field on the lattice over the
+    grid `axis` (its coordinates along x, y and z), as `gaussian_bound` but with M from
+    interval enclosures of f's Hessian (`intervals.hessian_norm_bound`); None where f is not
+    known to be twice differentiable everywhere (abs or a pole inside a cube, or what the
+    interval arithmetic does not cover).
+
+    The enclosures are taken per cube of the grid: every cell lies in the one or two cubes it
+    meets, so its M is at most the larger of theirs, and the largest (1/2) M r^2 over the cells
+    is the largest over the cubes of (1/2) M times the square of the largest r of a cell
+    meeting the cube (`cube_radii`). No cell is visited: a twelfth of the interval work of one
+    box per cell, and the registry states the error of a resolution without building it.
+    """
+    n = len(axis) - 1
+    lo, hi = axis[:-1], axis[1:]
+    grid = [np.broadcast_to(a.reshape(shape), (n, n, n)).reshape(-1)
+            for a in (lo, hi) for shape in ((-1, 1, 1), (1, -1, 1), (1, 1, -1))]
+    radii = cube_radii(n, lattice, float(axis[1] - axis[0])).reshape(-1)
+    error = 0.0
+    for start in range(0, n ** 3, _BOX_CHUNK):
+        part = slice(start, start + _BOX_CHUNK)
+        m = hessian_norm_bound(tree, FIELD_VARIABLES, np.stack([g[part] for g in grid[:3]]),
+                               np.stack([g[part] for g in grid[3:]]))
+        if m is None or not np.all(np.isfinite(m)):
+            return None
+        error = max(error, float((0.5 * m * radii[part] ** 2).max()))
+    return error
+
+
+def field_error(n: int, f: str, extent: float, lattice: str = "bcc") -> tuple[float, str] | None:
+    """(stated error, kind) of a user's field f on the n^3 grid without building the mesh, or
+    None where only the mesh can tell (the default Gaussian's closed form, a sampled
+    estimate)."""
+    if is_default_field(f):
+        return None
+    axis = np.linspace(-extent, extent, n + 1)
+    error = formula_bound(parse_expression(f, FIELD_VARIABLES), axis, lattice)
+    return None if error is None else (error, "bound")
+
+
+def gaussian_error_of(resolution: int, f: str = DEFAULT_FIELD, extent: float = 2.0) -> float:
+    """The registry's stated error of `build_gaussian(resolution, f, extent)`."""
+    known = field_error(parse_resolution(resolution, default=32, minimum=1, maximum=128), f,
+                        positive("extent", extent))
+    return known[0] if known is not None else build_gaussian(resolution, f, extent).error
+
+
 def _sampled_error(field, vertices: np.ndarray, tets: np.ndarray) -> float:
     """Estimate: the largest |f - linear interpolation| at each cell's edge midpoints and
     centroid (it can miss the worst point of a cell, so it can under-state the error)."""
@@ -203,32 +306,30 @@ def build_gaussian(resolution: int | None = None, f: str = DEFAULT_FIELD, extent
     (6 n^3 on the corners), oriented so that each cell's 4D normal has w > 0 (a slice w = c is
     then wound outward around the region where f > c). Scalars: 'value' (= w).
 
-    The error of the default Gaussian is a rigorous bound (`gaussian_bound`); a user's field
-    has a sampled estimate (`_sampled_error`): a rigorous Hessian bound of an arbitrary formula
-    would need interval arithmetic, which the expression evaluator does not do."""
+    The error is a rigorous bound: in closed form for the default Gaussian
+    (`gaussian_bound`), from interval enclosures of the Hessian for a user's field
+    (`formula_bound`); where a field is not known to be twice differentiable on every cell, a
+    sampled estimate (`_sampled_error`)."""
     n = parse_resolution(resolution, default=32, minimum=1, maximum=128)
     half = positive("extent", extent)
     if lattice not in ("bcc", "kuhn"):
         raise GeometryError(f"lattice must be 'bcc' or 'kuhn', got {lattice!r}")
-    field = compile_expression(f, ("x", "y", "z"))
+    field = compile_expression(f, FIELD_VARIABLES)
     axis = np.linspace(-half, half, n + 1)
-    grids = [np.meshgrid(axis, axis, axis, indexing="ij")]
-    if lattice == "bcc":
-        mid = (axis[:-1] + axis[1:]) / 2
-        grids.append(np.meshgrid(mid, mid, mid, indexing="ij"))
-    xyz = np.concatenate([np.stack([g.ravel() for g in grid], axis=1) for grid in grids])
+    xyz = lattice_points(axis, lattice)
     w = np.asarray(field(xyz[:, 0], xyz[:, 1], xyz[:, 2]), dtype=np.complex128)
     if w.shape != (len(xyz),):
         w = np.broadcast_to(w, (len(xyz),))
     if np.abs(w.imag).max() > 0 or not np.all(np.isfinite(w.real)):
         raise GeometryError(f"field {f!r} must be real and finite on [-{half}, {half}]^3")
     vertices = np.column_stack([xyz, w.real])
-    tets = bcc_graph_tets(n) if lattice == "bcc" else kuhn_graph_tets(n)
+    tets = lattice_tets(n, lattice)
     if is_default_field(f):
         error, kind = gaussian_bound(vertices, tets, 2 * half / n), "bound"
         implicit = gaussian_graph_implicit()
     else:
-        error, kind = _sampled_error(field, vertices, tets), "estimate"
+        error, kind = field_error(n, f, half, lattice) or \
+            (_sampled_error(field, vertices, tets), "estimate")
         implicit = graph_implicit(field)
     mesh = Mesh4(vertices, tets, {"value": vertices[:, 3].copy()}, name="gaussian")
     return Shape("gaussian", {"solid": mesh}, error, n, {"f": f, "extent": half},

@@ -37,7 +37,7 @@ class ShapeSpec:
 def _specs() -> dict[str, ShapeSpec]:
     from server.fourd.shapes.complex_graph import build_complex
     from server.fourd.shapes.flat_torus import build_flat_torus
-    from server.fourd.shapes.gaussian import DEFAULT_FIELD, build_gaussian
+    from server.fourd.shapes.gaussian import DEFAULT_FIELD, build_gaussian, gaussian_error_of
     from server.fourd.shapes.hypersphere import build_3sphere
     from server.fourd.shapes.knotted_sphere import build_knotted_sphere
     from server.fourd.shapes.steiner import build_steiner
@@ -54,7 +54,8 @@ def _specs() -> dict[str, ShapeSpec]:
         ShapeSpec("superquadric", build_superquadric, {"g": 4.0, "r": 1.0},
                   help="|x|^g + |y|^g + |z|^g + |w|^g = r (g = 2: 3-sphere; large: tesseract)"),
         ShapeSpec("gaussian", build_gaussian, {"f": DEFAULT_FIELD, "extent": 2.0},
-                  max_resolution=128, help="graph w = f(x, y, z) over [-extent, extent]^3"),
+                  max_resolution=128, help="graph w = f(x, y, z) over [-extent, extent]^3",
+                  error_of=gaussian_error_of),
         ShapeSpec("complex", build_complex, {"f": "1/z", "cut": 4.0, "extent": 2.0},
                   min_resolution=2, max_resolution=2048,
                   help="graph (z, w) = f(x + iy), cut where |f| > cut"),

@@ -11,7 +11,10 @@ import pytest
 
 from server.fourd.shapes import build
 from server.fourd.shapes._lattice import enclosing_radius
-from server.fourd.shapes.gaussian import build_gaussian
+from server.fourd.shapes.expressions import compile_expression, parse_expression
+from server.fourd.shapes.gaussian import FIELD_VARIABLES, build_gaussian, cell_cubes
+from server.fourd.shapes.intervals import hessian_norm_bound
+from server.fourd.shapes.registry import error_at
 from server.fourd.shapes.steiner import second_derivative_bound
 
 RNG_SEED = 7
@@ -75,13 +78,75 @@ def test_gaussian_bound_holds(n, lattice):
     check(shape.error, gap)
 
 
-def test_gaussian_bound_on_another_extent_and_user_field_is_an_estimate():
+def test_gaussian_bound_on_another_extent_and_written_another_way():
     shape = build("gaussian", 10, extent=1.0)
     p = mesh_points(shape.primary, per_cell=3)
     check(shape.error, np.abs(p[:, 3] - np.exp(-np.sum(p[:, :3] ** 2, axis=1))).max())
-    assert build("gaussian", 6, f="x*y + z^2").error_kind == "estimate"
     # the same field written another way is still recognised, and bound the same
     assert build("gaussian", 6, f="exp(-x**2 - y**2 - z**2)").error == build("gaussian", 6).error
+
+
+USER_FIELDS = ["x*y + z^2", "sin(2*x)*cos(y)*exp(-z^2)", "1/(1 + x^2 + y^2 + z^2)",
+               "sqrt(5 + x + y)", "tanh(x*y*z)", "exp(-(x*x + y*y + z*z))", "log(x^2 + 0.1)"]
+
+
+@pytest.mark.parametrize("f", USER_FIELDS)
+@pytest.mark.parametrize("n", [12, 24])
+def test_a_user_field_is_bound_by_its_interval_hessian(f, n):
+    shape = build("gaussian", n, f=f)
+    assert shape.error_kind == "bound"
+    p = mesh_points(shape.primary, per_cell=3)
+    field = compile_expression(f, ("x", "y", "z"))
+    check(shape.error, np.abs(p[:, 3] - field(p[:, 0], p[:, 1], p[:, 2])).max())
+
+
+def test_a_user_field_on_kuhn_cells_is_bound_too():
+    # Kuhn cells lie in one cube, BCC cells in two: the per-cube enclosures serve both
+    f = "sin(2*x)*cos(y)*exp(-z^2)"
+    shape = build_gaussian(12, f=f, lattice="kuhn")
+    assert shape.error_kind == "bound"
+    p = mesh_points(shape.primary, per_cell=3)
+    field = compile_expression(f, ("x", "y", "z"))
+    check(shape.error, np.abs(p[:, 3] - field(p[:, 0], p[:, 1], p[:, 2])).max())
+
+
+@pytest.mark.parametrize("lattice", ["bcc", "kuhn"])
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_the_per_cube_bound_is_the_per_cell_bound(n, lattice):
+    # cell by cell: M the larger of its cubes' enclosures, r its own enclosing radius
+    f = "sin(2*x)*cos(y)*exp(-z^2) + x^3"
+    shape = build_gaussian(n, f=f, lattice=lattice)
+    axis = np.linspace(-2.0, 2.0, n + 1)
+    xyz = shape.primary.vertices[shape.primary.cells][:, :, :3]
+    first, last = cell_cubes(xyz, axis)
+    lo, hi = np.meshgrid(axis[:-1], axis[:-1], axis[:-1], indexing="ij"), \
+        np.meshgrid(axis[1:], axis[1:], axis[1:], indexing="ij")
+    cube = hessian_norm_bound(parse_expression(f, FIELD_VARIABLES), FIELD_VARIABLES,
+                              np.stack([g.ravel() for g in lo]),
+                              np.stack([g.ravel() for g in hi])).reshape(n, n, n)
+    ends = (first, last)
+    m = np.max([cube[ends[i][:, 0], ends[j][:, 1], ends[k][:, 2]]
+                for i in (0, 1) for j in (0, 1) for k in (0, 1)], axis=0)
+    per_cell = float((0.5 * m * enclosing_radius(xyz) ** 2).max())
+    assert shape.error == pytest.approx(per_cell, rel=1e-12)
+    if lattice == "bcc":  # the registry's lattice: it states the error without the mesh
+        assert error_at("gaussian", n, f=f) == shape.error
+
+
+def test_a_user_field_bound_falls_as_the_square_of_the_step_and_tracks_the_closed_form():
+    errors = [build("gaussian", n, f="sin(2*x)*cos(y)*exp(-z^2)").error for n in (8, 16, 32)]
+    assert 3.0 < errors[0] / errors[1] and 3.0 < errors[1] / errors[2] < 5.0
+    # the Gaussian written so that the closed form is not used: within 1.5x of it at n = 32
+    ratio = build("gaussian", 32, f="exp(-(x*x + y*y + z*z))").error / \
+        build("gaussian", 32).error
+    assert 0.9 < ratio < 1.5
+
+
+def test_a_field_with_a_kink_or_a_complex_value_stays_an_estimate():
+    for f in ("abs(x) + y", "real(exp(i*x))"):
+        shape = build("gaussian", 6, f=f)
+        assert shape.error_kind == "estimate"
+        assert math.isfinite(shape.error)
 
 
 @pytest.mark.parametrize("n", [32, 65, 128])

@@ -1,0 +1,362 @@
+"""Rigorous bounds on a formula's second derivatives over boxes: interval arithmetic carried
+through the formula's syntax tree with first and second derivatives (a second-order jet whose
+every entry is an interval), vectorised over many boxes (a mesh's cells, a grid's cubes).
+
+It turns a user's formula into a stated error bound like the closed-form ones: with M >= the
+largest spectral norm of the Hessian on a cell, the linear interpolant is within (1/2) M r^2 of
+the function there (r: the cell's smallest enclosing radius; see `gaussian.gaussian_bound`).
+
+Every operation widens its result outward by a few units in the last place (numpy's + - * /
+and sqrt round correctly, its exp, log, sin... are within a few ulp), so the enclosures hold in
+floating point too. Where the formula is not twice differentiable on a box (abs or a pole or a
+branch point inside it, a domain error), that box's enclosure is NaN; a formula the arithmetic
+does not cover at all (complex constants) gives None. Enclosures are valid, not tight: a
+variable that occurs several times widens them (the dependency problem).
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+
+import numpy as np
+
+from server.fourd.shapes.expressions import evaluate
+
+_EPS = np.finfo(np.float64).eps
+_TINY = 1e-300
+
+
+class Interval:
+    """Arrays of lower and upper ends, broadcasting like numpy arrays (NaN ends: no bound)."""
+
+    __slots__ = ("lo", "hi")
+
+    def __init__(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        self.lo, self.hi = lo, hi
+
+    @staticmethod
+    def point(value: float | np.ndarray) -> Interval:
+        """The exact value(s) as zero-width intervals."""
+        value = np.asarray(value, dtype=np.float64)
+        return Interval(value, value)
+
+    def __add__(self, other: Interval) -> Interval:
+        return _outward(self.lo + other.lo, self.hi + other.hi)
+
+    def __sub__(self, other: Interval) -> Interval:
+        return _outward(self.lo - other.hi, self.hi - other.lo)
+
+    def __neg__(self) -> Interval:
+        return Interval(-self.hi, -self.lo)
+
+    def __mul__(self, other: Interval) -> Interval:
+        if other.lo is other.hi:  # times exact numbers (a variable's gradient, a constant)
+            a, b = self.lo * other.lo, self.hi * other.lo
+            return _outward(np.minimum(a, b), np.maximum(a, b))
+        if self.lo is self.hi:
+            return other * self
+        a, b = self.lo * other.lo, self.lo * other.hi
+        c, d = self.hi * other.lo, self.hi * other.hi
+        return _outward(np.minimum(np.minimum(a, b), np.minimum(c, d)),
+                        np.maximum(np.maximum(a, b), np.maximum(c, d)))
+
+    def scale(self, k: float) -> Interval:
+        """k times the interval, for a float k."""
+        lo, hi = self.lo * k, self.hi * k
+        return _outward(lo, hi) if k >= 0 else _outward(hi, lo)
+
+    def square(self) -> Interval:
+        """x^2 (tighter than x * x: never below 0)."""
+        a, b = self.lo * self.lo, self.hi * self.hi
+        spans = (self.lo < 0) & (self.hi > 0)
+        return _outward(np.where(spans, 0.0, np.minimum(a, b)), np.maximum(a, b))
+
+    def reciprocal(self) -> Interval:
+        """1 / x, NaN where the interval holds 0."""
+        ok = (self.lo > 0) | (self.hi < 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lo, hi = 1.0 / self.hi, 1.0 / self.lo
+        return _outward(np.where(ok, lo, np.nan), np.where(ok, hi, np.nan))
+
+    def magnitude(self) -> np.ndarray:
+        """The largest |x| on the interval."""
+        return np.maximum(np.abs(self.lo), np.abs(self.hi))
+
+
+def _outward(lo: np.ndarray, hi: np.ndarray, ulps: float = 1.0) -> Interval:
+    """[lo, hi] widened by `ulps` units in the last place (and a tiny absolute amount, for
+    results that underflow)."""
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    return Interval(lo - (ulps * _EPS * np.abs(lo) + _TINY),
+                    hi + (ulps * _EPS * np.abs(hi) + _TINY))
+
+
+def _monotone(fn, x: Interval, increasing: bool = True) -> Interval:
+    """fn's image of x for a monotone fn computed within a few ulp."""
+    a, b = fn(x.lo), fn(x.hi)
+    return _outward(a, b, 8.0) if increasing else _outward(b, a, 8.0)
+
+
+def _periodic(x: Interval, fn, peak: float) -> Interval:
+    """sin or cos image of x: fn has maxima 1 at peak + 2 pi k and minima -1 half a period on."""
+    a, b = fn(x.lo), fn(x.hi)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    turn = 2 * math.pi
+    # a slightly widened search, so an extremum just outside counts (harmless: it only widens)
+    x0, x1 = x.lo - 1e-12 * (1 + np.abs(x.lo)), x.hi + 1e-12 * (1 + np.abs(x.hi))
+    has_max = np.ceil((x0 - peak) / turn) <= np.floor((x1 - peak) / turn)
+    has_min = np.ceil((x0 - peak - math.pi) / turn) <= np.floor((x1 - peak - math.pi) / turn)
+    out = _outward(np.where(has_min, -1.0, lo), np.where(has_max, 1.0, hi), 8.0)
+    return Interval(np.maximum(out.lo, -1.0), np.minimum(out.hi, 1.0))
+
+
+def _sin(x: Interval) -> Interval:
+    return _periodic(x, np.sin, math.pi / 2)
+
+
+def _cos(x: Interval) -> Interval:
+    return _periodic(x, np.cos, 0.0)
+
+
+def _cosh(x: Interval) -> Interval:
+    a, b = np.cosh(x.lo), np.cosh(x.hi)
+    spans = (x.lo < 0) & (x.hi > 0)
+    return _outward(np.where(spans, 1.0, np.minimum(a, b)), np.maximum(a, b), 8.0)
+
+
+def _nan_where(x: Interval, bad: np.ndarray) -> Interval:
+    return Interval(np.where(bad, np.nan, x.lo), np.where(bad, np.nan, x.hi))
+
+
+def _int_power(x: Interval, n: int) -> Interval:
+    """x^n for an integer n (NaN where n < 0 and the interval holds 0)."""
+    if n == 0:
+        return Interval.point(np.ones_like(x.lo))
+    if n < 0:
+        return _int_power(x, -n).reciprocal()
+    if n % 2 == 0:
+        return _int_power(x.square(), n // 2)
+    return _outward(x.lo ** n, x.hi ** n, 2.0 * n)  # odd: increasing
+
+
+def _real_power(x: Interval, c: float) -> Interval:
+    """x^c for a non-integer c on x > 0 (NaN elsewhere)."""
+    bad = x.lo <= 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a, b = np.power(np.where(bad, 1.0, x.lo), c), np.power(np.where(bad, 1.0, x.hi), c)
+    out = _outward(np.minimum(a, b), np.maximum(a, b), 8.0)
+    return _nan_where(out, bad)
+
+
+class Jet:
+    """A function of d variables on a box: intervals holding its value, gradient (d, ...) and
+    Hessian (d, d, ...) everywhere on the box."""
+
+    __slots__ = ("value", "grad", "hess")
+
+    def __init__(self, value: Interval, grad: Interval, hess: Interval) -> None:
+        self.value, self.grad, self.hess = value, grad, hess
+
+    def chain(self, value: Interval, d1: Interval, d2: Interval) -> Jet:
+        """phi(self), given phi's image `value` and its first and second derivatives' images
+        d1, d2 on self.value: (phi u)'' = phi'(u) u'' + phi''(u) u' u'^T."""
+        grad = _lift(d1, 1) * self.grad
+        outer = _outer(self.grad, self.grad)
+        return Jet(value, grad, _lift(d1, 2) * self.hess + _lift(d2, 2) * outer)
+
+    def __add__(self, other: Jet) -> Jet:
+        return Jet(self.value + other.value, self.grad + other.grad, self.hess + other.hess)
+
+    def __sub__(self, other: Jet) -> Jet:
+        return Jet(self.value - other.value, self.grad - other.grad, self.hess - other.hess)
+
+    def __neg__(self) -> Jet:
+        return Jet(-self.value, -self.grad, -self.hess)
+
+    def __mul__(self, other: Jet) -> Jet:
+        u, v = self, other
+        grad = _lift(u.value, 1) * v.grad + _lift(v.value, 1) * u.grad
+        cross = _outer(u.grad, v.grad)
+        hess = _lift(u.value, 2) * v.hess + _lift(v.value, 2) * u.hess + cross + \
+            Interval(np.swapaxes(cross.lo, 0, 1), np.swapaxes(cross.hi, 0, 1))
+        return Jet(u.value * v.value, grad, hess)
+
+
+def _lift(x: Interval, dims: int) -> Interval:
+    """A per-box interval broadcast against (d, ...) or (d, d, ...) entries."""
+    index = (None,) * dims
+    return Interval(np.asarray(x.lo)[index], np.asarray(x.hi)[index])
+
+
+def _outer(a: Interval, b: Interval) -> Interval:
+    """a_i b_j for gradients a, b (d, ...): (d, d, ...), the diagonal squared when a is b."""
+    out = Interval(a.lo[:, None], a.hi[:, None]) * Interval(b.lo[None], b.hi[None])
+    if a is b:
+        sq = a.square()
+        d = len(a.lo)
+        out.lo[range(d), range(d)] = sq.lo
+        out.hi[range(d), range(d)] = sq.hi
+    return out
+
+
+class Unsupported(Exception):
+    """The formula uses what the interval arithmetic does not cover (complex values)."""
+
+
+def _unary(name: str, u: Jet) -> Jet:
+    x = u.value
+    if name == "exp":
+        e = _monotone(np.exp, x)
+        return u.chain(e, e, e)
+    if name == "log":
+        bad = x.lo <= 0
+        safe = _nan_where(x, bad)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            value = _monotone(np.log, safe)
+        inv = safe.reciprocal()
+        return u.chain(value, inv, -inv.square())
+    if name == "sqrt":
+        bad = x.lo <= 0
+        safe = _nan_where(x, bad)
+        with np.errstate(invalid="ignore"):
+            s = _monotone(np.sqrt, safe)
+        inv = s.reciprocal()
+        return u.chain(s, inv.scale(0.5), (s * safe).reciprocal().scale(-0.25))
+    if name == "sin":
+        s, c = _sin(x), _cos(x)
+        return u.chain(s, c, -s)
+    if name == "cos":
+        s, c = _sin(x), _cos(x)
+        return u.chain(c, -s, -c)
+    if name == "tan":
+        # no pole (pi/2 + k pi) in the interval and less than a period wide
+        k0 = np.floor((x.lo - math.pi / 2) / math.pi)
+        k1 = np.floor((x.hi - math.pi / 2) / math.pi)
+        bad = (k0 != k1) | (x.hi - x.lo >= math.pi)
+        t = _nan_where(_monotone(np.tan, x), bad)
+        sec2 = Interval.point(1.0) + t.square()
+        return u.chain(t, sec2, (t * sec2).scale(2.0))
+    if name == "sinh":
+        s = _monotone(np.sinh, x)
+        return u.chain(s, _cosh(x), s)
+    if name == "cosh":
+        c = _cosh(x)
+        return u.chain(c, _monotone(np.sinh, x), c)
+    if name == "tanh":
+        t = _monotone(np.tanh, x)
+        t = Interval(np.maximum(t.lo, -1.0), np.minimum(t.hi, 1.0))
+        sech2 = Interval.point(1.0) - t.square()
+        return u.chain(t, sech2, (t * sech2).scale(-2.0))
+    if name == "arctan":
+        q = (Interval.point(1.0) + x.square()).reciprocal()
+        return u.chain(_monotone(np.arctan, x), q, (x * q.square()).scale(-2.0))
+    if name == "abs":
+        sign = np.where(x.lo > 0, 1.0, np.where(x.hi < 0, -1.0, np.nan))
+        value = Interval(np.where(sign > 0, x.lo, -x.hi), np.where(sign > 0, x.hi, -x.lo))
+        zero = Interval.point(np.zeros_like(sign))
+        value = _nan_where(value, np.isnan(sign))
+        return u.chain(value, _nan_where(Interval.point(sign), np.isnan(sign)), zero)
+    if name in ("real", "conj"):  # of a real value: itself
+        return u
+    if name == "imag":
+        return _constant(0.0, u)
+    raise Unsupported(name)
+
+
+def _constant(value: float, like: Jet) -> Jet:
+    """A number as a jet shaped like `like` (no gradient, no Hessian)."""
+    return Jet(Interval.point(value), Interval.point(np.zeros_like(like.grad.lo[..., :1])),
+               Interval.point(np.zeros_like(like.hess.lo[..., :1])))
+
+
+def _power(u: Jet, c: float) -> Jet:
+    """u^c for a number c: integer powers anywhere (negative ones off 0), others on u > 0."""
+    x = u.value
+    if c == round(c) and abs(c) <= 64:
+        n = int(round(c))
+        if n == 0:
+            return _constant(1.0, u)
+        if n == 1:
+            return u
+        d2 = _int_power(x, n - 2).scale(n * (n - 1))
+        return u.chain(_int_power(x, n), _int_power(x, n - 1).scale(n), d2)
+    return u.chain(_real_power(x, c), _real_power(x, c - 1).scale(c),
+                   _real_power(x, c - 2).scale(c * (c - 1)))
+
+
+def _divide(u: Jet, v: Jet) -> Jet:
+    r = v.value.reciprocal()
+    inv = v.chain(r, -r.square(), _int_power(r, 3).scale(2.0))
+    return u * inv
+
+
+def formula_jet(tree: ast.Expression, variables: tuple[str, ...], lo: np.ndarray,
+                hi: np.ndarray) -> Jet:
+    """The jet of a validated formula tree (expressions.parse_expression) over the boxes
+    [lo, hi] (arrays (d, m)), the i-th variable being the box's i-th coordinate."""
+    d = len(variables)
+    trailing = (1,) * (lo.ndim - 1)
+    eye = np.eye(d).reshape((d, d) + trailing)
+    zero_h = np.zeros((d, d) + trailing)
+    leaves = {name: Jet(Interval(lo[i], hi[i]), Interval.point(eye[i]), Interval.point(zero_h))
+              for i, name in enumerate(variables)}
+    like = next(iter(leaves.values()))
+
+    def number(node: ast.AST) -> float:
+        value = complex(evaluate(node, {}))
+        if value.imag:
+            raise Unsupported("a complex constant")
+        return value.real
+
+    def walk(node: ast.AST) -> Jet:
+        if not any(isinstance(n, ast.Name) and n.id in leaves for n in ast.walk(node)):
+            return _constant(number(node), like)  # a constant part: its value, exactly
+        if isinstance(node, ast.BinOp):
+            op = type(node.op)
+            if op is ast.Pow:
+                if not any(isinstance(n, ast.Name) and n.id in leaves
+                           for n in ast.walk(node.right)):
+                    return _power(walk(node.left), number(node.right))
+                # u^v = exp(v log u), on u > 0
+                return _unary("exp", walk(node.right) * _unary("log", walk(node.left)))
+            left, right = walk(node.left), walk(node.right)
+            if op is ast.Add:
+                return left + right
+            if op is ast.Sub:
+                return left - right
+            if op is ast.Mult:
+                return left * right
+            return _divide(left, right)
+        if isinstance(node, ast.UnaryOp):
+            value = walk(node.operand)
+            return -value if isinstance(node.op, ast.USub) else value
+        if isinstance(node, ast.Call):
+            return _unary(node.func.id, walk(node.args[0]))
+        return leaves[node.id]
+
+    return walk(tree.body)
+
+
+def hessian_norm_bound(tree: ast.Expression, variables: tuple[str, ...], lo: np.ndarray,
+                       hi: np.ndarray) -> np.ndarray | None:
+    """Per box [lo, hi] (arrays (d, m)) an upper bound on the spectral norm of the formula's
+    Hessian anywhere in it (NaN where none is known), or None where the formula is not
+    covered. The norm is bounded by the smaller of the Frobenius norm and the largest
+    absolute row sum of the entries' largest magnitudes."""
+    try:
+        with np.errstate(all="ignore"):
+            jet = formula_jet(tree, variables, lo, hi)
+    except Unsupported:
+        return None
+    size = jet.hess.magnitude()  # (d, d, m)
+    shape = (len(variables), len(variables)) + lo.shape[1:]
+    size = np.broadcast_to(size, shape)
+    frobenius = np.sqrt(np.sum(size * size, axis=(0, 1)))
+    rows = np.max(np.sum(size, axis=1), axis=0)
+    bound = np.minimum(frobenius, rows)
+    # finite values and derivatives only: an infinite or NaN enclosure anywhere means no bound
+    finite = np.isfinite(bound) & np.isfinite(np.broadcast_to(jet.value.lo, bound.shape)) & \
+        np.isfinite(np.broadcast_to(jet.value.hi, bound.shape))
+    return np.where(finite, bound * (1 + 1e-12), np.nan)

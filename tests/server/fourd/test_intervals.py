@@ -1,0 +1,132 @@
+"""Interval jets of formulas: the enclosures hold the true values, gradients and Hessians
+(central differences at random points of random boxes), are exact where they can be, shrink
+onto the true Hessian on small boxes, round outward, and say where no bound exists."""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from server.fourd.shapes.expressions import compile_expression, parse_expression
+from server.fourd.shapes.intervals import Interval, formula_jet, hessian_norm_bound
+
+XYZ = ("x", "y", "z")
+FORMULAS = ["exp(-(x*x + y*y + z*z))", "sin(x)*cos(y) + z^3", "log(1 + x^2 + y^2)",
+            "sqrt(3 + x)", "tanh(x*y)", "arctan(x + z)", "1/(1 + x^2)", "x^2.5", "2^x",
+            "cosh(x) - sinh(y)", "tan(x/2)", "x*y + z^2", "abs(x + 3)", "e^(x*y)",
+            "pi*x^-2", "(x - y)^4 / (2 + z^2)", "x^y"]
+POSITIVE_X = ("x^2.5", "pi*x^-2", "x^y")  # their boxes on x > 0
+
+
+def boxes(formula: str, m: int = 400, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    centre = rng.uniform(-1.5, 1.5, size=(3, m))
+    half = rng.uniform(0.01, 0.6, size=(3, m))
+    lo, hi = centre - half, centre + half
+    if formula in POSITIVE_X:
+        lo[0] = np.abs(centre[0]) + 0.1
+        hi[0] = lo[0] + 2 * half[0]
+    return lo, hi
+
+
+def differences(fn, p: np.ndarray, h: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+    """Central-difference gradient (3, m) and Hessian (3, 3, m) at points p (3, m)."""
+    grad = np.zeros_like(p)
+    hess = np.zeros((3,) + p.shape)
+    for i in range(3):
+        ei = np.zeros((3, 1))
+        ei[i] = h
+        grad[i] = (fn(*(p + ei)) - fn(*(p - ei))) / (2 * h)
+        for j in range(3):
+            ej = np.zeros((3, 1))
+            ej[j] = h
+            hess[i, j] = (fn(*(p + ei + ej)) - fn(*(p + ei - ej)) - fn(*(p - ei + ej))
+                          + fn(*(p - ei - ej))) / (4 * h * h)
+    return grad, hess
+
+
+@pytest.mark.parametrize("formula", FORMULAS)
+def test_enclosures_hold_the_true_value_gradient_and_hessian(formula):
+    lo, hi = boxes(formula)
+    m = lo.shape[1]
+    tree, fn = parse_expression(formula, XYZ), compile_expression(formula, XYZ)
+    jet = formula_jet(tree, XYZ, lo, hi)
+    value = [np.broadcast_to(a, (m,)) for a in (jet.value.lo, jet.value.hi)]
+    grad = [np.broadcast_to(a, (3, m)) for a in (jet.grad.lo, jet.grad.hi)]
+    hess = [np.broadcast_to(a, (3, 3, m)) for a in (jet.hess.lo, jet.hess.hi)]
+    assert np.isfinite(value[0]).all()  # every box is in the formula's domain
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        p = lo + rng.random(lo.shape) * (hi - lo)
+        g, h = differences(fn, p)
+        f = fn(*p)
+        assert np.all((value[0] <= f) & (f <= value[1]))
+        # the differences' own error (~1e-7 here) is the only slack
+        assert np.all((grad[0] - 1e-5 <= g) & (g <= grad[1] + 1e-5))
+        assert np.all((hess[0] - 1e-4 <= h) & (h <= hess[1] + 1e-4))
+        bound = hessian_norm_bound(tree, XYZ, lo, hi)
+        true = np.linalg.norm(np.moveaxis(h, 2, 0), ord=2, axis=(1, 2))
+        assert np.all(bound >= true - 1e-4)
+
+
+def test_a_quadratic_is_bounded_exactly():
+    # x y + z^2: Hessian [[0, 1, 0], [1, 0, 0], [0, 0, 2]] everywhere, spectral norm 2
+    lo, hi = boxes("x*y + z^2")
+    bound = hessian_norm_bound(parse_expression("x*y + z^2", XYZ), XYZ, lo, hi)
+    np.testing.assert_allclose(bound, 2.0, rtol=1e-10)
+
+
+def test_small_boxes_shrink_onto_the_true_hessian():
+    formula = "sin(2*x)*cos(y)*exp(-z^2) + log(2 + x*y)"
+    rng = np.random.default_rng(4)
+    centre = rng.uniform(-1, 1, size=(3, 300))
+    fn = compile_expression(formula, XYZ)
+    _, h = differences(fn, centre)
+    size = np.abs(h)  # what the norm bound makes of the exact Hessian
+    exact = np.minimum(np.sqrt(np.sum(size * size, axis=(0, 1))), size.sum(axis=1).max(axis=0))
+    tree = parse_expression(formula, XYZ)
+    widths = []
+    for half in (1e-1, 1e-2, 1e-3):
+        jet = formula_jet(tree, XYZ, centre - half, centre + half)
+        assert np.all((jet.hess.lo - 1e-4 <= h) & (h <= jet.hess.hi + 1e-4))
+        widths.append(float(np.max(jet.hess.hi - jet.hess.lo)))
+        bound = hessian_norm_bound(tree, XYZ, centre - half, centre + half)
+        assert np.all(bound >= exact - 1e-4)
+    # linear convergence in the box's width: a tenth of the box, about a tenth of the width
+    assert widths[1] < widths[0] / 5 and widths[2] < widths[1] / 5
+    assert np.all(bound <= exact + 0.02)  # at half-width 1e-3: within ~20 box widths
+
+
+@pytest.mark.parametrize(("formula", "box", "finite"), [
+    ("abs(x)", (-1.0, 1.0), False), ("abs(x)", (1.0, 2.0), True), ("abs(x)", (-2.0, -1.0), True),
+    ("log(x)", (-1.0, 1.0), False), ("log(x)", (0.5, 1.0), True),
+    ("sqrt(x)", (0.0, 1.0), False), ("sqrt(x)", (0.1, 1.0), True),
+    ("1/x", (-1.0, 1.0), False), ("x^-2", (-1.0, 1.0), False), ("x^-2", (0.5, 1.0), True),
+    ("tan(x)", (1.0, 2.0), False), ("tan(x)", (-1.0, 1.0), True),
+    ("x^0.5", (-1.0, 1.0), False), ("x^y", (-1.0, 1.0), False), ("x^3", (-1.0, 1.0), True),
+])
+def test_where_the_formula_is_not_twice_differentiable_there_is_no_bound(formula, box, finite):
+    lo = np.array([[box[0]], [0.0], [0.0]])
+    hi = np.array([[box[1]], [1.0], [1.0]])
+    bound = hessian_norm_bound(parse_expression(formula, XYZ), XYZ, lo, hi)
+    assert bool(np.isfinite(bound).all()) is finite
+    if formula == "abs(x)" and finite:
+        assert bound[0] < 1e-200  # linear on the box
+
+
+def test_complex_values_are_not_covered():
+    for formula in ("real(exp(i*x))", "x + 2j*y"):
+        tree = parse_expression(formula, XYZ)
+        assert hessian_norm_bound(tree, XYZ, -np.ones((3, 2)), np.ones((3, 2))) is None
+
+
+def test_rounding_is_outward():
+    # 0.1 + 0.2 rounds above the exact sum of the two doubles: the enclosure must not
+    exact = Fraction(0.1) + Fraction(0.2)
+    s = Interval.point(0.1) + Interval.point(0.2)
+    assert Fraction(float(s.lo)) <= exact <= Fraction(float(s.hi))
+    p = Interval.point(0.1) * Interval.point(3.0)
+    assert Fraction(float(p.lo)) <= Fraction(0.1) * 3 <= Fraction(float(p.hi))
+    assert float(s.hi - s.lo) < 1e-15  # and only by about an ulp
