@@ -128,6 +128,9 @@ TET_COUNT_U8 = TET_COUNT.astype(np.uint8)
 _FLIP = [0, 2, 1, 3, 5, 4]
 TET_PAIR6 = np.stack([TET_TABLE6, TET_TABLE6[:, _FLIP]])
 _PAIR6_BY_FLIP = (TET_PAIR6[0], TET_PAIR6[1])
+# four 0/1 sign bytes read as one little-endian uint32: the multiply gathers bit i of the sign
+# pattern into bit 24 + i without carries, the shift brings it down
+_GATHER, _SHIFT = np.uint32(0x01020408), np.uint32(24)
 TET_ONE3 = np.stack([TET_TABLE6[:, :3], TET_TABLE6[:, [0, 2, 1]]])
 
 
@@ -815,10 +818,8 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
             return _signed_distance(np.take(verts, ids, axis=0), normal, depth, snap)
     pos = sc >= 0 if depth >= 0 else sc > 0
     if k == 4:
-        # four 0/1 bytes read as one little-endian uint32; the multiply gathers bit i of the
-        # sign pattern into bit 24 + i without carries
-        word = np.ascontiguousarray(pos).view(np.uint32).ravel()
-        code = (word * np.uint32(0x01020408)) >> np.uint32(24)
+        word = np.ascontiguousarray(pos).view(np.uint32).ravel()  # the sides as one word
+        code = (word * _GATHER) >> _SHIFT
     else:
         code = pos[:, 0].astype(np.uint32)
         for i in range(1, k):
@@ -936,11 +937,9 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
         m = len(index.cells)
         corner = np.take(pos_v, index.cells, mode="clip",
                          out=scratch.get("corner", (m, 4), np.uint8))
-        # four 0/1 bytes read as one little-endian uint32; the multiply gathers bit i of the
-        # sign pattern into bit 24 + i without carries
-        code = np.multiply(corner.view(np.uint32).reshape(m), np.uint32(0x01020408),
+        code = np.multiply(corner.view(np.uint32).reshape(m), _GATHER,
                            out=scratch.get("code", (m,), np.uint32))
-        code >>= np.uint32(24)
+        code >>= _SHIFT
         count = np.take(TET_COUNT_U8, code, out=scratch.get("count", (m,), np.uint8),
                         mode="clip")
         mixed = np.flatnonzero(count)
@@ -1065,12 +1064,10 @@ def _slice_tet_subset(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: 
         corner_ids = index.cells.take(rows, axis=0, mode="clip")
     if not len(corner_ids):
         return _empty(mesh, 3)
-    sc = dots.take(corner_ids, mode="clip")
-    sc -= depth
-    # four 0/1 sign bytes as one little-endian word; the multiply gathers bit i of the sign
-    # pattern into bit 24 + i without carries
-    code = np.greater(sc, 0).view(np.uint32).reshape(len(sc)) * np.uint32(0x01020408)
-    code >>= np.uint32(24)
+    # the corners' sides (n . p > depth is n . p - depth > 0: no subtraction), as one word
+    code = np.greater(dots.take(corner_ids, mode="clip"), depth).view(np.uint32).reshape(
+        len(corner_ids)) * _GATHER
+    code >>= _SHIFT
     if compact or blocks is not None:
         cut = _nonzero(TET_COUNT_U8.take(code, mode="clip"))
         code = code.take(cut, mode="clip")
