@@ -72,7 +72,8 @@ def measured_mesh_error(name: str, shape) -> float:
         return float(np.abs(p[:, 3] - field(p[:, 0], p[:, 1], p[:, 2])).max())
     if name == "complex":
         p = mesh_points(shape.primary, 8)
-        return float(np.abs(1 / (p[:, 0] + 1j * p[:, 1]) - (p[:, 2] + 1j * p[:, 3])).max())
+        fn = compile_expression(shape.params["f"], ("z",))
+        return float(np.abs(fn(p[:, 0] + 1j * p[:, 1]) - (p[:, 2] + 1j * p[:, 3])).max())
     # flat torus (r1 = r2 = 1) and its tube: distances to the two circles in closed form
     p = mesh_points(shape.primary, 2)
     d = np.hypot(np.hypot(p[:, 0], p[:, 1]) - 1.0, np.hypot(p[:, 2], p[:, 3]) - 1.0)
@@ -87,6 +88,8 @@ def error_bound_rows(quick: bool) -> list[list]:
              # a user's field: bound by interval enclosures of its Hessian
              ("gaussian", {"f": "sin(2*x)*cos(y)*exp(-z^2)"}, (8, 16) if quick else (8, 16, 32)),
              ("complex", {}, (64, 256) if quick else (64, 256, 1024)),
+             # a user's function with poles: bound by interval enclosures of f', f''
+             ("complex", {"f": "tan(z)"}, (256, 512) if quick else (256, 512, 1024)),
              ("flat-torus", {"radius": 0.0}, (16, 64)), ("flat-torus", {"radius": 0.1}, (12, 32))]
     rows = []
     for name, params, resolutions in plans:
@@ -112,8 +115,8 @@ def run(quick: bool) -> None:
                "cell centroids and random barycentric points (graphs: the vertical gap, at "
                "least the distance; superquadric: distance from above, along a walk on the "
                "surface)",
-               "bound: rigorous (measured <= stated must hold; a user's field f: from interval "
-               "enclosures of its Hessian on each cell); estimate: sampled or first-order "
+               "bound: rigorous (measured <= stated must hold; a user's f: from interval "
+               "enclosures of its second derivatives); estimate: sampled or first-order "
                "(the flat torus's tube: its surface bound plus the circle's chord error)"])
     plans = {
         "3-sphere": ({}, (3, 6) if quick else (3, 6, 10, 16, 24)),

@@ -9,7 +9,10 @@ from server.fourd.mesh import GeometryError, Mesh4
 from server.fourd.projection import CLIP_TABLES, LOCAL_EDGES
 from server.fourd.shapes._lattice import enclosing_radius, periodic_grid
 from server.fourd.shapes.base import Shape, parse_resolution, positive
-from server.fourd.shapes.expressions import compile_expression
+from server.fourd.shapes.expressions import compile_expression, parse_expression
+from server.fourd.shapes.intervals import complex_derivative_bounds
+
+_BOX_CHUNK = 1 << 16  # triangles per interval evaluation
 
 
 def _modulus(fn, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -66,6 +69,56 @@ def reciprocal_bound(vertices: np.ndarray, cells: np.ndarray, cut: float) -> flo
     return float((gap + walk).max())
 
 
+def formula_bound(tree, vertices: np.ndarray, cells: np.ndarray, cut: float, extent: float
+                  ) -> float | None:
+    """Rigorous bound on the distance from the mesh of (z, f(z)) to that graph kept where
+    |f| <= cut, for a holomorphic formula f; None where unknown (f not holomorphic, a pole or
+    a branch point too close, or a cut triangle at the domain's edge).
+
+    Per triangle, as `reciprocal_bound`: the gap in the value is at most (1/2) M r^2 with M >=
+    |f''| on its box (interval enclosures, `intervals.complex_derivative_bounds`). Where the
+    box may reach |f| > cut, a point of the triangle can lie beyond the kept part: there |f| <=
+    cut + gap (the interpolant of values within the cut is, and f is within the gap of it), and
+    |f| falls at the rate |f'| >= m along its steepest descent, so |f| = cut is reached within
+    gap / m, on a graph path no steeper than max |f'| (both on the box widened by r, which the
+    path stays in while gap / m <= r, and which must stay inside the domain).
+    """
+    error = 0.0
+    for start in range(0, len(cells), _BOX_CHUNK):  # bounded temporaries: jets of 12 arrays
+        tri = vertices[cells[start:start + _BOX_CHUNK]][:, :, :2]
+        part = _triangle_bound(tree, tri, cut, extent)
+        if part is None:
+            return None
+        error = max(error, part)
+    return error
+
+
+def _triangle_bound(tree, tri: np.ndarray, cut: float, extent: float) -> float | None:
+    """`formula_bound` over the triangles (T, 3, 2)."""
+    lo, hi = tri.min(axis=1).T, tri.max(axis=1).T
+    r = enclosing_radius(tri)
+    bounds = complex_derivative_bounds(tree, "z", lo, hi)
+    if bounds is None:
+        return None
+    top, _, _, second = bounds
+    gap = 0.5 * second * r * r
+    if not np.all(np.isfinite(gap)):
+        return None
+    dip = np.flatnonzero(top > cut)
+    if len(dip):
+        g, reach = gap[dip], r[dip]
+        wide_lo, wide_hi = lo[:, dip] - reach, hi[:, dip] + reach
+        if wide_lo.min() < -extent or wide_hi.max() > extent:
+            return None
+        _, least, most, _ = complex_derivative_bounds(tree, "z", wide_lo, wide_hi)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            walk = g / least
+        if not np.all(walk <= reach):
+            return None
+        gap[dip] = g + walk * np.sqrt(1.0 + most * most)
+    return float(gap.max())
+
+
 def _sampled_error(fn, vertices: np.ndarray, cells: np.ndarray) -> float:
     """Estimate: the largest gap between graph and mesh at the kept triangles' edge midpoints
     and centroids (it can miss a triangle's worst point)."""
@@ -84,7 +137,8 @@ def build_complex(resolution: int | None = None, f: str = "1/z", cut: float = 4.
     """The graph of f over [-extent, extent]^2 (n x n squares, 2 triangles each), kept where
     |f| <= cut. Triangles crossing |f| = cut are clipped there (the crossing found on the true
     |f| by bisection along each edge). Scalars: 'x' (Murata colours by it), 'u', 'v', 'modulus'.
-    The error of 1/z is a rigorous bound (`reciprocal_bound`); another f has a sampled
+    The error is a rigorous bound: in closed form for 1/z (`reciprocal_bound`), from interval
+    enclosures for another holomorphic f (`formula_bound`); where that gives none, a sampled
     estimate (`_sampled_error`), which can under-state it."""
     n = parse_resolution(resolution, default=64, minimum=2, maximum=2048)
     bound = positive("cut", cut)
@@ -145,9 +199,12 @@ def build_complex(resolution: int | None = None, f: str = "1/z", cut: float = 4.
     if not np.all(np.isfinite(value)) or mod.max() > bound * (1 + 1e-6):
         raise GeometryError(f"{f} is not finite on the kept part of the domain")
     vertices = np.stack([x, y, value.real, value.imag], axis=1)
+    error, kind = None, "bound"
     if is_reciprocal(f):
-        error, kind = reciprocal_bound(vertices, cells, bound), "bound"
+        error = reciprocal_bound(vertices, cells, bound)
     else:
+        error = formula_bound(parse_expression(f, ("z",)), vertices, cells, bound, half)
+    if error is None:
         error, kind = _sampled_error(fn, vertices, cells), "estimate"
     scalars = {"x": x.copy(), "u": x.copy(), "v": y.copy(), "modulus": mod}
     mesh = Mesh4(vertices, cells, scalars, name=f"complex {f}")

@@ -10,8 +10,13 @@ Every operation widens its result outward by a few units in the last place (nump
 and sqrt round correctly, its exp, log, sin... are within a few ulp), so the enclosures hold in
 floating point too. Where the formula is not twice differentiable on a box (abs or a pole or a
 branch point inside it, a domain error), that box's enclosure is NaN; a formula the arithmetic
-does not cover at all (complex constants) gives None. Enclosures are valid, not tight: a
-variable that occurs several times widens them (the dependency problem).
+does not cover at all (a complex constant in a real field, a function of z that is not
+holomorphic) gives None. Enclosures are valid, not tight: a variable that occurs several times
+widens them (the dependency problem).
+
+For one complex variable z (the complex graph), the same is done with complex rectangles
+(`Rect`: real and imaginary Intervals) carrying f, f' and f'': for a holomorphic f the second
+derivative of the map (x, y) -> f along h is f'' h^2, so |f''| plays the Hessian's part.
 """
 
 from __future__ import annotations
@@ -202,7 +207,7 @@ def _outer(a: Interval, b: Interval) -> Interval:
 
 
 class Unsupported(Exception):
-    """The formula uses what the interval arithmetic does not cover (complex values)."""
+    """The formula uses what the interval arithmetic does not cover."""
 
 
 def _unary(name: str, u: Jet) -> Jet:
@@ -360,3 +365,255 @@ def hessian_norm_bound(tree: ast.Expression, variables: tuple[str, ...], lo: np.
     finite = np.isfinite(bound) & np.isfinite(np.broadcast_to(jet.value.lo, bound.shape)) & \
         np.isfinite(np.broadcast_to(jet.value.hi, bound.shape))
     return np.where(finite, bound * (1 + 1e-12), np.nan)
+
+
+# -- one complex variable: rectangles and holomorphic jets --------------------------------
+
+class Rect:
+    """Complex rectangles re + i im (Intervals): enclosures of complex values."""
+
+    __slots__ = ("re", "im")
+
+    def __init__(self, re: Interval, im: Interval) -> None:
+        self.re, self.im = re, im
+
+    @staticmethod
+    def point(value: complex) -> Rect:
+        """The exact complex number as a zero-width rectangle."""
+        return Rect(Interval.point(value.real), Interval.point(value.imag))
+
+    def __add__(self, other: Rect) -> Rect:
+        return Rect(self.re + other.re, self.im + other.im)
+
+    def __sub__(self, other: Rect) -> Rect:
+        return Rect(self.re - other.re, self.im - other.im)
+
+    def __neg__(self) -> Rect:
+        return Rect(-self.re, -self.im)
+
+    def __mul__(self, other: Rect) -> Rect:
+        a, b, c, d = self.re, self.im, other.re, other.im
+        return Rect(a * c - b * d, a * d + b * c)
+
+    def scale(self, k: float) -> Rect:
+        """k times the rectangle, for a float k."""
+        return Rect(self.re.scale(k), self.im.scale(k))
+
+    def square(self) -> Rect:
+        """z^2, tighter than z * z."""
+        return Rect(self.re.square() - self.im.square(), (self.re * self.im).scale(2.0))
+
+    def reciprocal(self) -> Rect:
+        """1 / z, the exact bounding rectangle of its image (NaN where the rectangle holds 0).
+
+        Re 1/z = x / |z|^2 and Im 1/z = -y / |z|^2 are harmonic, so their extremes lie on the
+        edges: at corners or where x = +-y or x = 0 on a horizontal edge, y = +-x or y = 0 on a
+        vertical one (a candidate off its edge is clipped onto it: one more edge point)."""
+        a0, a1, b0, b1 = self.re.lo, self.re.hi, self.im.lo, self.im.hi
+        zero = np.zeros_like(a0 + b0)
+        xs, ys = [], []
+        for y in (b0, b1):
+            for x in (a0, a1, y, -y, zero):
+                xs.append(np.clip(x, a0, a1))
+                ys.append(y + zero)
+        for x in (a0, a1):
+            for y in (x, -x, zero):
+                xs.append(x + zero)
+                ys.append(np.clip(y, b0, b1))
+        x, y = np.stack(xs), np.stack(ys)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = x * x + y * y
+            u, v = x / d, -y / d
+        holds = (a0 <= 0) & (a1 >= 0) & (b0 <= 0) & (b1 >= 0)
+        re = _outward(u.min(axis=0), u.max(axis=0), 4.0)
+        im = _outward(v.min(axis=0), v.max(axis=0), 4.0)
+        return Rect(_nan_where(re, holds), _nan_where(im, holds))
+
+    def magnitude(self) -> np.ndarray:
+        """An upper bound on |z| over the rectangle."""
+        return np.hypot(self.re.magnitude(), self.im.magnitude()) * (1 + 4 * _EPS)
+
+    def least_magnitude(self) -> np.ndarray:
+        """A lower bound on |z| over the rectangle."""
+        def gap(x: Interval) -> np.ndarray:
+            return np.where((x.lo <= 0) & (x.hi >= 0), 0.0,
+                            np.minimum(np.abs(x.lo), np.abs(x.hi)))
+        return np.hypot(gap(self.re), gap(self.im)) * (1 - 4 * _EPS)
+
+
+def _power_rect(z: Rect, n: int) -> Rect:
+    """z^n for an integer n (NaN where n < 0 and the rectangle holds 0)."""
+    if n < 0:
+        return _power_rect(z, -n).reciprocal()
+    out = Rect.point(1.0)
+    base = z
+    while n:  # binary powering: squarings and products of enclosures
+        if n & 1:
+            out = out * base
+        n >>= 1
+        if n:
+            base = base.square()
+    return out
+
+
+def _log_rect(z: Rect) -> Rect:
+    """Principal log z: log |z| + i arg z, NaN where the rectangle meets (-inf, 0]. Off the
+    cut, arg is continuous and monotone along each edge, so its extremes are at corners."""
+    ok = (z.re.lo > 0) | (z.im.lo > 0) | (z.im.hi < 0)
+    mod2 = z.re.square() + z.im.square()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_mod = _monotone(np.log, mod2).scale(0.5)
+    args = [np.arctan2(y, x) for x in (z.re.lo, z.re.hi) for y in (z.im.lo, z.im.hi)]
+    arg = _outward(np.minimum.reduce(args), np.maximum.reduce(args), 8.0)
+    return Rect(_nan_where(log_mod, ~ok), _nan_where(arg, ~ok))
+
+
+def _exp_rect(z: Rect) -> Rect:
+    """exp(a + i b) = e^a (cos b + i sin b)."""
+    e = _monotone(np.exp, z.re)
+    return Rect(e * _cos(z.im), e * _sin(z.im))
+
+
+class ComplexJet:
+    """A holomorphic function of z on a rectangle: rectangles holding its value, first and
+    second derivative everywhere on it."""
+
+    __slots__ = ("value", "d1", "d2")
+
+    def __init__(self, value: Rect, d1: Rect, d2: Rect) -> None:
+        self.value, self.d1, self.d2 = value, d1, d2
+
+    def chain(self, value: Rect, d1: Rect, d2: Rect) -> ComplexJet:
+        """phi(self) from phi's value and derivatives' images on self.value:
+        (phi u)' = phi'(u) u', (phi u)'' = phi''(u) u'^2 + phi'(u) u''."""
+        return ComplexJet(value, d1 * self.d1, d2 * self.d1.square() + d1 * self.d2)
+
+    def __add__(self, other: ComplexJet) -> ComplexJet:
+        return ComplexJet(self.value + other.value, self.d1 + other.d1, self.d2 + other.d2)
+
+    def __sub__(self, other: ComplexJet) -> ComplexJet:
+        return ComplexJet(self.value - other.value, self.d1 - other.d1, self.d2 - other.d2)
+
+    def __neg__(self) -> ComplexJet:
+        return ComplexJet(-self.value, -self.d1, -self.d2)
+
+    def __mul__(self, other: ComplexJet) -> ComplexJet:
+        u, v = self, other
+        cross = u.d1 * v.d1
+        return ComplexJet(u.value * v.value, u.d1 * v.value + u.value * v.d1,
+                          u.d2 * v.value + cross + cross + u.value * v.d2)
+
+
+def _complex_unary(name: str, u: ComplexJet) -> ComplexJet:
+    z = u.value
+    one = Rect.point(1.0)
+    if name == "exp":
+        value = _exp_rect(z)
+        return u.chain(value, value, value)
+    if name == "log":
+        inv = z.reciprocal()
+        return u.chain(_log_rect(z), inv, -inv.square())
+    if name == "sqrt":  # the principal root, exp(log(z) / 2)
+        root = _exp_rect(_log_rect(z).scale(0.5))
+        return u.chain(root, root.reciprocal().scale(0.5), (root * z).reciprocal().scale(-0.25))
+    if name in ("sin", "cos", "tan"):
+        cos_a, sin_a = _cos(z.re), _sin(z.re)
+        cosh_b, sinh_b = _cosh(z.im), _monotone(np.sinh, z.im)
+        sin = Rect(sin_a * cosh_b, cos_a * sinh_b)
+        cos = Rect(cos_a * cosh_b, -(sin_a * sinh_b))
+        if name == "sin":
+            return u.chain(sin, cos, -sin)
+        if name == "cos":
+            return u.chain(cos, -sin, -cos)
+        tan = sin * cos.reciprocal()
+        sec2 = one + tan.square()
+        return u.chain(tan, sec2, (tan * sec2).scale(2.0))
+    if name in ("sinh", "cosh", "tanh"):
+        sinh_a, cosh_a = _monotone(np.sinh, z.re), _cosh(z.re)
+        cos_b, sin_b = _cos(z.im), _sin(z.im)
+        sinh = Rect(sinh_a * cos_b, cosh_a * sin_b)
+        cosh = Rect(cosh_a * cos_b, sinh_a * sin_b)
+        if name == "sinh":
+            return u.chain(sinh, cosh, sinh)
+        if name == "cosh":
+            return u.chain(cosh, sinh, cosh)
+        tanh = sinh * cosh.reciprocal()
+        sech2 = one - tanh.square()
+        return u.chain(tanh, sech2, (tanh * sech2).scale(-2.0))
+    raise Unsupported(f"{name} of a complex value (not holomorphic, or not covered)")
+
+
+def _complex_constant(value: complex) -> ComplexJet:
+    zero = Rect.point(0.0)
+    return ComplexJet(Rect.point(value), zero, zero)
+
+
+def _complex_power(u: ComplexJet, c: complex) -> ComplexJet:
+    """u^c for a number c: integer powers by products, others as exp(c log u) (principal)."""
+    if c.imag == 0 and c.real == round(c.real) and abs(c.real) <= 64:
+        n = int(round(c.real))
+        if n == 0:
+            return _complex_constant(1.0)
+        if n == 1:
+            return u
+        return u.chain(_power_rect(u.value, n), _power_rect(u.value, n - 1).scale(n),
+                       _power_rect(u.value, n - 2).scale(n * (n - 1)))
+    return _complex_unary("exp", _complex_constant(c) * _complex_unary("log", u))
+
+
+def complex_formula_jet(tree: ast.Expression, variable: str, lo: np.ndarray,
+                        hi: np.ndarray) -> ComplexJet:
+    """The jet of a validated formula of one complex variable over the rectangles [lo, hi]
+    (arrays (2, m): real and imaginary parts)."""
+    leaf = ComplexJet(Rect(Interval(lo[0], hi[0]), Interval(lo[1], hi[1])), Rect.point(1.0),
+                      Rect.point(0.0))
+
+    def constant(node: ast.AST) -> bool:
+        return not any(isinstance(n, ast.Name) and n.id == variable for n in ast.walk(node))
+
+    def walk(node: ast.AST) -> ComplexJet:
+        if constant(node):
+            return _complex_constant(complex(evaluate(node, {})))
+        if isinstance(node, ast.BinOp):
+            op = type(node.op)
+            if op is ast.Pow:
+                if constant(node.right):
+                    return _complex_power(walk(node.left), complex(evaluate(node.right, {})))
+                return _complex_unary("exp", walk(node.right) *
+                                      _complex_unary("log", walk(node.left)))
+            left, right = walk(node.left), walk(node.right)
+            if op is ast.Add:
+                return left + right
+            if op is ast.Sub:
+                return left - right
+            if op is ast.Mult:
+                return left * right
+            r = right.value.reciprocal()
+            return left * right.chain(r, -r.square(), _power_rect(r, 3).scale(2.0))
+        if isinstance(node, ast.UnaryOp):
+            value = walk(node.operand)
+            return -value if isinstance(node.op, ast.USub) else value
+        if isinstance(node, ast.Call):
+            return _complex_unary(node.func.id, walk(node.args[0]))
+        return leaf
+
+    return walk(tree.body)
+
+
+def complex_derivative_bounds(tree: ast.Expression, variable: str, lo: np.ndarray,
+                              hi: np.ndarray) -> tuple[np.ndarray, ...] | None:
+    """Per rectangle [lo, hi] (arrays (2, m)): upper bounds on |f| and |f''|, and lower and
+    upper bounds on |f'|, anywhere in it (NaN where none is known); None where the formula is
+    not covered (a function that is not holomorphic: abs, conj, real, imag)."""
+    try:
+        with np.errstate(all="ignore"):
+            jet = complex_formula_jet(tree, variable, lo, hi)
+    except Unsupported:
+        return None
+    shape = lo.shape[1:]
+    out = []
+    for values in (jet.value.magnitude(), jet.d1.least_magnitude(), jet.d1.magnitude(),
+                   jet.d2.magnitude()):
+        out.append(np.broadcast_to(values, shape))
+    finite = np.logical_and.reduce([np.isfinite(v) for v in out])
+    return tuple(np.where(finite, v, np.nan) for v in out)

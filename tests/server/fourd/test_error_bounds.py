@@ -161,10 +161,40 @@ def test_reciprocal_bound_holds(n):
     assert np.abs(z).min() > 0.2
 
 
-def test_reciprocal_bound_falls_with_resolution_and_user_f_is_an_estimate():
+def test_reciprocal_bound_falls_with_resolution():
     errors = [build("complex", n).error for n in (64, 128, 256)]
     assert errors[0] > errors[1] > errors[2]
-    assert build("complex", 32, f="z^2").error_kind == "estimate"
+
+
+def complex_gap(shape, f: str) -> float:
+    """The largest gap |f(z) - w| over many points of the mesh."""
+    p = mesh_points(shape.primary, per_cell=8)
+    z = p[:, 0] + 1j * p[:, 1]
+    return float(np.abs(compile_expression(f, ("z",))(z) - (p[:, 2] + 1j * p[:, 3])).max())
+
+
+@pytest.mark.parametrize(("f", "n"), [("sin(z)", 64), ("z^3 - z", 64), ("log(z + 3)", 64),
+                                      ("2/z", 256), ("tan(z)", 256), ("1.0/z", 256)])
+def test_a_user_function_is_bound_by_its_interval_derivatives(f, n):
+    # poles inside the domain (2/z, tan z, 1.0/z: the closed form not used), cut at |f| = 4
+    shape = build("complex", n, f=f)
+    assert shape.error_kind == "bound"
+    check(shape.error, complex_gap(shape, f))
+
+
+def test_a_user_function_near_its_poles_is_bound_at_a_fine_enough_grid():
+    shape = build("complex", 384, f="1/(z^2 + 1)")  # poles at +-i, the cut circles around them
+    assert shape.error_kind == "bound"
+    assert complex_gap(shape, "1/(z^2 + 1)") <= shape.error
+    # where a grid is too coarse for the enclosures near a pole, the estimate says so
+    assert build("complex", 32, f="1/(z^2 + 1)").error_kind == "estimate"
+
+
+def test_a_function_not_holomorphic_or_cut_at_the_domain_edge_stays_an_estimate():
+    for f in ("conj(z)", "abs(z) + z", "z^2"):  # |z^2| = 4 meets the edge of [-2, 2]^2
+        shape = build("complex", 32, f=f)
+        assert shape.error_kind == "estimate"
+        assert math.isfinite(shape.error)
 
 
 # -- the superquadric ----------------------------------------------------------------------

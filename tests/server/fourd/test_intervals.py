@@ -1,6 +1,7 @@
 """Interval jets of formulas: the enclosures hold the true values, gradients and Hessians
 (central differences at random points of random boxes), are exact where they can be, shrink
-onto the true Hessian on small boxes, round outward, and say where no bound exists."""
+onto the true Hessian on small boxes, round outward, and say where no bound exists; for one
+complex variable, rectangles holding the value and both derivatives of a holomorphic f."""
 
 from __future__ import annotations
 
@@ -10,7 +11,13 @@ import numpy as np
 import pytest
 
 from server.fourd.shapes.expressions import compile_expression, parse_expression
-from server.fourd.shapes.intervals import Interval, formula_jet, hessian_norm_bound
+from server.fourd.shapes.intervals import (
+    Interval,
+    complex_derivative_bounds,
+    complex_formula_jet,
+    formula_jet,
+    hessian_norm_bound,
+)
 
 XYZ = ("x", "y", "z")
 FORMULAS = ["exp(-(x*x + y*y + z*z))", "sin(x)*cos(y) + z^3", "log(1 + x^2 + y^2)",
@@ -130,3 +137,89 @@ def test_rounding_is_outward():
     p = Interval.point(0.1) * Interval.point(3.0)
     assert Fraction(float(p.lo)) <= Fraction(0.1) * 3 <= Fraction(float(p.hi))
     assert float(s.hi - s.lo) < 1e-15  # and only by about an ulp
+
+
+# -- one complex variable ------------------------------------------------------------------
+
+COMPLEX_FORMULAS = ["1/z", "z^2", "exp(z)", "sin(z)", "z*cos(z)", "tan(z)", "sinh(z)",
+                    "cosh(z)", "tanh(z)", "log(z + 3)", "sqrt(z + 3)", "1/(z^2 + 1)", "z^-3",
+                    "exp(i*z)", "(z + 3)^z", "2^z", "z^3 - 2*z + 1", "(z + 3)^2.5"]
+
+
+def rectangles(m: int = 600, seed: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    centre = rng.uniform(-1.8, 1.8, size=(2, m))
+    half = rng.uniform(0.01, 0.3, size=(2, m))
+    return centre - half, centre + half
+
+
+def holds(rect, z: np.ndarray, slack: float | np.ndarray = 0.0) -> np.ndarray:
+    return (rect.re.lo - slack <= z.real) & (z.real <= rect.re.hi + slack) & \
+        (rect.im.lo - slack <= z.imag) & (z.imag <= rect.im.hi + slack)
+
+
+@pytest.mark.parametrize("formula", COMPLEX_FORMULAS)
+def test_complex_enclosures_hold_the_value_and_both_derivatives(formula):
+    lo, hi = rectangles()
+    tree, fn = parse_expression(formula, ("z",)), compile_expression(formula, ("z",))
+    jet = complex_formula_jet(tree, "z", lo, hi)
+    top, least, most, second = complex_derivative_bounds(tree, "z", lo, hi)
+    known = np.isfinite(second)
+    assert known.mean() > 0.4  # most rectangles are away from poles and cuts
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        p = lo + rng.random(lo.shape) * (hi - lo)
+        z = p[0] + 1j * p[1]
+        h = 1e-4
+        value = fn(z)
+        d1 = (fn(z + h) - fn(z - h)) / (2 * h)
+        d2 = (fn(z + h) - 2 * value + fn(z - h)) / h ** 2
+        tol = 1e-4 * (1 + np.abs(d2))
+        assert np.all(holds(jet.value, value)[known])
+        assert np.all(holds(jet.d1, d1, 1e-5)[known])
+        assert np.all(holds(jet.d2, d2, tol)[known])
+        assert np.all((np.abs(value) <= top)[known])
+        assert np.all(((least - 1e-5 <= np.abs(d1)) & (np.abs(d1) <= most + 1e-5))[known])
+        assert np.all((np.abs(d2) <= second + tol)[known])
+
+
+def test_the_reciprocal_of_a_rectangle_is_its_image_bounding_box():
+    lo, hi = rectangles(300, seed=5)
+    tree = parse_expression("1/z", ("z",))
+    rect = complex_formula_jet(tree, "z", lo, hi).value
+    ok = np.isfinite(rect.re.lo)
+    t = np.linspace(0.0, 1.0, 2001)[:, None]
+    edges = [lo[0] + t * (hi[0] - lo[0]) + 1j * lo[1], lo[0] + t * (hi[0] - lo[0]) + 1j * hi[1],
+             lo[0] + 1j * (lo[1] + t * (hi[1] - lo[1])), hi[0] + 1j * (lo[1] + t * (hi[1] - lo[1]))]
+    z = np.concatenate(edges)
+    # per component (complex division errs relative to |1/z|, not to each part)
+    mod2 = z.real ** 2 + z.imag ** 2
+    for ends, sampled in (((rect.re.lo, rect.re.hi), z.real / mod2),
+                          ((rect.im.lo, rect.im.hi), -z.imag / mod2)):
+        scale = 1 + np.abs(sampled).max(axis=0)
+        slack = 1e-15 * np.abs(sampled).max(axis=0)  # the samples' own rounding
+        assert np.all((ends[0] <= sampled.min(axis=0) + slack) | ~ok)
+        assert np.all((sampled.max(axis=0) - slack <= ends[1]) | ~ok)
+        # exact: the sampled boundary reaches the box's sides (the extremes lie on edges)
+        assert np.all((np.abs(sampled.min(axis=0) - ends[0]) < 1e-5 * scale ** 2) | ~ok)
+        assert np.all((np.abs(sampled.max(axis=0) - ends[1]) < 1e-5 * scale ** 2) | ~ok)
+    # a rectangle holding 0 has no reciprocal
+    around = complex_formula_jet(tree, "z", np.array([[-0.1], [-0.1]]), np.array([[0.1], [0.2]]))
+    assert np.isnan(around.value.re.lo).all()
+
+
+@pytest.mark.parametrize(("formula", "lo", "hi"), [
+    ("log(z)", (-1.0, -0.5), (-0.5, 0.5)),  # across the negative real axis: the branch cut
+    ("sqrt(z)", (-1.0, -0.5), (-0.5, 0.5)),
+    ("1/z", (-0.5, -0.5), (0.5, 0.5)),
+])
+def test_poles_and_branch_cuts_give_no_bound(formula, lo, hi):
+    bounds = complex_derivative_bounds(parse_expression(formula, ("z",)), "z",
+                                       np.array(lo)[:, None], np.array(hi)[:, None])
+    assert np.isnan(bounds[3]).all()
+
+
+def test_functions_that_are_not_holomorphic_are_not_covered():
+    for formula in ("conj(z)", "abs(z)", "real(z) + z", "imag(z)"):
+        tree = parse_expression(formula, ("z",))
+        assert complex_derivative_bounds(tree, "z", -np.ones((2, 3)), np.ones((2, 3))) is None
