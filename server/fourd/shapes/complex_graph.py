@@ -80,21 +80,25 @@ def formula_bound(tree, vertices: np.ndarray, cells: np.ndarray, cut: float, ext
     box may reach |f| > cut, a point of the triangle can lie beyond the kept part: there |f| <=
     cut + gap (the interpolant of values within the cut is, and f is within the gap of it), and
     |f| falls at the rate |f'| >= m along its steepest descent, so |f| = cut is reached within
-    gap / m, on a graph path no steeper than max |f'| (both on the box widened by r, which the
-    path stays in while gap / m <= r, and which must stay inside the domain).
+    gap / m, on a graph path no steeper than max |f'| (both on the box widened by r and a
+    hair, which the path stays in while gap / m is within that, and which must stay inside the
+    domain; the vertices' own rounding past the cut is added to the gap there).
     """
+    # the vertices' values lie within the cut up to the rounding of |f| (the walk starts there)
+    over = max(float(np.hypot(vertices[:, 2], vertices[:, 3]).max()) - cut, 0.0) + 1e-12 * cut
     error = 0.0
     for start in range(0, len(cells), _BOX_CHUNK):  # bounded temporaries: jets of 12 arrays
         tri = vertices[cells[start:start + _BOX_CHUNK]][:, :, :2]
-        part = _triangle_bound(tree, tri, cut, extent)
+        part = _triangle_bound(tree, tri, cut, extent, over)
         if part is None:
             return None
         error = max(error, part)
     return error
 
 
-def _triangle_bound(tree, tri: np.ndarray, cut: float, extent: float) -> float | None:
-    """`formula_bound` over the triangles (T, 3, 2)."""
+def _triangle_bound(tree, tri: np.ndarray, cut: float, extent: float, over: float
+                    ) -> float | None:
+    """`formula_bound` over the triangles (T, 3, 2), their vertices' |f| <= cut + over."""
     lo, hi = tri.min(axis=1).T, tri.max(axis=1).T
     r = enclosing_radius(tri)
     bounds = complex_derivative_bounds(tree, "z", lo, hi)
@@ -106,13 +110,13 @@ def _triangle_bound(tree, tri: np.ndarray, cut: float, extent: float) -> float |
         return None
     dip = np.flatnonzero(top > cut)
     if len(dip):
-        g, reach = gap[dip], r[dip]
+        g, reach = gap[dip], r[dip] + 1e-9 * extent  # room for a sliver's walk too
         wide_lo, wide_hi = lo[:, dip] - reach, hi[:, dip] + reach
         if wide_lo.min() < -extent or wide_hi.max() > extent:
             return None
         _, least, most, _ = complex_derivative_bounds(tree, "z", wide_lo, wide_hi)
         with np.errstate(divide="ignore", invalid="ignore"):
-            walk = g / least
+            walk = (g + over) / least
         if not np.all(walk <= reach):
             return None
         gap[dip] = g + walk * np.sqrt(1.0 + most * most)
