@@ -126,6 +126,12 @@ def cell_adjacency(cells: np.ndarray):
     Returns (a, b, flip): neighbouring cells agree when they induce opposite orientations on
     their shared face; `flip` is True where they induce the same one.
     """
+    return face_incidence(cells)[:3]
+
+
+def face_incidence(cells: np.ndarray):
+    """`cell_adjacency`'s (a, b, flip), and a cell at each open face (a face of one cell only)
+    and at each non-manifold one (a face of three cells or more)."""
     cells = np.asarray(cells, dtype=np.int64)
     m, k = cells.shape
     faces, sign = _face_keys(cells)
@@ -137,16 +143,13 @@ def cell_adjacency(cells: np.ndarray):
         key = np.unique(faces, axis=0, return_inverse=True)[1].reshape(-1)
     order = np.argsort(key, kind="stable")
     ks = key[order]
-    same_next = np.zeros(len(ks), dtype=bool)
-    same_next[:-1] = ks[:-1] == ks[1:]
-    # A manifold face appears exactly twice: equal to the next, unlike the one before and after.
-    before = np.ones(len(ks), dtype=bool)
-    before[1:] = ks[1:] != ks[:-1]
-    after = np.ones(len(ks), dtype=bool)
-    after[:-2] = ks[2:] != ks[:-2]
-    first = np.nonzero(same_next & before & after)[0]
-    i, j = order[first], order[first + 1]
-    return owner[i], owner[j], sign[i] == sign[j]
+    start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]]) if len(ks) else \
+        np.zeros(0, dtype=np.int64)
+    count = np.diff(np.r_[start, len(ks)])
+    pair = start[count == 2]  # a manifold face: exactly two cells
+    i, j = order[pair], order[pair + 1]
+    return (owner[i], owner[j], sign[i] == sign[j], owner[order[start[count == 1]]],
+            owner[order[start[count > 2]]])
 
 
 def connected_labels(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -165,33 +168,51 @@ def connected_labels(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         labels = new
 
 
+def coherent_flips(m: int, a: np.ndarray, b: np.ndarray, flip_rel: np.ndarray,
+                   labels: np.ndarray) -> np.ndarray:
+    """Per cell, whether to turn it over so that its neighbours agree with it: propagated from
+    each component's first cell along a breadth-first tree (`cell_adjacency`'s pairs and
+    flips, `connected_labels`' labels); a non-orientable piece ends as its tree has it."""
+    flip = np.zeros(m, dtype=bool)
+    if flip_rel.any():  # already coherent (the usual case for built shapes): no search needed
+        roots = np.nonzero(labels == np.arange(m))[0]
+        for child, parent, edge in bfs_tree(m, a, b, roots):
+            flip[child] = flip[parent] ^ flip_rel[edge]
+    return flip
+
+
 def bfs_tree(n: int, a: np.ndarray, b: np.ndarray, roots: np.ndarray):
     """Breadth-first forest over undirected edges (a, b): per level, arrays (child, parent, edge).
 
-    Vectorised per level (the number of levels is the graph's diameter), so it scales to large
-    meshes without a per-node Python loop.
+    Vectorised per level, each level reading only its frontier's edges (a table of edges by
+    node), so the whole search reads every edge twice: no per-node Python loop, and no pass
+    over all edges per level (a mesh's diameter is hundreds of levels).
     """
     src = np.concatenate([a, b])
-    dst = np.concatenate([b, a])
-    eid = np.concatenate([np.arange(len(a)), np.arange(len(a))])
+    by_src = np.argsort(src, kind="stable")
+    dst = np.concatenate([b, a])[by_src]
+    eid = np.concatenate([np.arange(len(a)), np.arange(len(a))])[by_src]
+    start = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src, minlength=n), out=start[1:])
     visited = np.zeros(n, dtype=bool)
-    visited[roots] = True
+    frontier = np.unique(np.asarray(roots, dtype=np.int64))
+    visited[frontier] = True
     levels = []
-    frontier = np.zeros(n, dtype=bool)
-    frontier[roots] = True
-    slot = np.full(n, -1, dtype=np.int64)
-    while True:
-        cand = np.nonzero(frontier[src] & ~visited[dst])[0]
-        if len(cand) == 0:
-            return levels
-        # One parent per child: every candidate writes its id, one write survives per child.
-        slot[dst[cand]] = cand
-        chosen = cand[slot[dst[cand]] == cand]
-        child = dst[chosen]
-        levels.append((child, src[chosen], eid[chosen]))
+    while len(frontier):
+        lo = start[frontier]
+        count = start[frontier + 1] - lo
+        e = np.repeat(lo - (np.cumsum(count) - count), count) + np.arange(int(count.sum()))
+        child = dst[e]
+        fresh = ~visited[child]
+        # one parent per child: the first edge that reaches it
+        child, first = np.unique(child[fresh], return_index=True)
+        if not len(child):
+            break
+        parent = np.repeat(frontier, count)[fresh][first]
+        levels.append((child, parent, eid[e][fresh][first]))
         visited[child] = True
-        frontier[:] = False
-        frontier[child] = True
+        frontier = child
+    return levels
 
 
 def orient_cells(vertices: np.ndarray, cells: np.ndarray, outward: bool = True) -> np.ndarray:
@@ -208,11 +229,7 @@ def orient_cells(vertices: np.ndarray, cells: np.ndarray, outward: bool = True) 
         return cells
     a, b, flip_rel = cell_adjacency(cells)
     labels = connected_labels(m, a, b)
-    flip = np.zeros(m, dtype=bool)
-    if flip_rel.any():  # already coherent (the usual case for built shapes): no search needed
-        roots = np.nonzero(labels == np.arange(m))[0]
-        for child, parent, edge in bfs_tree(m, a, b, roots):
-            flip[child] = flip[parent] ^ flip_rel[edge]
+    flip = coherent_flips(m, a, b, flip_rel, labels)
     if outward:
         n = cell_normals(v, cells) * np.where(flip, -1.0, 1.0)[:, None]
         centroid = v[cells].mean(axis=1)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh4
+from server.fourd.normals import coherent_flips, connected_labels, face_incidence
 from server.fourd.shapes.base import Shape
 from server.fourd.transforms import cross4
 
@@ -222,9 +223,6 @@ def _fan(poly: list[int]) -> list[list[int]]:
     return [[poly[0], poly[k], poly[k + 1]] for k in range(1, len(poly) - 1)]
 
 
-# The oriented boundary of a tetrahedron (v0 v1 v2 v3): +(v1 v2 v3) -(v0 v2 v3) +(v0 v1 v3)
-# -(v0 v1 v2), each minus written as an odd reordering, so every facet reads outward.
-_FACETS = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
 _PAIRS = np.triu_indices(4, 1)
 _MAX_KERNEL_PLANES = 60  # a cell's centre is searched among the triples of its face planes
 
@@ -399,60 +397,19 @@ class _Propagation:
     nonorientable: np.ndarray  # components where propagation met itself flipped
 
 
-def _propagate(tets: np.ndarray, n_vertices: int) -> _Propagation:
-    """Consistent orientation by breadth-first propagation over facets shared by exactly two
-    tetrahedra (which must read them oppositely); a whole frontier per numpy step."""
+def _propagate(tets: np.ndarray) -> _Propagation:
+    """Consistent orientation propagated over facets shared by exactly two tetrahedra (which
+    must read them oppositely), with what stops it: open and non-manifold facets, components
+    that meet themselves turned over."""
     m = len(tets)
-    tri = tets[:, _FACETS].reshape(-1, 3)
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    # which of the two orientations of its vertex set a facet reads: its parity of inversions
-    parity = ((a > b).astype(np.int8) + (a > c) + (b > c)) & 1
-    s = np.sort(tri, axis=1)
-    if n_vertices < 2**20:
-        key = (s[:, 0] * n_vertices + s[:, 1]) * n_vertices + s[:, 2]
-    else:
-        key = np.unique(s, axis=0, return_inverse=True)[1].reshape(-1)
-    order = np.argsort(key)
-    ks = key[order]
-    start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
-    count = np.diff(np.r_[start, len(ks)])
-    pair = start[count == 2]
-    f1, f2 = order[pair], order[pair + 1]
-    t1, t2 = f1 // 4, f2 // 4
-    rel = (parity[f1] == parity[f2]).astype(np.int8)  # 1: one of the two must turn over
-
-    src = np.concatenate([t1, t2])
-    by_src = np.argsort(src, kind="stable")
-    dst = np.concatenate([t2, t1])[by_src]
-    rel2 = np.concatenate([rel, rel])[by_src]
-    indptr = np.r_[0, np.cumsum(np.bincount(src, minlength=m))]
-
-    flip = np.full(m, -1, dtype=np.int8)
-    comp = np.full(m, -1, dtype=np.int64)
-    k = 0
-    pos = 0
-    while pos < m:
-        pos += int(np.argmax(flip[pos:] < 0))
-        if flip[pos] >= 0:
-            break
-        flip[pos] = 0
-        comp[pos] = k
-        frontier = np.array([pos])
-        while frontier.size:
-            lo = indptr[frontier]
-            cnt = indptr[frontier + 1] - lo
-            e = np.repeat(lo - (np.cumsum(cnt) - cnt), cnt) + np.arange(cnt.sum())
-            nb = dst[e]
-            val = flip[np.repeat(frontier, cnt)] ^ rel2[e]
-            new = flip[nb] < 0
-            nb, first = np.unique(nb[new], return_index=True)
-            flip[nb] = val[new][first]
-            comp[nb] = k
-            frontier = nb
-        k += 1
-    conflict = (flip[t1] ^ flip[t2]) != rel
-    return _Propagation(flip.astype(bool), comp, k, order[start[count == 1]] // 4,
-                        order[start[count > 2]] // 4, np.unique(comp[t1[conflict]]))
+    a, b, rel, open_tets, nonmanifold = face_incidence(tets)
+    labels = connected_labels(m, a, b)
+    flip = coherent_flips(m, a, b, rel, labels)
+    _, component = np.unique(labels, return_inverse=True)
+    component = component.reshape(-1)
+    conflict = (flip[a] ^ flip[b]) != rel
+    return _Propagation(flip, component, int(component.max(initial=-1)) + 1, open_tets,
+                        nonmanifold, np.unique(component[a[conflict]]))
 
 
 def _groups(labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -601,7 +558,7 @@ def orient_tetrahedra(vertices: np.ndarray, tets: np.ndarray) -> tuple[np.ndarra
     reaches and said so in the report."""
     tets = np.asarray(tets, dtype=np.int64)
     vertices = np.asarray(vertices, dtype=np.float64)
-    prop = _propagate(tets, len(vertices))
+    prop = _propagate(tets)
     oriented = _turn(tets, prop.flip)
     return _finish(vertices, oriented, _tet_normals(vertices, oriented), prop)
 
@@ -646,7 +603,7 @@ def _shape_from_polytope(verts: np.ndarray, faces: list[list[int]], cells: list[
     scalars = {"w": verts[:, 3].copy()}
     if cells and len(tris):
         all_v, tets, tet_cell = _cone_cells(verts, faces, cells, tris, tri_face)
-        prop = _propagate(tets, len(all_v))
+        prop = _propagate(tets)
         tets = _turn(tets, prop.flip)
         x = _place_apexes(all_v, tets, tet_cell, len(cells), source, cell_lines)
         tets, report = _finish(all_v, tets, x, prop)

@@ -325,6 +325,23 @@ def test_a_non_orientable_complex_is_reported(twist):
     assert (same > 0) == twist
 
 
+def test_a_facet_of_three_tetrahedra_is_reported_and_the_rest_still_agrees():
+    # three tetrahedra on facet (0 1 2): not a manifold there; the first also shares facet
+    # (0 1 3) with a fourth, given the same reading of it, which orientation must undo
+    tets = np.array([[0, 1, 2, 3], [0, 1, 2, 4], [0, 1, 2, 5], [1, 0, 3, 6]])
+    verts = np.random.default_rng(2).normal(size=(7, 4))
+    oriented, report = orient_tetrahedra(verts, tets)
+    assert report.nonmanifold_triangles == 1
+    assert report.components == 3  # (A, D) by their manifold facet; B and C alone
+    readings = []
+    for t in oriented[[0, 3]].tolist():
+        for f in ([t[1], t[2], t[3]], [t[0], t[3], t[2]], [t[0], t[1], t[3]], [t[0], t[2], t[1]]):
+            if set(f) == {0, 1, 3}:
+                k = f.index(0)
+                readings.append(tuple(f[k:] + f[:k]))
+    assert len(readings) == 2 and readings[0] != readings[1]
+
+
 def test_a_cell_no_point_of_which_sees_all_its_faces_is_refused():
     points, cells = product_polytope([U_SHAPE, SEGMENT, SEGMENT])
     text = stella_text(points, cells)
