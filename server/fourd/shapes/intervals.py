@@ -155,14 +155,40 @@ def _real_power(x: Interval, c: float) -> Interval:
     return _nan_where(out, bad)
 
 
-class Jet:
+class _Taylor:
+    """Enclosures of a function's value and first and second derivatives (parts that add,
+    subtract and negate part by part; products and compositions are the subclasses')."""
+
+    __slots__ = ("value", "d1", "d2")
+
+    def __init__(self, value, d1, d2) -> None:
+        self.value, self.d1, self.d2 = value, d1, d2
+
+    def __add__(self, other):
+        return type(self)(self.value + other.value, self.d1 + other.d1, self.d2 + other.d2)
+
+    def __sub__(self, other):
+        return type(self)(self.value - other.value, self.d1 - other.d1, self.d2 - other.d2)
+
+    def __neg__(self):
+        return type(self)(-self.value, -self.d1, -self.d2)
+
+
+class Jet(_Taylor):
     """A function of d variables on a box: intervals holding its value, gradient (d, ...) and
     Hessian (d, d, ...) everywhere on the box."""
 
-    __slots__ = ("value", "grad", "hess")
+    __slots__ = ()
 
-    def __init__(self, value: Interval, grad: Interval, hess: Interval) -> None:
-        self.value, self.grad, self.hess = value, grad, hess
+    @property
+    def grad(self) -> Interval:
+        """The gradient's enclosure (d, ...)."""
+        return self.d1
+
+    @property
+    def hess(self) -> Interval:
+        """The Hessian's enclosure (d, d, ...)."""
+        return self.d2
 
     def chain(self, value: Interval, d1: Interval, d2: Interval) -> Jet:
         """phi(self), given phi's image `value` and its first and second derivatives' images
@@ -170,15 +196,6 @@ class Jet:
         grad = _lift(d1, 1) * self.grad
         outer = _outer(self.grad, self.grad)
         return Jet(value, grad, _lift(d1, 2) * self.hess + _lift(d2, 2) * outer)
-
-    def __add__(self, other: Jet) -> Jet:
-        return Jet(self.value + other.value, self.grad + other.grad, self.hess + other.hess)
-
-    def __sub__(self, other: Jet) -> Jet:
-        return Jet(self.value - other.value, self.grad - other.grad, self.hess - other.hess)
-
-    def __neg__(self) -> Jet:
-        return Jet(-self.value, -self.grad, -self.hess)
 
     def __mul__(self, other: Jet) -> Jet:
         u, v = self, other
@@ -297,10 +314,45 @@ def _divide(u: Jet, v: Jet) -> Jet:
     return u * inv
 
 
+def _walk(tree: ast.Expression, leaves: dict, number, constant, power, unary, divide):
+    """A formula tree's jet from its leaves' (name -> jet): constant parts become
+    constant(number(node)) (their value, exactly), u^c for a number c power(u, c), u^v
+    exp(v log u); unary(name, u) applies a function and divide(u, v) divides."""
+    def fixed(node: ast.AST) -> bool:
+        return not any(isinstance(n, ast.Name) and n.id in leaves for n in ast.walk(node))
+
+    def walk(node: ast.AST):
+        if fixed(node):
+            return constant(number(node))
+        if isinstance(node, ast.BinOp):
+            op = type(node.op)
+            if op is ast.Pow:
+                if fixed(node.right):
+                    return power(walk(node.left), number(node.right))
+                return unary("exp", walk(node.right) * unary("log", walk(node.left)))
+            left, right = walk(node.left), walk(node.right)
+            if op is ast.Add:
+                return left + right
+            if op is ast.Sub:
+                return left - right
+            if op is ast.Mult:
+                return left * right
+            return divide(left, right)
+        if isinstance(node, ast.UnaryOp):
+            value = walk(node.operand)
+            return -value if isinstance(node.op, ast.USub) else value
+        if isinstance(node, ast.Call):
+            return unary(node.func.id, walk(node.args[0]))
+        return leaves[node.id]
+
+    return walk(tree.body)
+
+
 def formula_jet(tree: ast.Expression, variables: tuple[str, ...], lo: np.ndarray,
                 hi: np.ndarray) -> Jet:
     """The jet of a validated formula tree (expressions.parse_expression) over the boxes
-    [lo, hi] (arrays (d, m)), the i-th variable being the box's i-th coordinate."""
+    [lo, hi] (arrays (d, m)), the i-th variable being the box's i-th coordinate (u^v on
+    u > 0)."""
     d = len(variables)
     trailing = (1,) * (lo.ndim - 1)
     eye = np.eye(d).reshape((d, d) + trailing)
@@ -315,33 +367,7 @@ def formula_jet(tree: ast.Expression, variables: tuple[str, ...], lo: np.ndarray
             raise Unsupported("a complex constant")
         return value.real
 
-    def walk(node: ast.AST) -> Jet:
-        if not any(isinstance(n, ast.Name) and n.id in leaves for n in ast.walk(node)):
-            return _constant(number(node), like)  # a constant part: its value, exactly
-        if isinstance(node, ast.BinOp):
-            op = type(node.op)
-            if op is ast.Pow:
-                if not any(isinstance(n, ast.Name) and n.id in leaves
-                           for n in ast.walk(node.right)):
-                    return _power(walk(node.left), number(node.right))
-                # u^v = exp(v log u), on u > 0
-                return _unary("exp", walk(node.right) * _unary("log", walk(node.left)))
-            left, right = walk(node.left), walk(node.right)
-            if op is ast.Add:
-                return left + right
-            if op is ast.Sub:
-                return left - right
-            if op is ast.Mult:
-                return left * right
-            return _divide(left, right)
-        if isinstance(node, ast.UnaryOp):
-            value = walk(node.operand)
-            return -value if isinstance(node.op, ast.USub) else value
-        if isinstance(node, ast.Call):
-            return _unary(node.func.id, walk(node.args[0]))
-        return leaves[node.id]
-
-    return walk(tree.body)
+    return _walk(tree, leaves, number, lambda c: _constant(c, like), _power, _unary, _divide)
 
 
 def hessian_norm_bound(tree: ast.Expression, variables: tuple[str, ...], lo: np.ndarray,
@@ -474,28 +500,16 @@ def _exp_rect(z: Rect) -> Rect:
     return Rect(e * _cos(z.im), e * _sin(z.im))
 
 
-class ComplexJet:
+class ComplexJet(_Taylor):
     """A holomorphic function of z on a rectangle: rectangles holding its value, first and
     second derivative everywhere on it."""
 
-    __slots__ = ("value", "d1", "d2")
-
-    def __init__(self, value: Rect, d1: Rect, d2: Rect) -> None:
-        self.value, self.d1, self.d2 = value, d1, d2
+    __slots__ = ()
 
     def chain(self, value: Rect, d1: Rect, d2: Rect) -> ComplexJet:
         """phi(self) from phi's value and derivatives' images on self.value:
         (phi u)' = phi'(u) u', (phi u)'' = phi''(u) u'^2 + phi'(u) u''."""
         return ComplexJet(value, d1 * self.d1, d2 * self.d1.square() + d1 * self.d2)
-
-    def __add__(self, other: ComplexJet) -> ComplexJet:
-        return ComplexJet(self.value + other.value, self.d1 + other.d1, self.d2 + other.d2)
-
-    def __sub__(self, other: ComplexJet) -> ComplexJet:
-        return ComplexJet(self.value - other.value, self.d1 - other.d1, self.d2 - other.d2)
-
-    def __neg__(self) -> ComplexJet:
-        return ComplexJet(-self.value, -self.d1, -self.d2)
 
     def __mul__(self, other: ComplexJet) -> ComplexJet:
         u, v = self, other
@@ -561,43 +575,19 @@ def _complex_power(u: ComplexJet, c: complex) -> ComplexJet:
     return _complex_unary("exp", _complex_constant(c) * _complex_unary("log", u))
 
 
+def _complex_divide(u: ComplexJet, v: ComplexJet) -> ComplexJet:
+    r = v.value.reciprocal()
+    return u * v.chain(r, -r.square(), _power_rect(r, 3).scale(2.0))
+
+
 def complex_formula_jet(tree: ast.Expression, variable: str, lo: np.ndarray,
                         hi: np.ndarray) -> ComplexJet:
     """The jet of a validated formula of one complex variable over the rectangles [lo, hi]
     (arrays (2, m): real and imaginary parts)."""
     leaf = ComplexJet(Rect(Interval(lo[0], hi[0]), Interval(lo[1], hi[1])), Rect.point(1.0),
                       Rect.point(0.0))
-
-    def constant(node: ast.AST) -> bool:
-        return not any(isinstance(n, ast.Name) and n.id == variable for n in ast.walk(node))
-
-    def walk(node: ast.AST) -> ComplexJet:
-        if constant(node):
-            return _complex_constant(complex(evaluate(node, {})))
-        if isinstance(node, ast.BinOp):
-            op = type(node.op)
-            if op is ast.Pow:
-                if constant(node.right):
-                    return _complex_power(walk(node.left), complex(evaluate(node.right, {})))
-                return _complex_unary("exp", walk(node.right) *
-                                      _complex_unary("log", walk(node.left)))
-            left, right = walk(node.left), walk(node.right)
-            if op is ast.Add:
-                return left + right
-            if op is ast.Sub:
-                return left - right
-            if op is ast.Mult:
-                return left * right
-            r = right.value.reciprocal()
-            return left * right.chain(r, -r.square(), _power_rect(r, 3).scale(2.0))
-        if isinstance(node, ast.UnaryOp):
-            value = walk(node.operand)
-            return -value if isinstance(node.op, ast.USub) else value
-        if isinstance(node, ast.Call):
-            return _complex_unary(node.func.id, walk(node.args[0]))
-        return leaf
-
-    return walk(tree.body)
+    return _walk(tree, {variable: leaf}, lambda node: complex(evaluate(node, {})),
+                 _complex_constant, _complex_power, _complex_unary, _complex_divide)
 
 
 def complex_derivative_bounds(tree: ast.Expression, variable: str, lo: np.ndarray,
