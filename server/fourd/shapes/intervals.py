@@ -376,21 +376,21 @@ def hessian_norm_bound(tree: ast.Expression, variables: tuple[str, ...], lo: np.
     Hessian anywhere in it (NaN where none is known), or None where the formula is not
     covered. The norm is bounded by the smaller of the Frobenius norm and the largest
     absolute row sum of the entries' largest magnitudes."""
-    try:
-        with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"):  # overflow and poles become inf or NaN: no bound there
+        try:
             jet = formula_jet(tree, variables, lo, hi)
-    except Unsupported:
-        return None
-    size = jet.hess.magnitude()  # (d, d, m)
-    shape = (len(variables), len(variables)) + lo.shape[1:]
-    size = np.broadcast_to(size, shape)
-    frobenius = np.sqrt(np.sum(size * size, axis=(0, 1)))
-    rows = np.max(np.sum(size, axis=1), axis=0)
-    bound = np.minimum(frobenius, rows)
-    # finite values and derivatives only: an infinite or NaN enclosure anywhere means no bound
-    finite = np.isfinite(bound) & np.isfinite(np.broadcast_to(jet.value.lo, bound.shape)) & \
-        np.isfinite(np.broadcast_to(jet.value.hi, bound.shape))
-    return np.where(finite, bound * (1 + 1e-12), np.nan)
+        except Unsupported:
+            return None
+        size = jet.hess.magnitude()  # (d, d, m)
+        shape = (len(variables), len(variables)) + lo.shape[1:]
+        size = np.broadcast_to(size, shape)
+        frobenius = np.sqrt(np.sum(size * size, axis=(0, 1)))
+        rows = np.max(np.sum(size, axis=1), axis=0)
+        bound = np.minimum(frobenius, rows)
+        # finite values and derivatives only: an infinite or NaN enclosure means no bound
+        finite = np.isfinite(bound) & np.isfinite(np.broadcast_to(jet.value.lo, bound.shape)) \
+            & np.isfinite(np.broadcast_to(jet.value.hi, bound.shape))
+        return np.where(finite, bound * (1 + 1e-12), np.nan)
 
 
 # -- one complex variable: rectangles and holomorphic jets --------------------------------
@@ -595,15 +595,14 @@ def complex_derivative_bounds(tree: ast.Expression, variable: str, lo: np.ndarra
     """Per rectangle [lo, hi] (arrays (2, m)): upper bounds on |f| and |f''|, and lower and
     upper bounds on |f'|, anywhere in it (NaN where none is known); None where the formula is
     not covered (a function that is not holomorphic: abs, conj, real, imag)."""
-    try:
-        with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"):  # overflow and poles become inf or NaN: no bound there
+        try:
             jet = complex_formula_jet(tree, variable, lo, hi)
-    except Unsupported:
-        return None
-    shape = lo.shape[1:]
-    out = []
-    for values in (jet.value.magnitude(), jet.d1.least_magnitude(), jet.d1.magnitude(),
-                   jet.d2.magnitude()):
-        out.append(np.broadcast_to(values, shape))
-    finite = np.logical_and.reduce([np.isfinite(v) for v in out])
-    return tuple(np.where(finite, v, np.nan) for v in out)
+        except Unsupported:
+            return None
+        shape = lo.shape[1:]
+        out = [np.broadcast_to(values, shape) for values in (
+            jet.value.magnitude(), jet.d1.least_magnitude(), jet.d1.magnitude(),
+            jet.d2.magnitude())]
+        finite = np.logical_and.reduce([np.isfinite(v) for v in out])
+        return tuple(np.where(finite, v, np.nan) for v in out)

@@ -223,3 +223,38 @@ def test_functions_that_are_not_holomorphic_are_not_covered():
     for formula in ("conj(z)", "abs(z)", "real(z) + z", "imag(z)"):
         tree = parse_expression(formula, ("z",))
         assert complex_derivative_bounds(tree, "z", -np.ones((2, 3)), np.ones((2, 3))) is None
+
+
+def random_formula(rng, depth: int, names: tuple[str, ...]) -> str:
+    atoms = list(names) + ["1", "2.5", "pi", "e", "0"]
+    functions = ["exp", "log", "sqrt", "sin", "cos", "tan", "sinh", "cosh", "tanh", "abs",
+                 "arctan", "real", "imag", "conj"]
+    if depth == 0 or rng.random() < 0.3:
+        return str(rng.choice(atoms))
+    if rng.random() < 0.4:
+        return f"{rng.choice(functions)}({random_formula(rng, depth - 1, names)})"
+    return (f"({random_formula(rng, depth - 1, names)}){rng.choice(list('+-*/^'))}"
+            f"({random_formula(rng, depth - 1, names)})")
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_any_formula_builds_with_a_finite_stated_error_or_is_refused():
+    # poles, overflow, domain errors, kinks, complex constants: a bound, an estimate or a
+    # GeometryError naming the formula, and no numpy warning escapes
+    from server.fourd.mesh import GeometryError
+    from server.fourd.shapes import build
+
+    rng = np.random.default_rng(8)
+    kinds = set()
+    for _ in range(120):
+        for name, variables, n in (("gaussian", XYZ, 4), ("complex", ("z",), 12)):
+            f = random_formula(rng, 4, variables)
+            try:
+                shape = build(name, n, f=f)
+            except GeometryError as exc:
+                assert f in str(exc)  # the message names the formula
+                continue
+            assert np.isfinite(shape.error) and shape.error >= 0
+            kinds.add((name, shape.error_kind))
+    assert {("gaussian", "bound"), ("gaussian", "estimate"), ("complex", "bound"),
+            ("complex", "estimate")} <= kinds
