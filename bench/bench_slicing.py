@@ -89,14 +89,19 @@ def run(quick: bool) -> None:
         slab_index = slice_index(slab)
         slab_build = time.perf_counter() - t0
 
-        def full(s=slab, ix=slab_index):
-            return slice_hyperplane(s, [0, 0, 0, 1], 0.0, index=ix)
+        full_times = []  # every call of the full cut at this size, its row's best and median
 
-        all_best, all_med, out = timed(full, repeats)
-        rows.append([len(slab.cells), "full cut: every cell cut (2 triangles each)",
-                     slab_index.last_finder, 1.0, 1.0,
-                     all_best * 1e3, all_med * 1e3, len(slab.cells) / all_best, len(out.cells),
-                     slab_build, 1.0])
+        def full(s=slab, ix=slab_index, times=full_times):
+            t = time.perf_counter()
+            out = slice_hyperplane(s, [0, 0, 0, 1], 0.0, index=ix)
+            times.append(time.perf_counter() - t)
+            return out
+
+        _, _, out = timed(full, repeats)
+        full_row = [len(slab.cells), "full cut: every cell cut (2 triangles each)",
+                    slab_index.last_finder, 1.0, 1.0, 0.0, 0.0, 0.0, len(out.cells),
+                    slab_build, 1.0]
+        rows.append(full_row)
         sphere = build("3-sphere", max(1, round((size / 48) ** (1 / 3)))).primary
         m = len(sphere.cells)
         sc = (sphere.vertices @ NORMAL)[sphere.cells]
@@ -175,6 +180,9 @@ def run(quick: bool) -> None:
             rows.append([m, label, finder, cut, visited, best * 1e3, med * 1e3, m / best,
                          len(out.cells), build_s,
                          (full_best / len(slab.cells)) / (best / m)])
+        full_best = min(full_times)
+        full_row[5:8] = [full_best * 1e3, statistics.median(full_times) * 1e3,
+                         len(slab.cells) / full_best]
     write_results(
         "slicing",
         ["tetrahedra", "case", "candidates from", "cut", "examined", "best ms", "median ms",
@@ -196,6 +204,8 @@ def run(quick: bool) -> None:
                "timed in turn with each case (the full cut's best over those calls), so that "
                "both meet the same state of the shared machine",
                "tets/s = mesh tetrahedra / best time; the index is built once per mesh",
+               "full-cut rows: best and median of every call of the full cut at that size "
+               "(its own repeats and those timed in turn with the cases)",
                f"turning rows: one walk of {walk_slices} consecutive slices, walked {walks} "
                "times from a fresh index: 'best ms' (and 'x faster') is the mean over the "
                "slices of each slice's best, 'median ms' the median of every slice; "
