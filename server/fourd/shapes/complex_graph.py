@@ -98,29 +98,44 @@ def formula_bound(tree, vertices: np.ndarray, cells: np.ndarray, cut: float, ext
 
 def _triangle_bound(tree, tri: np.ndarray, cut: float, extent: float, over: float
                     ) -> float | None:
-    """`formula_bound` over the triangles (T, 3, 2), their vertices' |f| <= cut + over."""
+    """`formula_bound` over the triangles (T, 3, 2), their vertices' |f| <= cut + over. The
+    triangles whose bound is missing, and the worst few (near a pole, where the enclosures are
+    loosest: those above half the largest, at most 1 in 50), are bounded again on their boxes
+    cut into 4 x 4 pieces."""
     lo, hi = tri.min(axis=1).T, tri.max(axis=1).T
     r = enclosing_radius(tri)
-    bounds = complex_derivative_bounds(tree, "z", lo, hi)
+    gaps = _cell_gaps(tree, lo, hi, r, cut, extent, over, 1)
+    if gaps is None:
+        return None
+    known = np.where(np.isfinite(gaps), gaps, 0.0)
+    worst = np.argsort(known)[-max(1, len(known) // 50):]
+    worst = worst[known[worst] >= 0.5 * known.max(initial=0.0)]
+    again = np.union1d(np.flatnonzero(~np.isfinite(gaps)), worst)
+    finer = _cell_gaps(tree, lo[:, again], hi[:, again], r[again], cut, extent, over, 4)
+    gaps[again] = np.fmin(gaps[again], finer)  # both hold: the smaller, or the one known
+    return float(gaps.max()) if np.all(np.isfinite(gaps)) else None
+
+
+def _cell_gaps(tree, lo: np.ndarray, hi: np.ndarray, r: np.ndarray, cut: float, extent: float,
+               over: float, split: int) -> np.ndarray | None:
+    """Per triangle (boxes [lo, hi], enclosing radii r) its bound, NaN where none is known;
+    None where the formula is not covered."""
+    bounds = complex_derivative_bounds(tree, "z", lo, hi, split)
     if bounds is None:
         return None
     top, _, _, second = bounds
-    gap = 0.5 * second * r * r
-    if not np.all(np.isfinite(gap)):
-        return None
-    dip = np.flatnonzero(top > cut)
-    if len(dip):
-        g, reach = gap[dip], r[dip] + 1e-9 * extent  # room for a sliver's walk too
-        wide_lo, wide_hi = lo[:, dip] - reach, hi[:, dip] + reach
-        if wide_lo.min() < -extent or wide_hi.max() > extent:
-            return None
-        _, least, most, _ = complex_derivative_bounds(tree, "z", wide_lo, wide_hi)
-        with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(all="ignore"):  # overflow or a zero slope: no bound there (inf, NaN)
+        gap = 0.5 * second * r * r
+        dip = np.flatnonzero(top > cut)
+        if len(dip):
+            g, reach = gap[dip], r[dip] + 1e-9 * extent  # room for a sliver's walk too
+            wide_lo, wide_hi = lo[:, dip] - reach, hi[:, dip] + reach
+            inside = (wide_lo.min(axis=0) >= -extent) & (wide_hi.max(axis=0) <= extent)
+            _, least, most, _ = complex_derivative_bounds(tree, "z", wide_lo, wide_hi, split)
             walk = (g + over) / least
-        if not np.all(walk <= reach):
-            return None
-        gap[dip] = g + walk * np.sqrt(1.0 + most * most)
-    return float(gap.max())
+            ok = inside & (walk <= reach)
+            gap[dip] = np.where(ok, g + walk * np.sqrt(1.0 + most * most), np.nan)
+    return gap
 
 
 def _sampled_error(fn, vertices: np.ndarray, cells: np.ndarray) -> float:

@@ -591,10 +591,15 @@ def complex_formula_jet(tree: ast.Expression, variable: str, lo: np.ndarray,
 
 
 def complex_derivative_bounds(tree: ast.Expression, variable: str, lo: np.ndarray,
-                              hi: np.ndarray) -> tuple[np.ndarray, ...] | None:
+                              hi: np.ndarray, split: int = 1) -> tuple[np.ndarray, ...] | None:
     """Per rectangle [lo, hi] (arrays (2, m)): upper bounds on |f| and |f''|, and lower and
     upper bounds on |f'|, anywhere in it (NaN where none is known); None where the formula is
-    not covered (a function that is not holomorphic: abs, conj, real, imag)."""
+    not covered (a function that is not holomorphic: abs, conj, real, imag). With `split` > 1
+    each rectangle is cut into split x split pieces first, whose bounds combine (tighter where
+    a variable occurs several times, or near a pole)."""
+    m = lo.shape[1]
+    if split > 1:
+        lo, hi = _pieces(lo, hi, split)
     with np.errstate(all="ignore"):  # overflow and poles become inf or NaN: no bound there
         try:
             jet = complex_formula_jet(tree, variable, lo, hi)
@@ -605,4 +610,20 @@ def complex_derivative_bounds(tree: ast.Expression, variable: str, lo: np.ndarra
             jet.value.magnitude(), jet.d1.least_magnitude(), jet.d1.magnitude(),
             jet.d2.magnitude())]
         finite = np.logical_and.reduce([np.isfinite(v) for v in out])
-        return tuple(np.where(finite, v, np.nan) for v in out)
+        out = [np.where(finite, v, np.nan).reshape(-1, m) for v in out]
+        # a piece without a bound leaves its rectangle without one (NaN propagates)
+        return (out[0].max(axis=0), out[1].min(axis=0), out[2].max(axis=0),
+                out[3].max(axis=0))
+
+
+def _pieces(lo: np.ndarray, hi: np.ndarray, split: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rectangles (2, m) cut into split x split pieces (2, split^2 m), piece-major; neighbours
+    share their cut exactly and the outer sides are the rectangle's own, so they cover it."""
+    t = np.linspace(0.0, 1.0, split + 1)[:, None]
+    cuts = [lo[i] + t * (hi[i] - lo[i]) for i in range(2)]  # (split + 1, m) per axis
+    for c, i in zip(cuts, range(2), strict=True):
+        c[0], c[-1] = lo[i], hi[i]
+    ix, iy = np.meshgrid(np.arange(split), np.arange(split), indexing="ij")
+    ix, iy = ix.ravel(), iy.ravel()
+    return (np.stack([cuts[0][ix], cuts[1][iy]]).reshape(2, -1),
+            np.stack([cuts[0][ix + 1], cuts[1][iy + 1]]).reshape(2, -1))

@@ -258,3 +258,23 @@ def test_any_formula_builds_with_a_finite_stated_error_or_is_refused():
             kinds.add((name, shape.error_kind))
     assert {("gaussian", "bound"), ("gaussian", "estimate"), ("complex", "bound"),
             ("complex", "estimate")} <= kinds
+
+
+@pytest.mark.parametrize(("formula", "gain"), [("1/(z^2 + 1)", 0.8), ("tan(z)", 0.8),
+                                               ("z*cos(z)", 0.97)])
+def test_cut_rectangles_give_tighter_bounds_that_still_hold(formula, gain):
+    lo, hi = rectangles(300, seed=6)
+    tree, fn = parse_expression(formula, ("z",)), compile_expression(formula, ("z",))
+    whole = complex_derivative_bounds(tree, "z", lo, hi)
+    cut = complex_derivative_bounds(tree, "z", lo, hi, split=4)
+    both = np.isfinite(whole[3]) & np.isfinite(cut[3])
+    assert np.all(np.isfinite(cut[3])[np.isfinite(whole[3])])  # a bound is never lost
+    assert np.all((cut[3] <= whole[3] * (1 + 1e-12))[both])
+    assert np.all((cut[0] <= whole[0] * (1 + 1e-12))[both])
+    assert np.all((cut[1] >= whole[1] * (1 - 1e-12))[both])
+    assert np.median(cut[3][both] / whole[3][both]) < gain  # and tighter for most
+    rng = np.random.default_rng(7)
+    p = lo + rng.random(lo.shape) * (hi - lo)
+    z, h = p[0] + 1j * p[1], 1e-4
+    d2 = (fn(z + h) - 2 * fn(z) + fn(z - h)) / h ** 2
+    assert np.all((np.abs(d2) <= cut[3] + 1e-4 * (1 + np.abs(d2)))[np.isfinite(cut[3])])
