@@ -143,8 +143,7 @@ def face_incidence(cells: np.ndarray):
         key = np.unique(faces, axis=0, return_inverse=True)[1].reshape(-1)
     order = np.argsort(key, kind="stable")
     ks = key[order]
-    start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]]) if len(ks) else \
-        np.zeros(0, dtype=np.int64)
+    start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
     count = np.diff(np.r_[start, len(ks)])
     pair = start[count == 2]  # a manifold face: exactly two cells
     i, j = order[pair], order[pair + 1]

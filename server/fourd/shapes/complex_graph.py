@@ -111,8 +111,9 @@ def _triangle_bound(tree, tri: np.ndarray, cut: float, extent: float, over: floa
     worst = np.argsort(known)[-max(1, len(known) // 50):]
     worst = worst[known[worst] >= 0.5 * known.max(initial=0.0)]
     again = np.union1d(np.flatnonzero(~np.isfinite(gaps)), worst)
-    finer = _cell_gaps(tree, lo[:, again], hi[:, again], r[again], cut, extent, over, 4)
-    gaps[again] = np.fmin(gaps[again], finer)  # both hold: the smaller, or the one known
+    if len(again):
+        finer = _cell_gaps(tree, lo[:, again], hi[:, again], r[again], cut, extent, over, 4)
+        gaps[again] = np.fmin(gaps[again], finer)  # both hold: the smaller, or the one known
     return float(gaps.max()) if np.all(np.isfinite(gaps)) else None
 
 

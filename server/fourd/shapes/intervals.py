@@ -146,13 +146,17 @@ def _int_power(x: Interval, n: int) -> Interval:
     return _outward(x.lo ** n, x.hi ** n, 2.0 * n)  # odd: increasing
 
 
+def _positive(x: Interval) -> Interval:
+    """x where it lies in x > 0, NaN where it reaches 0 or below (log, sqrt, real powers)."""
+    return _nan_where(x, x.lo <= 0)
+
+
 def _real_power(x: Interval, c: float) -> Interval:
     """x^c for a non-integer c on x > 0 (NaN elsewhere)."""
-    bad = x.lo <= 0
+    x = _positive(x)
     with np.errstate(invalid="ignore", divide="ignore"):
-        a, b = np.power(np.where(bad, 1.0, x.lo), c), np.power(np.where(bad, 1.0, x.hi), c)
-    out = _outward(np.minimum(a, b), np.maximum(a, b), 8.0)
-    return _nan_where(out, bad)
+        a, b = np.power(x.lo, c), np.power(x.hi, c)
+    return _outward(np.minimum(a, b), np.maximum(a, b), 8.0)
 
 
 class _Taylor:
@@ -233,15 +237,13 @@ def _unary(name: str, u: Jet) -> Jet:
         e = _monotone(np.exp, x)
         return u.chain(e, e, e)
     if name == "log":
-        bad = x.lo <= 0
-        safe = _nan_where(x, bad)
+        safe = _positive(x)
         with np.errstate(invalid="ignore", divide="ignore"):
             value = _monotone(np.log, safe)
         inv = safe.reciprocal()
         return u.chain(value, inv, -inv.square())
     if name == "sqrt":
-        bad = x.lo <= 0
-        safe = _nan_where(x, bad)
+        safe = _positive(x)
         with np.errstate(invalid="ignore"):
             s = _monotone(np.sqrt, safe)
         inv = s.reciprocal()
@@ -621,7 +623,7 @@ def _pieces(lo: np.ndarray, hi: np.ndarray, split: int) -> tuple[np.ndarray, np.
     share their cut exactly and the outer sides are the rectangle's own, so they cover it."""
     t = np.linspace(0.0, 1.0, split + 1)[:, None]
     cuts = [lo[i] + t * (hi[i] - lo[i]) for i in range(2)]  # (split + 1, m) per axis
-    for c, i in zip(cuts, range(2), strict=True):
+    for i, c in enumerate(cuts):
         c[0], c[-1] = lo[i], hi[i]
     ix, iy = np.meshgrid(np.arange(split), np.arange(split), indexing="ij")
     ix, iy = ix.ravel(), iy.ravel()
