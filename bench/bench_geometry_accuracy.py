@@ -28,9 +28,8 @@ def measured_error(name: str, shape, section) -> float:
     p4 = section.vertices @ frame_from_normal(NORMAL)[:3] + DEPTH * NORMAL
     if name == "3-sphere":
         return float(np.abs(np.linalg.norm(p4, axis=1) - 1.0).max())
-    g, r = shape.params["g"], shape.params["r"]
-    on = p4 * (r / np.sum(np.abs(p4) ** g, axis=1, keepdims=True)) ** (1 / g)
-    return float(np.linalg.norm(on - p4, axis=1).max())
+    # the distance, not the radial gap (which exceeds it where the surface is oblique to rays)
+    return float(superquadric_distance(p4, shape.params["g"], shape.params["r"]).max())
 
 
 def mesh_points(mesh, per_cell: int = 3) -> np.ndarray:
