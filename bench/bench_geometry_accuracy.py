@@ -115,8 +115,10 @@ def run(quick: bool) -> None:
                "least the distance; superquadric: distance from above, along a walk on the "
                "surface)",
                "bound: rigorous (measured <= stated must hold; a user's f: from interval "
-               "enclosures of its second derivatives); estimate: sampled or first-order "
-               "(the flat torus's tube: its surface bound plus the circle's chord error)"])
+               "enclosures of its second derivatives; the flat torus's tube: from the "
+               "second derivatives of its parametrisation, cell by cell, component by "
+               "component); estimate: sampled or first-order (the Steiner surface's and the "
+               "knotted sphere's tubes: their surface's error plus the circle's chord error)"])
     plans = {
         "3-sphere": ({}, (3, 6) if quick else (3, 6, 10, 16, 24)),
         "superquadric": ({"g": 4.0}, (3, 6) if quick else (3, 6, 10, 16, 24)),

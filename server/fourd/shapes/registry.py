@@ -36,7 +36,7 @@ class ShapeSpec:
 
 def _specs() -> dict[str, ShapeSpec]:
     from server.fourd.shapes.complex_graph import build_complex
-    from server.fourd.shapes.flat_torus import build_flat_torus
+    from server.fourd.shapes.flat_torus import build_flat_torus, flat_torus_error_of
     from server.fourd.shapes.gaussian import DEFAULT_FIELD, build_gaussian, gaussian_error_of
     from server.fourd.shapes.hypersphere import build_3sphere
     from server.fourd.shapes.knotted_sphere import build_knotted_sphere
@@ -71,7 +71,7 @@ def _specs() -> dict[str, ShapeSpec]:
                   max_resolution=2048,
                   help="flat torus (r1 cos u, r1 sin u, r2 cos v, r2 sin v) as a tube of the "
                        "given radius (radius=0: the bare surface)",
-                  error_of=tube_error_of(build_flat_torus)),
+                  error_of=flat_torus_error_of),
         ShapeSpec("knotted-sphere", build_knotted_sphere,
                   {"scale": 1.0, "radius": 0.04, "segments": 0}, min_resolution=4,
                   max_resolution=1024,

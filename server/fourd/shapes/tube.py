@@ -11,9 +11,11 @@ The surface's error is a rigorous bound where the parametrisation's second deriv
 known in closed form (the flat torus and the Steiner surface pass `surface_kind="bound"`, from
 `parametric.grid_interpolation_bound`); the knotted
 sphere's arc has kinks where its legs meet the knot (not C^2), so it keeps the sampled estimate.
-The tube's total stays an estimate: surface bound plus chord error leaves out how the normal
-frame turns across a cell, which moves points along the tube (to first order) but can still
-deepen them by a second-order amount.
+The flat torus's tube has a rigorous bound of its own (`flat_torus`: its normal frame is
+parallel, so the tube is a parametrised 3-manifold meshed on a parameter grid). The other tubes'
+total stays an estimate: surface bound plus chord error leaves out how the normal frame turns
+across a cell, which moves points along the tube (to first order) but can still deepen them by
+a second-order amount.
 """
 
 from __future__ import annotations
@@ -68,13 +70,16 @@ def check_radius(value: object) -> float:
 
 def tube_shape(name: str, surface: Mesh4, surface_error: float, resolution: int, params: dict,
                radius: float, segments: int, tangents: Tangents | None,
-               surface_kind: str = "estimate") -> Shape:
+               surface_kind: str = "estimate",
+               tube_bound: Callable[[Mesh4, int], float] | None = None) -> Shape:
     """The Shape of a surface: its tube as the "solid" part (radius > 0), or the surface.
 
     The bare surface is kept as `Shape.surface` either way (wireframe, 3D comparison light).
     `tangents(u, v)` -> (N, 2, 4) analytic tangents at the surface's 'u', 'v' scalars; where
     they vanish the thickening takes the normal plane from the mesh. `surface_kind`: how
     `surface_error` was obtained ("bound" or "estimate"), the bare surface's error kind.
+    `tube_bound(solid, segments)`: a rigorous bound of the built tube's error, where the surface
+    has one (else the tube states the estimate surface error + chord error).
     """
     from server.fourd.thicken import thicken_surface
 
@@ -89,6 +94,9 @@ def tube_shape(name: str, surface: Mesh4, surface_error: float, resolution: int,
         t = tangents(surface.scalars["u"], surface.scalars["v"])
         t = np.where(np.isfinite(t), t, 0.0)
     solid = thicken_surface(surface, r, k, tangents=t)
+    if tube_bound is not None:
+        return Shape(name, {"solid": solid}, tube_bound(solid, k), resolution, params,
+                     error_kind="bound", surface=surface)
     return Shape(name, {"solid": solid}, tube_error(surface_error, r, k), resolution, params,
                  error_kind="estimate", surface=surface)
 

@@ -291,15 +291,51 @@ def test_steiner_surface_bound(n):
     check(shape.error, parametric_gap(shape, steiner_point))
 
 
-@pytest.mark.parametrize(("n", "radius"), [(12, 0.1), (32, 0.05)])
-def test_flat_torus_tube_within_stated(n, radius):
-    shape = build("flat-torus", n, radius=radius)
+@pytest.mark.parametrize(("n", "params"), [(12, {"radius": 0.1}), (32, {"radius": 0.05}),
+                                           (8, {"radius": 0.3, "segments": 6}),
+                                           (24, {"r1": 1.0, "r2": 0.5, "radius": 0.1}),
+                                           (10, {"r1": 2.0, "r2": 0.3, "radius": 0.05,
+                                                 "segments": 3})])
+def test_flat_torus_tube_bound(n, params):
+    shape = build("flat-torus", n, **params)
+    assert shape.error_kind == "bound"
+    a, b, r = shape.params["r1"], shape.params["r2"], shape.params["radius"]
     p = mesh_points(shape.primary, per_cell=2)
-    # distance to the tube = |distance to the torus - radius| (radius below the reach, 1)
-    d = np.hypot(np.hypot(p[:, 0], p[:, 1]) - 1.0, np.hypot(p[:, 2], p[:, 3]) - 1.0)
-    check(shape.error, np.abs(d - radius).max())
+    # distance to the tube = |distance to the torus - radius| (radius below the reach)
+    d = np.hypot(np.hypot(p[:, 0], p[:, 1]) - a, np.hypot(p[:, 2], p[:, 3]) - b)
+    assert check(shape.error, np.abs(d - r).max()) < 2.0
+    assert error_at("flat-torus", n, **params) == shape.error
+
+
+def test_flat_torus_tube_bound_checks_the_built_tube():
+    from server.fourd.shapes.flat_torus import flat_torus_error, tube_parameter_extents
+
+    shape = build("flat-torus", 12, radius=0.2, segments=8)
+    solid = shape.primary
+    extents, off = tube_parameter_extents(solid, 1.0, 1.0, 0.2)
+    assert np.allclose(extents, [math.pi / 6, math.pi / 6, math.pi / 4]) and off < 1e-14
+    assert shape.error == flat_torus_error(12, 1.0, 1.0, 0.2, 8)
+    # one circle turned by half a step (as a frame that drifted would): its cells span more
+    # phase and the check sees it
+    u, v = solid.scalars["u"][:8], solid.scalars["v"][:8]
+    n8 = solid.normals[:8]  # cos t n1 + sin t n2 (n1, n2: the circles' radial directions)
+    t = np.arctan2(n8[:, 2] * np.cos(v) + n8[:, 3] * np.sin(v),
+                   n8[:, 0] * np.cos(u) + n8[:, 1] * np.sin(u)) + math.pi / 8
+    normal = np.stack([np.cos(t) * np.cos(u), np.cos(t) * np.sin(u), np.sin(t) * np.cos(v),
+                       np.sin(t) * np.sin(v)], axis=1)
+    vertices, normals = solid.vertices.copy(), solid.normals.copy()
+    vertices[:8] += 0.2 * (normal - normals[:8])
+    normals[:8] = normal
+    turned = type(solid)(vertices, solid.cells, solid.scalars, normals=normals)
+    extents, off = tube_parameter_extents(turned, 1.0, 1.0, 0.2)
+    assert extents[2] == pytest.approx(math.pi / 4 + math.pi / 8) and off < 1e-14
+    # a vertex off the tube is measured too
+    vertices[0, 0] += 1e-3
+    moved = type(solid)(vertices, solid.cells, solid.scalars, normals=normals)
+    assert tube_parameter_extents(moved, 1.0, 1.0, 0.2)[1] == pytest.approx(1e-3)
 
 
 def test_knotted_sphere_stays_an_estimate():
     assert build("knotted-sphere", 8, radius=0).error_kind == "estimate"
     assert build("steiner", 8).error_kind == "estimate"  # the tube's total
+    assert build("knotted-sphere", 8).error_kind == "estimate"

@@ -91,11 +91,15 @@ def test_level_of_detail_works_on_tubes(name):
     shape = build_for_error(name, 0.03)
     assert shape.error <= 0.03 and shape.primary.kind == "tetrahedra"
     assert error_at(name, shape.resolution - 2) > 0.03  # (the Steiner grid is even)
-    # the tube's error counts the circle's chords
+    # the tube's error counts the circle's chords (the flat torus's bound: at least them)
     r, k = 0.3, 6
     bare = build(name, 8, radius=0).error
-    assert build(name, 8, radius=r, segments=k).error == pytest.approx(
-        bare + r * (1 - math.cos(math.pi / k)))
+    chords = bare + r * (1 - math.cos(math.pi / k))
+    tube = build(name, 8, radius=r, segments=k).error
+    if name == "flat-torus":
+        assert chords <= tube <= 2 * chords
+    else:
+        assert tube == pytest.approx(chords)
 
 
 @pytest.mark.parametrize("name", TUBES)
