@@ -8,12 +8,11 @@ whose chord error r (1 - cos(pi / k)) is within the surface's own error, so the 
 error, surface error + chord error, falls with the resolution and level of detail still works.
 
 The surface's error is a rigorous bound where the parametrisation's second derivatives are
-known in closed form (the flat torus and the Steiner surface pass `surface_kind="bound"`, from
-`parametric.grid_interpolation_bound`); the knotted
-sphere's arc has kinks where its legs meet the knot (not C^2), so it keeps the sampled estimate.
-The flat torus's tube has a rigorous bound of its own (`flat_torus`: its normal frame is
-parallel, so the tube is a parametrised 3-manifold meshed on a parameter grid). The other tubes'
-total stays an estimate: surface bound plus chord error leaves out how the normal frame turns
+known in closed form (the flat torus and the Steiner surface pass `surface_kind="bound"`); the
+knotted sphere's arc has kinks where its legs meet the knot (not C^2), so it keeps the sampled
+estimate. The flat torus's tube has a rigorous bound of its own (`flat_torus`: its normal frame
+is parallel, so the tube is a parametrised 3-manifold meshed on a parameter grid). The other
+tubes' total stays an estimate: surface bound plus chord error leaves out how the normal frame turns
 across a cell, which moves points along the tube (to first order) but can still deepen them by
 a second-order amount.
 """
