@@ -12,6 +12,7 @@ from bench.timing import best_of
 from server.fourd.projection import project
 from server.fourd.shapes import build
 from server.fourd.shapes.expressions import compile_expression
+from server.fourd.shapes.knotted_sphere import knot_arc
 from server.fourd.slicing import slice_hyperplane, slice_index
 from server.fourd.transforms import frame_from_normal
 from server.fourd.view import View4
@@ -57,6 +58,18 @@ def superquadric_distance(q: np.ndarray, g: float, r: float, steps: int = 40) ->
     return best
 
 
+def knotted_sphere_distance(p: np.ndarray, scale: float) -> float:
+    """Largest distance (from above) of points to the bare knotted sphere: the nearest point of
+    a spun surface lies at the point's own spin angle, so it is the distance in (a, b, |(z, w)|)
+    to the arc, here to 400 001 points along it (at most ~1e-5 scale over the true one)."""
+    from scipy.spatial import cKDTree
+
+    k = scale / 4.0
+    arc = cKDTree(knot_arc(np.linspace(0.0, 1.0, 400001)))
+    q = np.stack([p[:, 0], p[:, 1], np.hypot(p[:, 2], p[:, 3])], axis=1) / k
+    return float(k * arc.query(q)[0].max())
+
+
 def measured_mesh_error(name: str, shape) -> float:
     """Largest distance of many mesh points from the exact object (closed forms; for graphs
     the vertical gap, which is at least the distance)."""
@@ -73,6 +86,8 @@ def measured_mesh_error(name: str, shape) -> float:
         p = mesh_points(shape.primary, 8)
         fn = compile_expression(shape.params["f"], ("z",))
         return float(np.abs(fn(p[:, 0] + 1j * p[:, 1]) - (p[:, 2] + 1j * p[:, 3])).max())
+    if name == "knotted-sphere":
+        return knotted_sphere_distance(mesh_points(shape.primary, 2), shape.params["scale"])
     # flat torus (r1 = r2 = 1) and its tube: distances to the two circles in closed form
     p = mesh_points(shape.primary, 2)
     d = np.hypot(np.hypot(p[:, 0], p[:, 1]) - 1.0, np.hypot(p[:, 2], p[:, 3]) - 1.0)
@@ -89,7 +104,8 @@ def error_bound_rows(quick: bool) -> list[list]:
              ("complex", {}, (64, 256) if quick else (64, 256, 1024)),
              # a user's function with poles: bound by interval enclosures of f', f''
              ("complex", {"f": "tan(z)"}, (256, 512) if quick else (256, 512, 1024)),
-             ("flat-torus", {"radius": 0.0}, (16, 64)), ("flat-torus", {"radius": 0.1}, (12, 32))]
+             ("flat-torus", {"radius": 0.0}, (16, 64)), ("flat-torus", {"radius": 0.1}, (12, 32)),
+             ("knotted-sphere", {"radius": 0.0}, (8, 32))]
     rows = []
     for name, params, resolutions in plans:
         for n in resolutions:
@@ -113,7 +129,7 @@ def run(quick: bool) -> None:
         notes=["measured: largest distance from the exact object over vertices, edge midpoints, "
                "cell centroids and random barycentric points (graphs: the vertical gap, at "
                "least the distance; superquadric: distance from above, along a walk on the "
-               "surface)",
+               "surface; knotted sphere: from above, to points along the spun arc)",
                "bound: rigorous (measured <= stated must hold; a user's f: from interval "
                "enclosures of its second derivatives; the flat torus's tube: from the "
                "second derivatives of its parametrisation, cell by cell, component by "

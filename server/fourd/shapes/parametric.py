@@ -15,8 +15,10 @@ WELD_TOL = 1e-7
 
 def parametric_surface(fn: Callable[[np.ndarray, np.ndarray], np.ndarray], nu: int, nv: int,
                        u_range: tuple[float, float], v_range: tuple[float, float], name: str,
-                       estimate: bool = True) -> tuple[Mesh4, float]:
-    """Mesh of (u, v) -> fn(u, v) (N, 4) on an nu x nv grid, and its estimated error.
+                       estimate: bool = True, u_nodes: np.ndarray | None = None
+                       ) -> tuple[Mesh4, float]:
+    """Mesh of (u, v) -> fn(u, v) (N, 4) on an nu x nv grid (`u_nodes`: its nu + 1 u values,
+    else evenly spaced over u_range), and its estimated error.
 
     Points the map sends to the same place are merged and the triangles that collapse are
     dropped, so a closed surface comes out closed. The error is the largest distance between
@@ -24,7 +26,7 @@ def parametric_surface(fn: Callable[[np.ndarray, np.ndarray], np.ndarray], nu: i
     without `estimate` (a caller with a bound of its own, `grid_interpolation_bound`) it is not
     sampled and comes back NaN.
     """
-    u = np.linspace(*u_range, nu + 1)
+    u = np.linspace(*u_range, nu + 1) if u_nodes is None else np.asarray(u_nodes, float)
     v = np.linspace(*v_range, nv + 1)
     uu, vv = np.meshgrid(u, v, indexing="ij")
     uu, vv = uu.ravel(), vv.ravel()

@@ -7,14 +7,13 @@ The circle's sample count follows the surface's resolution (`segments = 0`): the
 whose chord error r (1 - cos(pi / k)) is within the surface's own error, so the tube's stated
 error, surface error + chord error, falls with the resolution and level of detail still works.
 
-The surface's error is a rigorous bound where the parametrisation's second derivatives are
-known in closed form (the flat torus and the Steiner surface pass `surface_kind="bound"`); the
-knotted sphere's arc has kinks where its legs meet the knot (not C^2), so it keeps the sampled
-estimate. The flat torus's tube has a rigorous bound of its own (`flat_torus`: its normal frame
-is parallel, so the tube is a parametrised 3-manifold meshed on a parameter grid). The other
-tubes' total stays an estimate: surface bound plus chord error leaves out how the normal frame turns
-across a cell, which moves points along the tube (to first order) but can still deepen them by
-a second-order amount.
+Each surface's error is a rigorous bound from its parametrisation's second derivatives (the
+knotted sphere's arc, kinked where its legs meet the knot, piece by piece), passed with
+`surface_kind="bound"`. The flat torus's tube has a rigorous bound of its own (`flat_torus`:
+its normal frame is parallel, so the tube is a parametrised 3-manifold meshed on a parameter
+grid). The other tubes' total stays an estimate: surface bound plus chord error leaves out how
+the normal frame turns across a cell, which moves points along the tube (to first order) but
+can still deepen them by a second-order amount.
 """
 
 from __future__ import annotations

@@ -335,7 +335,31 @@ def test_flat_torus_tube_bound_checks_the_built_tube():
     assert tube_parameter_extents(moved, 1.0, 1.0, 0.2)[1] == pytest.approx(1e-3)
 
 
-def test_knotted_sphere_stays_an_estimate():
-    assert build("knotted-sphere", 8, radius=0).error_kind == "estimate"
+@pytest.mark.parametrize("n", [4, 8, 32])
+def test_knotted_sphere_surface_bound(n):
+    from server.fourd.shapes.knotted_sphere import knot_arc
+
+    def point(s, t):
+        a, b, h = np.moveaxis(knot_arc(s), -1, 0)
+        return 0.25 * np.stack([a, b, h * np.cos(t), h * np.sin(t)], axis=-1)
+
+    shape = build("knotted-sphere", n, radius=0)
+    assert shape.error_kind == "bound"
+    check(shape.error, parametric_gap(shape, point))
+
+
+def test_the_knotted_arc_grid_has_nodes_on_its_kinks():
+    from server.fourd.shapes.knotted_sphere import _LEG, arc_nodes
+
+    for count in (16, 17, 33, 128):
+        nodes = arc_nodes(count)
+        assert len(nodes) == count + 1 and np.all(np.diff(nodes) > 0)
+        assert nodes[0] == 0.0 and nodes[-1] == 1.0
+        assert _LEG in nodes and 1 - _LEG in nodes
+        # near-even spacing: the pieces' steps within 1.5x of each other
+        assert np.ptp(np.diff(nodes)) < 0.5 * np.diff(nodes).min()
+
+
+def test_the_steiner_and_knotted_sphere_tubes_stay_estimates():
     assert build("steiner", 8).error_kind == "estimate"  # the tube's total
     assert build("knotted-sphere", 8).error_kind == "estimate"
