@@ -106,11 +106,17 @@ def periodic_grid(nu: int, nv: int, wrap_u: bool, wrap_v: bool) -> np.ndarray:
     return np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
 
 
-def weld(vertices: np.ndarray, cells: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Merge vertices closer than `tol` (by rounding to a tol grid) and drop collapsed cells."""
+def weld_index(vertices: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """(the first vertex of each group, every vertex's group) for vertices merged by rounding
+    to a tol grid (two in one group are at most 2 tol apart)."""
     key = np.round(vertices / tol).astype(np.int64)
     _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    return first, inverse.reshape(-1)
+
+
+def weld(vertices: np.ndarray, cells: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Merge vertices closer than `tol` (by rounding to a tol grid) and drop collapsed cells."""
+    first, inverse = weld_index(vertices, tol)
     out_cells = inverse[cells]
     srt = np.sort(out_cells, axis=1)
     keep = np.all(srt[:, 1:] != srt[:, :-1], axis=1)

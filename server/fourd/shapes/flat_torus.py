@@ -128,8 +128,11 @@ def build_flat_torus(resolution: int | None = None, r1: float = 1.0, r2: float =
     def point(u: np.ndarray, v: np.ndarray) -> np.ndarray:
         return np.stack([a * np.cos(u), a * np.sin(u), b * np.cos(v), b * np.sin(v)], axis=-1)
 
-    mesh, _ = parametric_surface(point, n, n, (0.0, 2 * math.pi), (0.0, 2 * math.pi),
-                                 "flat-torus", estimate=False)
+    mesh, moved = parametric_surface(point, n, n, (0.0, 2 * math.pi), (0.0, 2 * math.pi),
+                                     "flat-torus")
+    surface_error = flat_torus_error(n, a, b, 0.0, 0)
+    if moved > _ROUNDING * max(a, b):  # the seams' welds: rounding, within the margin
+        surface_error += moved
 
     def tangents(u: np.ndarray, v: np.ndarray) -> np.ndarray:
         zero = np.zeros_like(u)
@@ -148,6 +151,6 @@ def build_flat_torus(resolution: int | None = None, r1: float = 1.0, r2: float =
             return stated
         return max(stated, _windowed_bound(a, b, r, np.maximum(extents, steps)) + off)
 
-    return tube_shape("flat-torus", mesh, flat_torus_error(n, a, b, 0.0, 0), n,
+    return tube_shape("flat-torus", mesh, surface_error, n,
                       {"r1": a, "r2": b}, radius, segments, tangents, surface_kind="bound",
                       tube_bound=tube_bound)

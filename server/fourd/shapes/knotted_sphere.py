@@ -19,7 +19,7 @@ import numpy as np
 from server.fourd.shapes.base import Shape, parse_resolution, positive
 from server.fourd.shapes.expressions import parse_expression
 from server.fourd.shapes.intervals import formula_jet
-from server.fourd.shapes.parametric import WELD_TOL, parametric_surface
+from server.fourd.shapes.parametric import parametric_surface
 from server.fourd.shapes.tube import tube_shape
 
 _GAP = 0.35  # the part of the closed trefoil cut away near its top, in its parameter
@@ -119,11 +119,9 @@ def build_knotted_sphere(resolution: int | None = None, scale: float = 1.0,
         return k * np.stack([a, b, h * np.cos(theta), h * np.sin(theta) ], axis=-1)
 
     nodes = arc_nodes(4 * n)
-    mesh, _ = parametric_surface(point, 4 * n, n, (0.0, 1.0), (0.0, 2 * math.pi),
-                                 "knotted-sphere", estimate=False, u_nodes=nodes)
-    # welding moves a vertex at most two weld steps (it merges points in one rounding cell)
-    scale_pts = max(float(np.abs(mesh.vertices).max()), 1.0)
-    error = knotted_surface_bound(nodes, n, k) + 2 * WELD_TOL * scale_pts
+    mesh, moved = parametric_surface(point, 4 * n, n, (0.0, 1.0), (0.0, 2 * math.pi),
+                                     "knotted-sphere", u_nodes=nodes)
+    error = knotted_surface_bound(nodes, n, k) + moved
     def tangents(s: np.ndarray, theta: np.ndarray) -> np.ndarray:
         h = 1e-6
         ds = (point(np.minimum(s + h, 1.0), theta) - point(np.maximum(s - h, 0.0), theta))

@@ -69,11 +69,11 @@ def build_steiner(resolution: int | None = None, scale: float = 1.0, radius: flo
     n = parse_resolution(resolution, default=48, minimum=4, maximum=1024)
     n += n % 2  # an even v count puts a grid row on the pole v = pi/2
     s = positive("scale", scale)
-    mesh, _ = parametric_surface(lambda u, v: steiner_point(u, v, s), n, n,
-                                 (0.0, math.pi), (0.0, math.pi), "steiner", estimate=False)
+    mesh, moved = parametric_surface(lambda u, v: steiner_point(u, v, s), n, n,
+                                     (0.0, math.pi), (0.0, math.pi), "steiner")
     step = math.pi / n
     u0, v0 = np.meshgrid(np.arange(n) * step, np.arange(n) * step, indexing="ij")
     bound = grid_interpolation_bound(second_derivative_bound(u0, u0 + step, v0, v0 + step, s),
-                                     step, step)
+                                     step, step) + moved
     return tube_shape("steiner", mesh, bound, n, {"scale": s}, radius, segments,
                       lambda u, v: steiner_tangents(u, v, s), surface_kind="bound")
