@@ -1,12 +1,15 @@
 """The knotted sphere (Hanson & Heng, after Artin): an overhand-knotted arc in the half-space
 h >= 0 with both ends on the plane h = 0, spun about that plane into the fourth dimension.
 
-The arc is smooth but for two kinks, where its straight legs meet the knot. The arc's grid
-has nodes on them, so each triangle lies over one smooth piece, and the surface's error is a
-rigorous bound: X = k (a(s), b(s), h(s) cos t, h(s) sin t) has each component's Hessian
-bounded entry by entry on each grid box (interval enclosures of a, b, h and their derivatives
-on the arc's intervals, of cos and sin on the spin's), and a triangle's gap to X is at most
-sqrt(sum_c ((1/8) e^T Q_c e)^2) for the box's extents e (as for the flat torus,
+The arc is a trefoil cut open near its lowest point, each end bent down by a cubic blend
+(matching the trefoil's tangent) into a straight leg that meets the plane at a right angle, so
+the arc's tangent turns continuously (the pieces meet with one tangent direction; the curvature
+jumps at the four joints) and the spun surface has no crease, flat at its two poles. The arc's
+grid has nodes on the joints, so each triangle lies over one smooth piece, and the surface's
+error is a rigorous bound: X = k (a(s), b(s), h(s) cos t, h(s) sin t) has each component's
+Hessian bounded entry by entry on each grid box (interval enclosures of a, b, h and their
+derivatives on the arc's intervals, of cos and sin on the spin's), and a triangle's gap to X is
+at most sqrt(sum_c ((1/8) e^T Q_c e)^2) for the box's extents e (as for the flat torus,
 `shapes.flat_torus`).
 """
 
@@ -22,9 +25,13 @@ from server.fourd.shapes.intervals import formula_jet
 from server.fourd.shapes.parametric import parametric_surface
 from server.fourd.shapes.tube import tube_shape
 
-_GAP = 0.35  # the part of the closed trefoil cut away near its top, in its parameter
-_MARGIN = 0.6  # how far above the knot the spinning plane lies
-_LEG = 0.15  # the share of the arc parameter spent on each straight leg up to the plane
+_GAP = 0.35  # the part of the closed trefoil cut away near its lowest point, in its parameter
+_MARGIN = 0.6  # how far below the trefoil's lowest point the spinning plane lies
+_STRAIGHT = 0.3  # how far each leg runs straight up from the plane
+_BACK = 0.5  # how far back along the knot's tangent a leg stands (share of the drop)
+_T0 = math.pi + _GAP  # the knot's first trefoil parameter; its last is 4 pi - _T0
+_PLANE_Y = -3.0 - _MARGIN
+_MIRROR = np.array([-1.0, 1.0, -1.0])  # T(4 pi - t) = M T(t): the arc's second half
 
 
 def _trefoil(t: np.ndarray) -> np.ndarray:
@@ -32,51 +39,135 @@ def _trefoil(t: np.ndarray) -> np.ndarray:
                      -np.sin(3 * t)], axis=-1)
 
 
+def _trefoil_tangent(t: np.ndarray) -> np.ndarray:
+    return np.stack([np.cos(t) + 4 * np.cos(2 * t), -np.sin(t) + 4 * np.sin(2 * t),
+                     -3 * np.cos(3 * t)], axis=-1)
+
+
+def _blend() -> np.ndarray:
+    """The first blend's monomial coefficients (4, 3) in its own parameter q in [0, 1]: the
+    cubic from the leg's top (tangent straight up) to the knot's start (its tangent), both
+    tangents as long as the chord."""
+    start = _trefoil(np.array(_T0))
+    u = _trefoil_tangent(np.array(_T0))
+    u /= np.linalg.norm(u)
+    top_y = _PLANE_Y + _STRAIGHT
+    drop = start[1] - top_y
+    p0 = np.array([start[0] - _BACK * drop * u[0], top_y, start[2] - _BACK * drop * u[2]])
+    length = float(np.linalg.norm(start - p0))
+    v0, v1 = np.array([0.0, length, 0.0]), length * u
+    return np.stack([p0, v0, 3 * (start - p0) - 2 * v0 - v1, 2 * (p0 - start) + v0 + v1])
+
+
+def _pieces() -> tuple[float, float]:
+    """(leg end, blend end) in the arc parameter: each piece's share of the first half by its
+    length, so the grid's steps along the arc are about even."""
+    q = np.linspace(0.0, 1.0, 4097)
+    blend = _polynomial(_BLEND, q)
+    blend_len = float(np.linalg.norm(np.diff(blend, axis=0), axis=1).sum())
+    knot = _trefoil(np.linspace(_T0, 2 * math.pi, 4097))
+    knot_len = float(np.linalg.norm(np.diff(knot, axis=0), axis=1).sum())
+    half = 2 * (_STRAIGHT + blend_len + knot_len)
+    return _STRAIGHT / half, (_STRAIGHT + blend_len) / half
+
+
+def _polynomial(coefficients: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """sum_i c_i q^i per coordinate (Horner), q (...,) -> (..., 3)."""
+    q = np.asarray(q, dtype=np.float64)[..., None]
+    out = np.broadcast_to(coefficients[-1], q.shape[:-1] + (3,)).copy()
+    for c in coefficients[-2::-1]:
+        out *= q
+        out += c
+    return out
+
+
+_BLEND = _blend()
+_BLEND_D = _BLEND[1:] * np.arange(1, 4)[:, None]  # its derivative's coefficients
+_S_LEG, _S_KNOT = _pieces()
+_KNOT_RATE = (2 * math.pi - _T0) / (0.5 - _S_KNOT)  # trefoil parameter per arc parameter
+
+
+def _half_arc(q: np.ndarray, derivative: bool = False) -> np.ndarray:
+    """The first half of the arc (or its derivative) in trefoil coordinates, q in [0, 1/2]."""
+    leg_rate = (_BLEND[0] - np.array([_BLEND[0, 0], _PLANE_Y, _BLEND[0, 2]])) / _S_LEG
+    width = _S_KNOT - _S_LEG
+    sigma = (q - _S_LEG) / width
+    t = _T0 + (q - _S_KNOT) * _KNOT_RATE
+    inside_leg, inside_blend = (q < _S_LEG)[..., None], (q < _S_KNOT)[..., None]
+    if derivative:
+        leg = np.broadcast_to(leg_rate, q.shape + (3,))
+        blend = _polynomial(_BLEND_D, sigma) / width
+        knot = _trefoil_tangent(t) * _KNOT_RATE
+    else:
+        leg = _BLEND[0] + (q - _S_LEG)[..., None] * leg_rate
+        blend = _polynomial(_BLEND, sigma)
+        knot = _trefoil(t)
+    return np.where(inside_leg, leg, np.where(inside_blend, blend, knot))
+
+
+def _to_arc(p: np.ndarray) -> np.ndarray:
+    return np.stack([p[..., 0], p[..., 2], p[..., 1]], axis=-1)
+
+
 def knot_arc(s: np.ndarray) -> np.ndarray:
     """The arc for s in [0, 1] as (a, b, h): h > 0 inside, h = 0 at both ends.
 
     The trefoil's lowest point in y (t = pi, y = -3) is unique; cutting a small piece there
-    and running both ends straight down in y to the plane y = -3 - margin leaves a knotted
-    arc (closing it along the plane, beyond everything else, gives back the trefoil).
+    and bending both ends down to the plane y = -3 - margin leaves a knotted arc (closing it
+    along the plane, beyond everything else, gives back the trefoil).
     """
     s = np.asarray(s, dtype=np.float64)
-    t0, t1 = math.pi + _GAP, 3 * math.pi - _GAP
-    plane_y = -3.0 - _MARGIN
-    mid = np.clip((s - _LEG) / (1 - 2 * _LEG), 0.0, 1.0)
-    p = _trefoil(t0 + mid * (t1 - t0))
-    start, end = _trefoil(np.array(t0)), _trefoil(np.array(t1))
-    lead = np.clip(s / _LEG, 0.0, 1.0)[..., None]
-    tail = np.clip((1 - s) / _LEG, 0.0, 1.0)[..., None]
-    top_start = np.array([start[0], plane_y, start[2]])
-    top_end = np.array([end[0], plane_y, end[2]])
-    p = np.where(s[..., None] < _LEG, top_start + lead * (start - top_start), p)
-    p = np.where(s[..., None] > 1 - _LEG, top_end + tail * (end - top_end), p)
-    return np.stack([p[..., 0], p[..., 2], p[..., 1] - plane_y], axis=-1)
+    second = (s > 0.5)[..., None]
+    p = _half_arc(np.minimum(s, 1.0 - s))
+    p = np.where(second, p * _MIRROR, p)
+    p[..., 1] -= _PLANE_Y
+    return _to_arc(p)
+
+
+def knot_arc_tangent(s: np.ndarray) -> np.ndarray:
+    """d/ds of `knot_arc` (at a joint: the next piece's, the same direction as the last's)."""
+    s = np.asarray(s, dtype=np.float64)
+    second = (s > 0.5)[..., None]
+    d = _half_arc(np.minimum(s, 1.0 - s), derivative=True)
+    return _to_arc(np.where(second, -d * _MIRROR, d))
 
 
 def arc_nodes(count: int) -> np.ndarray:
-    """`count` + 1 arc parameters from 0 to 1, evenly spaced on each of the arc's three smooth
-    pieces (legs and knot), with nodes on the two kinks between them."""
-    leg = max(1, round(_LEG * count))
-    middle = count - 2 * leg
-    return np.concatenate([np.linspace(0.0, _LEG, leg + 1),
-                           np.linspace(_LEG, 1 - _LEG, middle + 1)[1:],
-                           np.linspace(1 - _LEG, 1.0, leg + 1)[1:]])
+    """`count` + 1 arc parameters from 0 to 1, evenly spaced on each of the arc's five smooth
+    pieces (legs, blends, knot), with nodes on the four joints between them."""
+    leg = max(1, round(_S_LEG * count))
+    blend = max(1, round((_S_KNOT - _S_LEG) * count))
+    knot = max(2, count - 2 * (leg + blend))
+    ends = (0.0, _S_LEG, _S_KNOT, 1 - _S_KNOT, 1 - _S_LEG, 1.0)
+    parts = [np.linspace(a, b, m + 1)[1:] for a, b, m in zip(
+        ends[:-1], ends[1:], (leg, blend, knot, blend, leg), strict=True)]
+    return np.concatenate([[0.0], *parts])
 
 
 def _arc_formulas() -> list[tuple[float, float, tuple[str, str, str]]]:
     """(start, end, formulas of a, b, h in s) for each smooth piece of `knot_arc`."""
-    t0, t1 = math.pi + _GAP, 3 * math.pi - _GAP
-    plane_y = -3.0 - _MARGIN
-    start, end = _trefoil(np.array(t0)), _trefoil(np.array(t1))
-    t = f"({t0!r} + {(t1 - t0) / (1 - 2 * _LEG)!r} * (s - {_LEG!r}))"
-    knot = (f"sin({t}) + 2 * sin(2 * {t})", f"-sin(3 * {t})",
-            f"cos({t}) - 2 * cos(2 * {t}) + {-plane_y!r}")
-    first = (repr(float(start[0])), repr(float(start[2])),
-             f"s * {float(start[1] - plane_y) / _LEG!r}")
-    last = (repr(float(end[0])), repr(float(end[2])),
-            f"(1 - s) * {float(end[1] - plane_y) / _LEG!r}")
-    return [(0.0, _LEG, first), (_LEG, 1 - _LEG, knot), (1 - _LEG, 1.0, last)]
+    def poly(coefficients: np.ndarray, q: str, sign: float, shift: float) -> str:
+        return " + ".join([repr(float(sign * coefficients[0] + shift))] +
+                          [f"{float(sign * c)!r} * {q}^{i}" for i, c in
+                           enumerate(coefficients[1:], 1)])
+
+    p0 = _BLEND[0]
+    rise = float(p0[1] - _PLANE_Y)
+    q1 = f"((s - {_S_LEG!r}) / {_S_KNOT - _S_LEG!r})"
+    q2 = f"((1 - s - {_S_LEG!r}) / {_S_KNOT - _S_LEG!r})"
+    t = f"({_T0!r} + {_KNOT_RATE!r} * (s - {_S_KNOT!r}))"
+    c = _BLEND
+    return [
+        (0.0, _S_LEG, (repr(float(p0[0])), repr(float(p0[2])), f"s * {rise / _S_LEG!r}")),
+        (_S_LEG, _S_KNOT, (poly(c[:, 0], q1, 1, 0), poly(c[:, 2], q1, 1, 0),
+                           poly(c[:, 1], q1, 1, -_PLANE_Y))),
+        (_S_KNOT, 1 - _S_KNOT, (f"sin({t}) + 2 * sin(2 * {t})", f"-sin(3 * {t})",
+                                f"cos({t}) - 2 * cos(2 * {t}) + {-_PLANE_Y!r}")),
+        (1 - _S_KNOT, 1 - _S_LEG, (poly(c[:, 0], q2, -1, 0), poly(c[:, 2], q2, -1, 0),
+                                   poly(c[:, 1], q2, 1, -_PLANE_Y))),
+        (1 - _S_LEG, 1.0, (repr(float(-p0[0])), repr(float(-p0[2])),
+                           f"(1 - s) * {rise / _S_LEG!r}")),
+    ]
 
 
 def knotted_surface_bound(nodes: np.ndarray, spins: int, k: float) -> float:
@@ -102,32 +193,33 @@ def knotted_surface_bound(nodes: np.ndarray, spins: int, k: float) -> float:
              h2 * c * es * es + 2 * h1 * sn * es * et + h0 * c * et * et,
              h2 * sn * es * es + 2 * h1 * c * es * et + h0 * sn * et * et)
     bound = float(np.sqrt(sum(part * part for part in parts)).max()) * k / 8.0
-    return bound * (1 + 1e-9)
+    # margins: rounding of the enclosures, and of the mesh's points against the formulas
+    return bound * (1 + 1e-9) + 1e-12 * k
 
 
 def build_knotted_sphere(resolution: int | None = None, scale: float = 1.0,
                          radius: float = 0.04, segments: int = 0) -> Shape:
     """The spun trefoil: (a, b, h cos theta, h sin theta) / 4 * scale, a closed triangle mesh of
     a knotted 2-sphere with 'u' (arc) and 'v' (spin angle) scalars; 4n x n grid (`arc_nodes`).
-    Thickened by default into a tube of `radius` (0: the bare surface); tangents by central
-    differences (the arc has kinks where its legs meet the knot)."""
+    Thickened by default into a tube of `radius` (0: the bare surface), about the normal
+    planes of its analytic tangents."""
     n = parse_resolution(resolution, default=32, minimum=4, maximum=1024)
     k = positive("scale", scale) / 4.0
 
     def point(s: np.ndarray, theta: np.ndarray) -> np.ndarray:
         a, b, h = np.moveaxis(knot_arc(s), -1, 0)
-        return k * np.stack([a, b, h * np.cos(theta), h * np.sin(theta) ], axis=-1)
+        return k * np.stack([a, b, h * np.cos(theta), h * np.sin(theta)], axis=-1)
+
+    def tangents(s: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        (a, b, h), (da, db, dh) = (np.moveaxis(f(s), -1, 0) for f in (knot_arc, knot_arc_tangent))
+        c, sn, zero = np.cos(theta), np.sin(theta), np.zeros_like(s)
+        along = np.stack([da, db, dh * c, dh * sn], axis=-1)
+        around = np.stack([zero, zero, -h * sn, h * c], axis=-1)  # zero at the poles
+        return k * np.stack([along, around], axis=-2)
 
     nodes = arc_nodes(4 * n)
     mesh, moved = parametric_surface(point, 4 * n, n, (0.0, 1.0), (0.0, 2 * math.pi),
                                      "knotted-sphere", u_nodes=nodes)
     error = knotted_surface_bound(nodes, n, k) + moved
-    def tangents(s: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        h = 1e-6
-        ds = (point(np.minimum(s + h, 1.0), theta) - point(np.maximum(s - h, 0.0), theta))
-        ds /= (np.minimum(s + h, 1.0) - np.maximum(s - h, 0.0))[:, None]
-        dt = (point(s, theta + h) - point(s, theta - h)) / (2 * h)
-        return np.stack([ds, dt], axis=-2)
-
     return tube_shape("knotted-sphere", mesh, error, n, {"scale": scale}, radius, segments,
                       tangents, surface_kind="bound")

@@ -348,16 +348,57 @@ def test_knotted_sphere_surface_bound(n):
     check(shape.error, parametric_gap(shape, point))
 
 
-def test_the_knotted_arc_grid_has_nodes_on_its_kinks():
-    from server.fourd.shapes.knotted_sphere import _LEG, arc_nodes
+def test_the_knotted_arc_grid_has_nodes_on_its_joints():
+    from server.fourd.shapes.knotted_sphere import _S_KNOT, _S_LEG, arc_nodes, knot_arc
 
     for count in (16, 17, 33, 128):
         nodes = arc_nodes(count)
         assert len(nodes) == count + 1 and np.all(np.diff(nodes) > 0)
         assert nodes[0] == 0.0 and nodes[-1] == 1.0
-        assert _LEG in nodes and 1 - _LEG in nodes
-        # near-even spacing: the pieces' steps within 1.5x of each other
-        assert np.ptp(np.diff(nodes)) < 0.5 * np.diff(nodes).min()
+        for joint in (_S_LEG, _S_KNOT, 1 - _S_KNOT, 1 - _S_LEG):
+            assert joint in nodes
+    # steps along the arc about even once each piece has a few (by the pieces' lengths)
+    points = knot_arc(arc_nodes(256))
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    assert steps.max() < 1.6 * steps.min()
+
+
+def test_the_knotted_arc_is_continuous_with_one_tangent_at_its_joints():
+    from server.fourd.shapes.knotted_sphere import (_S_KNOT, _S_LEG, knot_arc,
+                                                    knot_arc_tangent)
+
+    s = np.linspace(0.0, 1.0, 200001)
+    p = knot_arc(s)
+    assert np.linalg.norm(np.diff(p, axis=0), axis=1).max() < 1e-3
+    assert np.allclose(p[[0, -1], 2], 0.0) and p[:, 2].min() >= 0.0
+    # the legs stand straight up on the plane (the spun surface is flat at its poles)
+    for end in (0.0, 1.0):
+        t = knot_arc_tangent(np.array([end]))[0]
+        assert np.allclose(t[:2], 0.0) and abs(t[2]) > 0
+    for joint in (_S_LEG, _S_KNOT, 1 - _S_KNOT, 1 - _S_LEG):
+        before, after = knot_arc_tangent(np.array([joint - 1e-9, joint + 1e-9]))
+        cos = before @ after / np.linalg.norm(before) / np.linalg.norm(after)
+        assert cos > 1 - 1e-12
+        assert np.linalg.norm(knot_arc(np.array([joint + 1e-9])) -
+                              knot_arc(np.array([joint - 1e-9]))) < 1e-7
+    # the analytic tangent against central differences inside the pieces
+    inside = np.linspace(0.2, 0.8, 1001)
+    h = 1e-6
+    fd = (knot_arc(inside + h) - knot_arc(inside - h)) / (2 * h)
+    assert np.allclose(knot_arc_tangent(inside), fd, rtol=1e-6, atol=1e-6)
+
+
+def test_the_knotted_sphere_tube_sits_on_the_exact_tube():
+    from scipy.spatial import cKDTree
+
+    from server.fourd.shapes.knotted_sphere import knot_arc
+
+    # the distance of a point to the spun surface is that of (a, b, |(z, w)|) to the arc
+    arc = cKDTree(knot_arc(np.linspace(0.0, 1.0, 400001)))
+    shape = build("knotted-sphere", 16, radius=0.04, segments=8)
+    v = shape.primary.vertices[:8 * len(shape.surface.vertices)]  # the circles' samples
+    d = arc.query(np.stack([v[:, 0], v[:, 1], np.hypot(v[:, 2], v[:, 3])], axis=1) / 0.25)[0]
+    assert np.abs(0.25 * d - 0.04).max() < 1e-5  # within the arc's sampling
 
 
 def test_the_steiner_and_knotted_sphere_tubes_stay_estimates():
