@@ -12,7 +12,8 @@ from bench.timing import best_of
 from server.fourd.projection import project
 from server.fourd.shapes import build
 from server.fourd.shapes.expressions import compile_expression
-from server.fourd.shapes.knotted_sphere import knot_arc
+from server.fourd.shapes.knotted_sphere import knot_arc, knot_arc_tangent
+from server.fourd.shapes.steiner import steiner_point, steiner_tangents
 from server.fourd.slicing import slice_hyperplane, slice_index
 from server.fourd.transforms import frame_from_normal
 from server.fourd.view import View4
@@ -58,16 +59,58 @@ def superquadric_distance(q: np.ndarray, g: float, r: float, steps: int = 40) ->
     return best
 
 
-def knotted_sphere_distance(p: np.ndarray, scale: float) -> float:
-    """Largest distance (from above) of points to the bare knotted sphere: the nearest point of
-    a spun surface lies at the point's own spin angle, so it is the distance in (a, b, |(z, w)|)
-    to the arc, here to 400 001 points along it (at most ~1e-5 scale over the true one)."""
+def knotted_sphere_distance(p: np.ndarray, scale: float, radius: float) -> float:
+    """Largest distance of points to the knotted sphere (radius 0) or its tube: the nearest
+    point of a spun surface lies at the point's own spin angle, so the distance to the surface
+    is that of (a, b, |(z, w)|) to the arc (from above: the nearest of 8001 points along it,
+    then three Gauss-Newton steps along the arc), and to the tube |that - radius| (its radius
+    below the reach)."""
     from scipy.spatial import cKDTree
 
     k = scale / 4.0
-    arc = cKDTree(knot_arc(np.linspace(0.0, 1.0, 400001)))
-    q = np.stack([p[:, 0], p[:, 1], np.hypot(p[:, 2], p[:, 3])], axis=1) / k
-    return float(k * arc.query(q)[0].max())
+    s = np.linspace(0.0, 1.0, 8001)
+    samples = cKDTree(knot_arc(s))
+    worst = 0.0
+    for c0 in range(0, len(p), 1 << 18):  # bounded temporaries
+        part = p[c0:c0 + (1 << 18)]
+        q = np.stack([part[:, 0], part[:, 1], np.hypot(part[:, 2], part[:, 3])], axis=1) / k
+        near = s[samples.query(q)[1]]
+        lo, hi = np.maximum(near - s[1], 0.0), np.minimum(near + s[1], 1.0)
+        best = np.linalg.norm(knot_arc(near) - q, axis=1)
+        for _ in range(3):
+            d = knot_arc_tangent(near)
+            near = np.clip(near + np.einsum("ij,ij->i", q - knot_arc(near), d) /
+                           np.einsum("ij,ij->i", d, d), lo, hi)
+            best = np.minimum(best, np.linalg.norm(knot_arc(near) - q, axis=1))
+        worst = max(worst, float(np.abs(k * best - radius).max()))
+    return worst
+
+
+def steiner_distance(p: np.ndarray, scale: float, radius: float) -> float:
+    """Largest distance of points to the Steiner surface (radius 0) or its tube (from above
+    for the surface and outside the tube: the nearest of 400 x 400 parameter samples, then six
+    Gauss-Newton steps in (u, v), each at most 0.02; inside the tube, |that - radius| is at
+    most the true distance)."""
+    from scipy.spatial import cKDTree
+
+    grid = np.linspace(0.0, np.pi, 400, endpoint=False)
+    uu, vv = (g.ravel() for g in np.meshgrid(grid, grid, indexing="ij"))
+    samples = cKDTree(steiner_point(uu, vv, scale))
+    worst = 0.0
+    for c0 in range(0, len(p), 1 << 17):  # bounded temporaries
+        x = p[c0:c0 + (1 << 17)]
+        i = samples.query(x)[1]
+        u, v = uu[i], vv[i]
+        best = np.linalg.norm(steiner_point(u, v, scale) - x, axis=1)
+        for _ in range(6):
+            jac = steiner_tangents(u, v, scale)  # (N, 2, 4); singular on the pole v = pi/2
+            normal = np.einsum("nik,njk->nij", jac, jac) + 1e-12 * np.eye(2)
+            rhs = np.einsum("nik,nk->ni", jac, x - steiner_point(u, v, scale))
+            step = np.clip(np.linalg.solve(normal, rhs[..., None])[..., 0], -0.02, 0.02)
+            u, v = u + step[:, 0], v + step[:, 1]
+            best = np.minimum(best, np.linalg.norm(steiner_point(u, v, scale) - x, axis=1))
+        worst = max(worst, float(np.abs(best - radius).max()))
+    return worst
 
 
 def measured_mesh_error(name: str, shape) -> float:
@@ -86,8 +129,12 @@ def measured_mesh_error(name: str, shape) -> float:
         p = mesh_points(shape.primary, 8)
         fn = compile_expression(shape.params["f"], ("z",))
         return float(np.abs(fn(p[:, 0] + 1j * p[:, 1]) - (p[:, 2] + 1j * p[:, 3])).max())
+    if name == "steiner":
+        return steiner_distance(mesh_points(shape.primary, 1), shape.params["scale"],
+                                shape.params["radius"])
     if name == "knotted-sphere":
-        return knotted_sphere_distance(mesh_points(shape.primary, 2), shape.params["scale"])
+        return knotted_sphere_distance(mesh_points(shape.primary, 2), shape.params["scale"],
+                                       shape.params["radius"])
     # flat torus (r1 = r2 = 1) and its tube: distances to the two circles in closed form
     p = mesh_points(shape.primary, 2)
     d = np.hypot(np.hypot(p[:, 0], p[:, 1]) - 1.0, np.hypot(p[:, 2], p[:, 3]) - 1.0)
@@ -105,7 +152,9 @@ def error_bound_rows(quick: bool) -> list[list]:
              # a user's function with poles: bound by interval enclosures of f', f''
              ("complex", {"f": "tan(z)"}, (256, 512) if quick else (256, 512, 1024)),
              ("flat-torus", {"radius": 0.0}, (16, 64)), ("flat-torus", {"radius": 0.1}, (12, 32)),
-             ("knotted-sphere", {"radius": 0.0}, (8, 32))]
+             ("knotted-sphere", {"radius": 0.0}, (8, 32)),
+             ("knotted-sphere", {"radius": 0.04}, (16, 64)),
+             ("steiner", {"radius": 0.05}, (16, 64))]
     rows = []
     for name, params, resolutions in plans:
         for n in resolutions:
@@ -129,12 +178,15 @@ def run(quick: bool) -> None:
         notes=["measured: largest distance from the exact object over vertices, edge midpoints, "
                "cell centroids and random barycentric points (graphs: the vertical gap, at "
                "least the distance; superquadric: distance from above, along a walk on the "
-               "surface; knotted sphere: from above, to points along the spun arc)",
+               "surface; knotted sphere: to points along the spun arc; Steiner: to points of "
+               "the surface found by Gauss-Newton)",
                "bound: rigorous (measured <= stated must hold; a user's f: from interval "
                "enclosures of its second derivatives; the flat torus's tube: from the "
                "second derivatives of its parametrisation, cell by cell, component by "
                "component); estimate: sampled or first-order (the Steiner surface's and the "
-               "knotted sphere's tubes: their surface's error plus the circle's chord error)"])
+               "knotted sphere's tubes: their surface's error plus the circle's chord error, "
+               "which leaves out how the circles' frames turn across a cell: it can "
+               "under-state the error, as for the Steiner tube at 64)"])
     plans = {
         "3-sphere": ({}, (3, 6) if quick else (3, 6, 10, 16, 24)),
         "superquadric": ({"g": 4.0}, (3, 6) if quick else (3, 6, 10, 16, 24)),
