@@ -184,9 +184,10 @@ def run(quick: bool) -> None:
                "enclosures of its second derivatives; the flat torus's tube: from the "
                "second derivatives of its parametrisation, cell by cell, component by "
                "component); estimate: sampled or first-order (the Steiner surface's and the "
-               "knotted sphere's tubes: their surface's error plus the circle's chord error, "
-               "which leaves out how the circles' frames turn across a cell: it can "
-               "under-state the error, as for the Steiner tube at 64)"])
+               "knotted sphere's tubes: their surface's bound plus r (1 - cos(pi / k + "
+               "turn / 2)), k circle samples, turn the normal plane's largest turn along a "
+               "surface edge; the chord error alone, turn 0, under-stated the Steiner tube "
+               "at 64)"])
     plans = {
         "3-sphere": ({}, (3, 6) if quick else (3, 6, 10, 16, 24)),
         "superquadric": ({"g": 4.0}, (3, 6) if quick else (3, 6, 10, 16, 24)),

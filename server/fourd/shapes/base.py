@@ -35,6 +35,9 @@ class Shape:
     # the bare surface of a thickened one (Steiner, flat torus, knotted sphere): for wireframe
     # and the paper's 3D comparison light; not a part (screens and slices get the tube)
     surface: Mesh4 | None = None
+    # that surface's largest turn of the normal plane along an edge (radians): the tubes'
+    # estimate counts it (`tube.tube_error`)
+    normal_turn: float = 0.0
 
     @property
     def primary(self) -> Mesh4:

@@ -5,15 +5,17 @@ sphere come thickened (Eq. 7, `server.fourd.thicken`): every point gets the circ
 its normal plane. `radius = 0` keeps the bare surface (wireframe, the paper's 3D comparison).
 The circle's sample count follows the surface's resolution (`segments = 0`): the smallest count
 whose chord error r (1 - cos(pi / k)) is within the surface's own error, so the tube's stated
-error, surface error + chord error, falls with the resolution and level of detail still works.
+error falls with the resolution and level of detail still works.
 
 Each surface's error is a rigorous bound from its parametrisation's second derivatives (the
-knotted sphere's arc, kinked where its legs meet the knot, piece by piece), passed with
-`surface_kind="bound"`. The flat torus's tube has a rigorous bound of its own (`flat_torus`:
-its normal frame is parallel, so the tube is a parametrised 3-manifold meshed on a parameter
-grid). The other tubes' total stays an estimate: surface bound plus chord error leaves out how
-the normal frame turns across a cell, which moves points along the tube (to first order) but
-can still deepen them by a second-order amount.
+knotted sphere's arc piece by piece), passed with `surface_kind="bound"`. The flat torus's tube
+has a rigorous bound of its own (`flat_torus`: its normal frame is parallel, so the tube is a
+parametrised 3-manifold meshed on a parameter grid). The other tubes state an estimate
+(`tube_error`): the surface's bound plus how far a cell sinks below the tube between corner
+normals a circle step and the normal plane's largest turn along an edge apart, r (1 - cos(pi /
+k + turn / 2)). It leaves out the circles' phases drifting between neighbours, and it held in
+every measurement (`bench geometry_accuracy`; the chord error alone under-stated the Steiner
+tube at resolution 64).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from server.fourd.shapes.base import Shape
 
 MIN_SEGMENTS = 8
 MAX_SEGMENTS = 64
+_CHUNK = 1 << 16
 
 Tangents = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -47,11 +50,51 @@ def tube_segments(radius: float, surface_error: float, segments: int = 0) -> int
     return int(min(MAX_SEGMENTS, max(MIN_SEGMENTS, k)))
 
 
-def tube_error(surface_error: float, radius: float, segments: int) -> float:
-    """Stated error of the tube: the surface's plus the circle's chord error."""
+def tube_error(surface_error: float, radius: float, segments: int, turn: float = 0.0) -> float:
+    """Stated error of the tube (an estimate): the surface's, plus how far a cell sinks below
+    the tube between corner normals up to a circle step and the normal plane's turn along a
+    surface edge apart: r (1 - cos(pi / segments + turn / 2)) (the chord error of the circle
+    alone for turn 0)."""
     if radius <= 0:
         return surface_error
-    return surface_error + radius * (1.0 - math.cos(math.pi / segments))
+    return surface_error + radius * (1.0 - math.cos(min(math.pi / segments + turn / 2,
+                                                        math.pi / 2)))
+
+
+def normal_turn(surface: Mesh4, tangents: np.ndarray) -> float:
+    """The largest angle between the tangent planes (so between the normal planes) at the two
+    ends of a surface edge, from the analytic tangents (N, 2, 4); ends whose tangents are
+    degenerate (a pole of the parametrisation) are skipped."""
+    t1, t2 = tangents[:, 0], tangents[:, 1]
+    # orthonormal bases of the tangent planes (Gram-Schmidt)
+    n1 = np.sqrt(np.einsum("ij,ij->i", t1, t1))
+    e1 = t1 / np.where(n1 > 0, n1, 1.0)[:, None]
+    t2 = t2 - np.einsum("ij,ij->i", t2, e1)[:, None] * e1
+    n2 = np.sqrt(np.einsum("ij,ij->i", t2, t2))
+    e2 = t2 / np.where(n2 > 0, n2, 1.0)[:, None]
+    scale = max(float(np.abs(tangents).max(initial=0.0)), 1e-300)
+    good = (n1 > 1e-6 * scale) & (n2 > 1e-6 * scale)
+    # both basis vectors of a vertex as one row (a gather reads one cache line), the degenerate
+    # ends' zeroed (M = 0: their edges drop out below)
+    rows = np.concatenate([e1, e2], axis=1) * good[:, None]
+    least = 1.0
+    for c0 in range(0, len(surface.cells), _CHUNK):  # bounded, cache-sized temporaries
+        cells = surface.cells[c0:c0 + _CHUNK]
+        for i, j in ((0, 1), (1, 2), (2, 0)):
+            pa, pb = rows.take(cells[:, i], axis=0), rows.take(cells[:, j], axis=0)
+            # M = Qa^T Qb (2 x 2): the cosine of the largest principal angle is its smaller
+            # singular value, sqrt((|M|^2 - sqrt(|M|^4 - 4 det^2)) / 2)
+            m11 = np.einsum("ij,ij->i", pa[:, :4], pb[:, :4])
+            m12 = np.einsum("ij,ij->i", pa[:, :4], pb[:, 4:])
+            m21 = np.einsum("ij,ij->i", pa[:, 4:], pb[:, :4])
+            m22 = np.einsum("ij,ij->i", pa[:, 4:], pb[:, 4:])
+            frob = m11 * m11 + m12 * m12 + m21 * m21 + m22 * m22
+            det = m11 * m22 - m12 * m21
+            small = np.sqrt(np.maximum(frob * frob - 4 * det * det, 0.0))
+            cos = np.sqrt(np.clip((frob - small) / 2, 0.0, 1.0))
+            kept = frob > 0.5  # both ends good (two unit bases: |M|^2 near 2)
+            least = min(least, float(cos[kept].min(initial=1.0)))
+    return float(np.arccos(least))
 
 
 def check_radius(value: object) -> float:
@@ -84,26 +127,28 @@ def tube_shape(name: str, surface: Mesh4, surface_error: float, resolution: int,
     r = check_radius(radius)
     k = tube_segments(r, surface_error, segments)
     params = dict(params, radius=r, segments=int(segments))
-    if r == 0:
-        return Shape(name, {"surface": surface}, surface_error, resolution, params,
-                     error_kind=surface_kind, surface=surface)
-    t = None
+    t, turn = None, 0.0
     if tangents is not None:
         t = tangents(surface.scalars["u"], surface.scalars["v"])
         t = np.where(np.isfinite(t), t, 0.0)
+        turn = normal_turn(surface, t) if tube_bound is None else 0.0
+    if r == 0:
+        return Shape(name, {"surface": surface}, surface_error, resolution, params,
+                     error_kind=surface_kind, surface=surface, normal_turn=turn)
     solid = thicken_surface(surface, r, k, tangents=t)
     if tube_bound is not None:
         return Shape(name, {"solid": solid}, tube_bound(solid, k), resolution, params,
                      error_kind="bound", surface=surface)
-    return Shape(name, {"solid": solid}, tube_error(surface_error, r, k), resolution, params,
-                 error_kind="estimate", surface=surface)
+    return Shape(name, {"solid": solid}, tube_error(surface_error, r, k, turn), resolution,
+                 params, error_kind="estimate", surface=surface, normal_turn=turn)
 
 
 def tube_error_of(builder: Callable[..., Shape]) -> Callable[..., float]:
-    """error_at for a tube builder: its bare surface's error (cheap) plus the chord error."""
+    """error_at for a tube builder: from its bare surface (cheap) as `tube_error`."""
     def error_of(resolution: int, **params: object) -> float:
         r = check_radius(params.get("radius", 0.0))
         segments = params.get("segments", 0)
         bare = builder(resolution, **dict(params, radius=0.0))
-        return tube_error(bare.error, r, tube_segments(r, bare.error, segments))
+        return tube_error(bare.error, r, tube_segments(r, bare.error, segments),
+                          bare.normal_turn)
     return error_of

@@ -364,8 +364,7 @@ def test_the_knotted_arc_grid_has_nodes_on_its_joints():
 
 
 def test_the_knotted_arc_is_continuous_with_one_tangent_at_its_joints():
-    from server.fourd.shapes.knotted_sphere import (_S_KNOT, _S_LEG, knot_arc,
-                                                    knot_arc_tangent)
+    from server.fourd.shapes.knotted_sphere import _S_KNOT, _S_LEG, knot_arc, knot_arc_tangent
 
     s = np.linspace(0.0, 1.0, 200001)
     p = knot_arc(s)

@@ -91,15 +91,35 @@ def test_level_of_detail_works_on_tubes(name):
     shape = build_for_error(name, 0.03)
     assert shape.error <= 0.03 and shape.primary.kind == "tetrahedra"
     assert error_at(name, shape.resolution - 2) > 0.03  # (the Steiner grid is even)
-    # the tube's error counts the circle's chords (the flat torus's bound: at least them)
+    # the tube's error counts the circle's chords (the flat torus's bound: at least them), and
+    # the estimates the normal plane's turn along an edge too
     r, k = 0.3, 6
-    bare = build(name, 8, radius=0).error
-    chords = bare + r * (1 - math.cos(math.pi / k))
+    bare = build(name, 8, radius=0)
+    chords = bare.error + r * (1 - math.cos(math.pi / k))
     tube = build(name, 8, radius=r, segments=k).error
     if name == "flat-torus":
         assert chords <= tube <= 2 * chords
     else:
-        assert tube == pytest.approx(chords)
+        assert 0 < bare.normal_turn < math.pi / 2
+        assert tube == pytest.approx(
+            bare.error + r * (1 - math.cos(math.pi / k + bare.normal_turn / 2)))
+        assert tube > chords
+
+
+@pytest.mark.parametrize("n", [6, 16, 40])
+def test_normal_turn_of_the_flat_torus_is_its_grid_step(n):
+    from server.fourd.shapes.tube import normal_turn
+
+    # its tangent planes at (u, v) and (u + du, v + dv) meet at principal angles du and dv
+    surface = build("flat-torus", n, r1=1.0, r2=0.5, radius=0).surface
+    u, v = surface.scalars["u"], surface.scalars["v"]
+    zero = np.zeros_like(u)
+    tangents = np.stack([np.stack([-np.sin(u), np.cos(u), zero, zero], axis=1),
+                         np.stack([zero, zero, -np.sin(v), np.cos(v)], axis=1)], axis=1)
+    assert normal_turn(surface, tangents) == pytest.approx(2 * math.pi / n, rel=1e-6)
+    # a degenerate end (a pole's vanishing tangent) is skipped, not read as a turn
+    tangents[0, 0] = 0.0
+    assert normal_turn(surface, tangents) == pytest.approx(2 * math.pi / n, rel=1e-6)
 
 
 @pytest.mark.parametrize("name", TUBES)
