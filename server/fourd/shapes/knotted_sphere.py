@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from server.fourd.mesh import GeometryError
 from server.fourd.shapes.base import Shape, parse_resolution, positive
 from server.fourd.shapes.expressions import parse_expression
 from server.fourd.shapes.intervals import formula_jet
@@ -176,12 +177,16 @@ def knotted_surface_bound(nodes: np.ndarray, spins: int, k: float) -> float:
     lo, hi = nodes[:-1], nodes[1:]
     # per arc interval, from the piece holding it: sup |a''|, |b''|, |h|, |h'|, |h''|
     sups = np.zeros((5, len(lo)))
+    covered = np.zeros(len(lo), dtype=bool)
     for p0, p1, formulas in _arc_formulas():
         inside = (lo >= p0 - 1e-12) & (hi <= p1 + 1e-12)
+        covered |= inside
         box = (lo[inside][None], hi[inside][None])
         ja, jb, jh = (formula_jet(parse_expression(f, ("s",)), ("s",), *box) for f in formulas)
         for row, part in enumerate((ja.hess, jb.hess, jh.value, jh.grad, jh.hess)):
             sups[row, inside] = np.broadcast_to(part.magnitude(), (1,) * 2 + lo[inside].shape)
+    if not covered.all():  # an interval across a joint: no smooth piece to bound it on
+        raise GeometryError("the knotted sphere's arc grid must have nodes on its joints")
     a2, b2, h0, h1, h2 = sups[:, :, None]  # columns: arc intervals by spin intervals
     theta = np.linspace(0.0, 2 * math.pi, spins + 1)
     box = (theta[None, :-1], theta[None, 1:])

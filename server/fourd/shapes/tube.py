@@ -128,7 +128,7 @@ def tube_shape(name: str, surface: Mesh4, surface_error: float, resolution: int,
     k = tube_segments(r, surface_error, segments)
     params = dict(params, radius=r, segments=int(segments))
     t, turn = None, 0.0
-    if tangents is not None:
+    if tangents is not None and (r > 0 or tube_bound is None):  # thickening or the estimate
         t = tangents(surface.scalars["u"], surface.scalars["v"])
         t = np.where(np.isfinite(t), t, 0.0)
         turn = normal_turn(surface, t) if tube_bound is None else 0.0

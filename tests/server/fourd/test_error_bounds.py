@@ -349,7 +349,14 @@ def test_knotted_sphere_surface_bound(n):
 
 
 def test_the_knotted_arc_grid_has_nodes_on_its_joints():
-    from server.fourd.shapes.knotted_sphere import _S_KNOT, _S_LEG, arc_nodes, knot_arc
+    from server.fourd.mesh import GeometryError
+    from server.fourd.shapes.knotted_sphere import (
+        _S_KNOT,
+        _S_LEG,
+        arc_nodes,
+        knot_arc,
+        knotted_surface_bound,
+    )
 
     for count in (16, 17, 33, 128):
         nodes = arc_nodes(count)
@@ -357,6 +364,9 @@ def test_the_knotted_arc_grid_has_nodes_on_its_joints():
         assert nodes[0] == 0.0 and nodes[-1] == 1.0
         for joint in (_S_LEG, _S_KNOT, 1 - _S_KNOT, 1 - _S_LEG):
             assert joint in nodes
+    # a grid that crosses a joint has no bound
+    with pytest.raises(GeometryError, match="joints"):
+        knotted_surface_bound(np.linspace(0.0, 1.0, 33), 8, 0.25)
     # steps along the arc about even once each piece has a few (by the pieces' lengths)
     points = knot_arc(arc_nodes(256))
     steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
