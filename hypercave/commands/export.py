@@ -30,6 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     detail.add_argument("--resolution", type=int, metavar="N", help="mesh resolution")
     detail.add_argument("--max-error", type=float, metavar="E",
                         help="coarsest mesh whose geometric error is at most E")
+    parser.add_argument("--exact", action="store_true",
+                        help="slices: move the section's vertices onto the exact object, with "
+                             "its exact normals (3-sphere, superquadric, gaussian, flat-torus "
+                             "with radius > 0)")
     parser.add_argument("--light", choices=("4d", "3d", "none"), default="none",
                         help="write a per-vertex intensity: 4D light (Hanson & Heng Eq. 3 + 6) "
                              "before projecting / slicing, or 3D light on the 3D result")
@@ -80,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
             depth=args.depth,
             eye=parse_vector(args.eye, "--eye") if args.eye else None,
             orthographic=args.orthographic, rotate=args.rotate,
-            resolution=args.resolution, max_error=args.max_error, light=light)
+            resolution=args.resolution, max_error=args.max_error, light=light,
+            exact=args.exact)
         written = write_mesh_file(args.output, parts)
     except (GeometryError, OSError) as exc:
         print(f"hypercave export: {exc}", file=sys.stderr)

@@ -28,6 +28,7 @@ from server.fourd.lighting import INTENSITY, LightingParams, light_mesh3, light_
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
 from server.fourd.normals import mesh_normals
 from server.fourd.projection import project
+from server.fourd.refine import ImplicitFunction, moved_implicit, refine_section
 from server.fourd.shapes import build, build_for_error
 from server.fourd.slicing import slice_hyperplane
 from server.fourd.thicken import thicken
@@ -202,8 +203,10 @@ def _project_4d_lit(parts: dict[str, Mesh4], view: View4, light: LightingParams,
 
 
 def _slice_4d_lit(parts: dict[str, Mesh4], normal: np.ndarray, depth: float,
-                  light: LightingParams) -> list[Mesh3]:
-    """Sections lit at their cut points with the 4D normal interpolated there (renormalised)."""
+                  light: LightingParams, implicit: ImplicitFunction | None = None
+                  ) -> list[Mesh3]:
+    """Sections lit at their cut points with the 4D normal interpolated there (renormalised);
+    with `implicit`, at their points moved onto the exact object with its exact 4D normal."""
     frame = frame_from_normal(normal)
     eye = 4.0 * frame[3]
     out = []
@@ -214,10 +217,14 @@ def _slice_4d_lit(parts: dict[str, Mesh4], normal: np.ndarray, depth: float,
                                    depth, frame)
         if not len(section.cells):
             continue
+        if implicit is not None:
+            section = refine_section(section, implicit, frame, depth)
         n4 = np.stack([section.scalars.pop(k) for k in _NORMAL_SCALARS], axis=1)
+        p4 = section.vertices @ frame[:3] + depth * frame[3]
+        if implicit is not None:
+            n4 = implicit(p4)[1]
         length = np.linalg.norm(n4, axis=1, keepdims=True)
         n4 = n4 / np.where(length > 0, length, 1.0)
-        p4 = section.vertices @ frame[:3] + depth * frame[3]
         scalars = dict(section.scalars, **{INTENSITY: shade(p4, n4, eye, light)})
         out.append(Mesh3(section.vertices, section.cells, scalars, None, section.name))
     return out
@@ -226,21 +233,33 @@ def _slice_4d_lit(parts: dict[str, Mesh4], normal: np.ndarray, depth: float,
 def export_object(name: str, params: dict, mode: str, *, normal: np.ndarray | None = None,
                   depth: float = 0.0, eye: np.ndarray | None = None, orthographic: bool = False,
                   rotate: str = "", resolution: int | None = None,
-                  max_error: float | None = None, light: LightingParams | None = None
-                  ) -> list[Mesh3]:
+                  max_error: float | None = None, light: LightingParams | None = None,
+                  exact: bool = False) -> list[Mesh3]:
     """Build an object, rotate it in 4D, then project it (eye, default (0, 0, 0, 4)) or slice it
     (unit normal, default (0, 0, 0, 1), at `depth` along it): the 3D parts to write.
 
     Projection draws an object's faces and edges where it has them (the tesseract), else its
     main part; slicing cuts every part (cells -> faces, faces -> lines, lines -> points).
     `light` (mode '4d' or '3d') adds the scalar "intensity" (see the module docstring).
+    `exact` (slices of objects with an exact form): the section's vertices are moved onto the
+    object and get its exact normals (`refine.refine_section`); the flat triangles' chord error
+    between them remains.
     """
+    if exact and mode != "slice":
+        raise GeometryError("--exact moves a section's vertices: it needs --mode slice")
     if max_error is not None:
         shape = build_for_error(name, max_error, **params)
     else:
         shape = build(name, resolution, **params)
     mode_light = "none" if light is None else light.mode
     transform = parse_rotations(rotate) if rotate else None
+    implicit = None
+    if exact:
+        if shape.implicit is None:
+            raise GeometryError(f"{name} has no exact form to move a section onto (--exact: "
+                                f"3-sphere, superquadric, gaussian, flat-torus with radius > 0)")
+        implicit = shape.implicit if transform is None else moved_implicit(
+            shape.implicit, transform.linear, transform.offset)
     meshes = dict(shape.meshes)
     if mode_light == "3d" and shape.surface is not None:
         meshes = {"surface": shape.surface}  # the paper's comparison lights the bare surface
@@ -264,7 +283,7 @@ def export_object(name: str, params: dict, mode: str, *, normal: np.ndarray | No
         if length < 1e-12:
             raise GeometryError("the slicing normal cannot be zero")
         if mode_light == "4d":
-            out = _slice_4d_lit(parts, n / length, depth, light)
+            out = _slice_4d_lit(parts, n / length, depth, light, implicit)
             if all(m.kind == "tetrahedra" for m in _lit_solids(parts).values()):
                 # the other parts' sections (the tesseract's wireframe) come unlit: intensity 1
                 for m in parts.values():
@@ -276,6 +295,8 @@ def export_object(name: str, params: dict, mode: str, *, normal: np.ndarray | No
         view = View4(frame=frame_from_normal(n / length), mode="slice", slice_depth=depth)
         for m in parts.values():
             section = slice_hyperplane(m, n / length, depth)
+            if implicit is not None and m.kind == "tetrahedra":  # the object's 3-manifold
+                section = refine_section(section, implicit, view.frame, depth)
             if len(section.cells):
                 out.append(section)
     else:

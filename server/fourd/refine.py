@@ -140,6 +140,63 @@ def graph_implicit(field: Callable[..., np.ndarray], h: float = 1e-6) -> Implici
     return _Graph(field, h)
 
 
+class _FlatTorusTube(ImplicitFunction):
+    """hypot(|(x, y)| - r1, |(z, w)| - r2) - r: the distance to the flat torus, less the tube's
+    radius (smooth off the torus and the two planes, far from a tube thinner than r1, r2)."""
+
+    def __init__(self, r1: float, r2: float, radius: float) -> None:
+        self.r1, self.r2, self.radius = float(r1), float(r2), float(radius)
+
+    def _parts(self, pt: np.ndarray) -> tuple[np.ndarray, ...]:
+        rho1, rho2 = np.hypot(pt[0], pt[1]), np.hypot(pt[2], pt[3])
+        gap1, gap2 = rho1 - self.r1, rho2 - self.r2
+        return rho1, rho2, gap1, gap2, np.hypot(gap1, gap2)
+
+    def value_t(self, pt: np.ndarray) -> np.ndarray:
+        return self._parts(pt)[4] - self.radius
+
+    def value_and_gradient_t(self, pt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rho1, rho2, gap1, gap2, dist = self._parts(pt)
+        safe = np.where(dist > 0, dist, 1.0)  # no gradient on the torus itself: zero there
+        c1 = gap1 / (safe * np.where(rho1 > 0, rho1, 1.0))
+        c2 = gap2 / (safe * np.where(rho2 > 0, rho2, 1.0))
+        return dist - self.radius, np.stack([c1 * pt[0], c1 * pt[1], c2 * pt[2], c2 * pt[3]])
+
+
+class _Moved(ImplicitFunction):
+    """F(A^-1 p): an implicit object moved by the affine map A (its gradient A^-T grad F)."""
+
+    def __init__(self, inner: ImplicitFunction, linear: np.ndarray, offset: np.ndarray
+                 ) -> None:
+        self.inner, self.analytic = inner, inner.analytic
+        self.back = np.linalg.inv(np.asarray(linear, dtype=np.float64))
+        self.shift = self.back @ np.asarray(offset, dtype=np.float64)
+
+    def _inner_points(self, pt: np.ndarray) -> np.ndarray:
+        flat = pt.reshape(4, -1)
+        return (self.back @ flat - self.shift[:, None]).reshape(pt.shape)
+
+    def value_t(self, pt: np.ndarray) -> np.ndarray:
+        return self.inner.value_t(self._inner_points(pt))
+
+    def value_and_gradient_t(self, pt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        value, grad = self.inner.value_and_gradient_t(self._inner_points(pt))
+        return value, self.back.T @ grad
+
+
+def flat_torus_tube_implicit(r1: float, r2: float, radius: float) -> ImplicitFunction:
+    """The tube of the given radius about the flat torus (r1 cos u, r1 sin u, r2 cos v,
+    r2 sin v): its distance to the torus less the radius, with an analytic gradient."""
+    return _FlatTorusTube(r1, r2, radius)
+
+
+def moved_implicit(implicit: Implicit, linear: np.ndarray, offset: np.ndarray
+                   ) -> ImplicitFunction:
+    """`implicit` moved by p -> linear @ p + offset (the object rotated, scaled, moved)."""
+    fn = implicit if isinstance(implicit, ImplicitFunction) else _Callable(implicit)
+    return _Moved(fn, linear, offset)
+
+
 class _Callable(ImplicitFunction):
     """Any p (N, 4) -> (F, gradient (N, 4)) seen coordinate-major."""
 

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from server.fourd.mesh import Mesh4
+from server.fourd.refine import flat_torus_tube_implicit
 from server.fourd.shapes.base import Shape, parse_resolution, positive
 from server.fourd.shapes.parametric import parametric_surface
 from server.fourd.shapes.tube import check_radius, tube_segments, tube_shape
@@ -153,4 +154,5 @@ def build_flat_torus(resolution: int | None = None, r1: float = 1.0, r2: float =
 
     return tube_shape("flat-torus", mesh, surface_error, n,
                       {"r1": a, "r2": b}, radius, segments, tangents, surface_kind="bound",
-                      tube_bound=tube_bound)
+                      tube_bound=tube_bound,
+                      implicit=flat_torus_tube_implicit(a, b, check_radius(radius)))

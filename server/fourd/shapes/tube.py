@@ -112,7 +112,8 @@ def check_radius(value: object) -> float:
 def tube_shape(name: str, surface: Mesh4, surface_error: float, resolution: int, params: dict,
                radius: float, segments: int, tangents: Tangents | None,
                surface_kind: str = "estimate",
-               tube_bound: Callable[[Mesh4, int], float] | None = None) -> Shape:
+               tube_bound: Callable[[Mesh4, int], float] | None = None,
+               implicit: Callable | None = None) -> Shape:
     """The Shape of a surface: its tube as the "solid" part (radius > 0), or the surface.
 
     The bare surface is kept as `Shape.surface` either way (wireframe, 3D comparison light).
@@ -120,7 +121,8 @@ def tube_shape(name: str, surface: Mesh4, surface_error: float, resolution: int,
     they vanish the thickening takes the normal plane from the mesh. `surface_kind`: how
     `surface_error` was obtained ("bound" or "estimate"), the bare surface's error kind.
     `tube_bound(solid, segments)`: a rigorous bound of the built tube's error, where the surface
-    has one (else the tube states the estimate surface error + chord error).
+    has one (else the tube states the estimate surface error + chord error). `implicit`: the
+    tube's exact form where known (`refine.refine_section` moves its sections onto it).
     """
     from server.fourd.thicken import thicken_surface
 
@@ -138,7 +140,7 @@ def tube_shape(name: str, surface: Mesh4, surface_error: float, resolution: int,
     solid = thicken_surface(surface, r, k, tangents=t)
     if tube_bound is not None:
         return Shape(name, {"solid": solid}, tube_bound(solid, k), resolution, params,
-                     error_kind="bound", surface=surface)
+                     error_kind="bound", surface=surface, implicit=implicit)
     return Shape(name, {"solid": solid}, tube_error(surface_error, r, k, turn), resolution,
                  params, error_kind="estimate", surface=surface, normal_turn=turn)
 

@@ -96,3 +96,62 @@ def test_writers_carry_intensity(tmp_path):
     write_obj(tmp_path / "l.obj", [tri], intensity=[np.array([0.25, 0.25, 0.25])])
     v, f, _ = read_obj_back(tmp_path / "l.obj")
     assert v.shape == (3, 6) and np.allclose(v[:, 3:], 0.25)
+
+
+def frame_points(v, normal, depth):
+    """A slice's 3D output back in 4D (its frame, frame_from_normal of the unit normal)."""
+    from server.fourd.transforms import frame_from_normal
+
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    f = frame_from_normal(n)
+    return v @ f[:3] + depth * f[3]
+
+
+def test_export_exact_moves_a_rotated_section_onto_the_object(tmp_path):
+    from server.fourd.transforms import parse_rotations
+
+    normal, depth = [0.2, 0.1, 0.3, 1.0], 0.2
+    args = ["export", "--object", "superquadric", "--param", "g=4", "--mode", "slice",
+            "--rotate", "xw=30,yz=10", "--normal", "0.2,0.1,0.3,1", "--depth", str(depth),
+            "--resolution", "4"]
+    gaps = {}
+    for flag in ([], ["--exact"]):
+        out = tmp_path / f"s{len(flag)}.obj"
+        assert main([*args, *flag, "-o", str(out)]) == 0
+        v, f, _ = read_obj_back(out)
+        # back in the object's own coordinates: |x|^4 + |y|^4 + |z|^4 + |w|^4 = 1 exactly
+        q = parse_rotations("xw=30,yz=10").inverse().apply(frame_points(v, normal, depth))
+        gaps[len(flag)] = (np.abs(np.sum(q**4, axis=1) - 1).max(), len(f))
+    assert gaps[0][0] > 1e-2 and gaps[1][0] < 1e-7  # the file keeps 9 digits
+    assert gaps[0][1] == gaps[1][1]  # the same triangles: only the vertices moved
+
+
+def test_export_exact_on_the_flat_torus_tube_and_with_4d_light():
+    from server.fourd.export import export_object
+    from server.fourd.lighting import INTENSITY, LightingParams, shade
+    from server.fourd.transforms import frame_from_normal
+
+    normal, depth = np.array([0.2, 0.1, 0.3, 1.0]), 0.05
+    (section,) = export_object("flat-torus", {"r1": "1", "r2": "0.5", "radius": "0.1"},
+                               "slice", normal=normal, depth=depth, resolution=16, exact=True)
+    p = frame_points(section.vertices, normal, depth)
+    d = np.hypot(np.hypot(p[:, 0], p[:, 1]) - 1.0, np.hypot(p[:, 2], p[:, 3]) - 0.5)
+    assert np.abs(d - 0.1).max() < 1e-9
+    # 4D light at the moved points, with the exact normal there (radial on the 3-sphere)
+    light = LightingParams(mode="4d")
+    (lit,) = export_object("3-sphere", {}, "slice", normal=normal, depth=depth, resolution=3,
+                           light=light, exact=True)
+    p = frame_points(lit.vertices, normal, depth)
+    assert np.abs(np.linalg.norm(p, axis=1) - 1.0).max() < 1e-9
+    eye = 4.0 * frame_from_normal(normal / np.linalg.norm(normal))[3]
+    expected = shade(p, p / np.linalg.norm(p, axis=1, keepdims=True), eye, light)
+    assert np.allclose(lit.scalars[INTENSITY], expected, atol=1e-9)
+
+
+def test_export_exact_needs_a_slice_of_an_object_with_an_exact_form(tmp_path, capsys):
+    for bad in (["--object", "3-sphere", "--mode", "project"],
+                ["--object", "tesseract", "--mode", "slice"],
+                ["--object", "flat-torus", "--param", "radius=0", "--mode", "slice"]):
+        assert main(["export", *bad, "--exact", "-o", str(tmp_path / "x.obj")]) == 2
+        err = capsys.readouterr().err
+        assert "hypercave export:" in err and ("--exact" in err or "exact form" in err)
