@@ -22,6 +22,8 @@ import numpy as np
 from server.fourd.mesh import Mesh4
 from server.fourd.refine import flat_torus_tube_implicit
 from server.fourd.shapes.base import Shape, parse_resolution, positive
+from server.fourd.shapes.expressions import parse_expression
+from server.fourd.shapes.intervals import formula_jet
 from server.fourd.shapes.parametric import parametric_surface
 from server.fourd.shapes.tube import check_radius, tube_segments, tube_shape
 
@@ -30,21 +32,16 @@ _WINDOWS = 8  # circle phases per step the bound tries (any cell's lies in one)
 _CHUNK = 1 << 16
 
 
-def _meets(lo: np.ndarray, hi: np.ndarray, phase: float) -> np.ndarray:
-    """Whether [lo, hi] holds phase + 2 pi k for some integer k."""
-    return np.floor((hi - phase) / (2 * np.pi)) >= np.ceil((lo - phase) / (2 * np.pi))
-
-
 def _box_bound(a: float, b: float, radius: float, extents: np.ndarray, t_lo: np.ndarray,
                t_hi: np.ndarray) -> np.ndarray:
     """The gap (module docstring) per parameter box: extents (..., 3) in (u, v, t), the circle
     phase running over [t_lo, t_hi]."""
     r = radius
-    ends = np.stack([t_lo, t_hi])
-    cmax = np.where(_meets(t_lo, t_hi, 0.0), 1.0, np.cos(ends).max(axis=0))
-    cmin = np.where(_meets(t_lo, t_hi, np.pi), -1.0, np.cos(ends).min(axis=0))
-    smax = np.where(_meets(t_lo, t_hi, np.pi / 2), 1.0, np.sin(ends).max(axis=0))
-    smin = np.where(_meets(t_lo, t_hi, -np.pi / 2), -1.0, np.sin(ends).min(axis=0))
+    # enclosures of cos t and sin t over the phases (intervals, rounded outward)
+    box = (np.asarray(t_lo, dtype=np.float64)[None], np.asarray(t_hi, dtype=np.float64)[None])
+    cos, sin = (formula_jet(parse_expression(f, ("t",)), ("t",), *box).value
+                for f in ("cos(t)", "sin(t)"))
+    cmin, cmax, smin, smax = cos.lo, cos.hi, sin.lo, sin.hi
     c, s = np.maximum(cmax, -cmin), np.maximum(smax, -smin)  # sup |cos t|, sup |sin t|
     ring1 = np.maximum(np.abs(a + r * cmax), np.abs(a + r * cmin))  # sup |r1 + r cos t|
     ring2 = np.maximum(np.abs(b + r * smax), np.abs(b + r * smin))

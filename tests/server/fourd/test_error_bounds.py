@@ -307,6 +307,22 @@ def test_flat_torus_tube_bound(n, params):
     assert error_at("flat-torus", n, **params) == shape.error
 
 
+@pytest.mark.parametrize(("a", "b", "radius", "segments"), [(1.0, 1.0, 0.1, 8),
+                                                        (0.4, 1.0, 0.35, 8),
+                                                        (1.0, 0.3, 0.25, 6)])
+def test_flat_torus_bound_covers_every_circle_phase(a, b, radius, segments):
+    from server.fourd.shapes.flat_torus import _box_bound, flat_torus_error
+
+    # a cell's circle phases can start anywhere (the transported frame's angle): the stated
+    # bound is at least the bound of the box at each of many starting phases, one at a time
+    n, dt = 16, 2 * math.pi / segments
+    box = np.array([2 * math.pi / n, 2 * math.pi / n, dt])
+    per_phase = [float(_box_bound(a, b, radius, box, np.array([t]), np.array([t + dt]))[0])
+                 for t in np.random.default_rng(2).uniform(0, 2 * math.pi, 300)]
+    stated = flat_torus_error(n, a, b, radius, segments)
+    assert max(per_phase) <= stated <= 1.2 * max(per_phase)
+
+
 def test_flat_torus_tube_bound_checks_the_built_tube():
     from server.fourd.shapes.flat_torus import flat_torus_error, tube_parameter_extents
 
