@@ -74,9 +74,8 @@ def normal_turn(surface: Mesh4, tangents: np.ndarray) -> float:
     e2 = t2 / np.where(n2 > 0, n2, 1.0)[:, None]
     scale = max(float(np.abs(tangents).max(initial=0.0)), 1e-300)
     good = (n1 > 1e-6 * scale) & (n2 > 1e-6 * scale)
-    # both basis vectors of a vertex as one row (a gather reads one cache line), the degenerate
-    # ends' zeroed (M = 0: their edges drop out below)
-    rows = np.concatenate([e1, e2], axis=1) * good[:, None]
+    # both basis vectors of a vertex as one row (a gather reads one cache line)
+    rows = np.concatenate([e1, e2], axis=1)
     least = 1.0
     for c0 in range(0, len(surface.cells), _CHUNK):  # bounded, cache-sized temporaries
         cells = surface.cells[c0:c0 + _CHUNK]
@@ -92,7 +91,7 @@ def normal_turn(surface: Mesh4, tangents: np.ndarray) -> float:
             det = m11 * m22 - m12 * m21
             small = np.sqrt(np.maximum(frob * frob - 4 * det * det, 0.0))
             cos = np.sqrt(np.clip((frob - small) / 2, 0.0, 1.0))
-            kept = frob > 0.5  # both ends good (two unit bases: |M|^2 near 2)
+            kept = good.take(cells[:, i]) & good.take(cells[:, j])
             least = min(least, float(cos[kept].min(initial=1.0)))
     return float(np.arccos(least))
 
@@ -121,7 +120,7 @@ def tube_shape(name: str, surface: Mesh4, surface_error: float, resolution: int,
     they vanish the thickening takes the normal plane from the mesh. `surface_kind`: how
     `surface_error` was obtained ("bound" or "estimate"), the bare surface's error kind.
     `tube_bound(solid, segments)`: a rigorous bound of the built tube's error, where the surface
-    has one (else the tube states the estimate surface error + chord error). `implicit`: the
+    has one (else the tube states the estimate `tube_error`). `implicit`: the
     tube's exact form where known (`refine.refine_section` moves its sections onto it).
     """
     from server.fourd.thicken import thicken_surface

@@ -106,7 +106,7 @@ def test_level_of_detail_works_on_tubes(name):
         assert tube > chords
 
 
-@pytest.mark.parametrize("n", [6, 16, 40])
+@pytest.mark.parametrize("n", [4, 6, 16, 40])  # 4: planes a right angle apart
 def test_normal_turn_of_the_flat_torus_is_its_grid_step(n):
     from server.fourd.shapes.tube import normal_turn
 
