@@ -133,16 +133,12 @@ def is_default_field(f: str) -> bool:
     return text in ("exp(-(x^2+y^2+z^2))", "exp(-x^2-y^2-z^2)")
 
 
-def gaussian_hessian_norm(rho: np.ndarray) -> np.ndarray:
-    """Spectral norm of the Hessian of exp(-|x|^2) at |x| = rho.
+def _hessian_norm_sq(rho2: np.ndarray) -> np.ndarray:
+    """Spectral norm of the Hessian of exp(-|x|^2) at |x|^2 = rho2.
 
     The Hessian is exp(-rho^2) (4 x x^T - 2 I): eigenvalue (4 rho^2 - 2) exp(-rho^2) along x
     and -2 exp(-rho^2) twice across it.
     """
-    return _hessian_norm_sq(np.asarray(rho, dtype=np.float64) ** 2)
-
-
-def _hessian_norm_sq(rho2: np.ndarray) -> np.ndarray:
     # as a function of rho^2: decreasing on [0, 1], rising on [1, 3/2] to 4 exp(-3/2), then
     # decreasing, so its largest value on an interval is at an end or at 3/2
     return np.exp(-rho2) * np.maximum(2.0, np.abs(4.0 * rho2 - 2.0))
