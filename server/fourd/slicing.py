@@ -381,7 +381,7 @@ class SliceIndex:
             if last != key:
                 return None  # a normal not seen twice in a row: no build (it may not repeat)
             table = self._intervals = self._interval_table(normal, key)
-        _, dots, lo, hi, order, extent, sorted_dots, _ = table
+        _, dots, lo, hi, order, extent, sorted_dots, _, _ = table
         scale = abs(depth) + self.scale
         tol = 1e-9 * scale
         # any vertex within the snap threshold (5 snaps: a superset, the general path decides)
@@ -397,7 +397,7 @@ class SliceIndex:
                       ) -> tuple[np.ndarray | None, np.ndarray | None, bool] | None:
         """`interval_rows` for `normal` from the table of another normal n0, or None when the
         band should be used instead."""
-        _, _, lo, hi, order, extent, sorted_dots, n0 = table
+        _, _, lo, hi, order, extent, sorted_dots, n0, by_dot = table
         sign = 1.0 if float(normal @ n0) >= 0 else -1.0
         turned = sign * normal  # s along -n0 is -(s along n0): the same table, mirrored
         # about the centre c (p' = p - c, s0' = n0 . p'): n . p' = cos s0' + u . p' with
@@ -423,14 +423,18 @@ class SliceIndex:
         if k > _LOOSE * k0 + 64:
             return None  # loose: the band
         # a vertex within the snap threshold of the hyperplane has n0 . p within the window
-        # widened by the same slack
+        # widened by the same slack: those few are then read exactly (a window as wide as the
+        # tilt catches a vertex an ulp off the hyperplane's depth far more often than one on it)
         near = 5 * _SNAP * scale + slack
         v0, v1 = sorted_dots.searchsorted(((d - near) / cos + c0, (d + near) / cos + c0))
         # the window's cells whose widened interval reaches d (hi0 >= its lowest end); every
         # vertex's n . p by one product, for the exact test the candidates then take
         keep = hi[i0:i1] >= (d - slack) / cos + c0
+        dots = dot_columns(normal, self.verts_t)
+        on_plane = v1 > v0 and bool(
+            np.abs(dots.take(by_dot[v0:v1]) - depth).min() <= 4 * _SNAP * scale)
         self.last_finder = "drifted table"
-        return order[i0:i1].compress(keep), dot_columns(normal, self.verts_t), v1 > v0
+        return order[i0:i1].compress(keep), dots, on_plane
 
     def _interval_table(self, normal: np.ndarray, key: bytes) -> tuple:
         dots = dot_columns(normal, self.verts_t)
@@ -445,7 +449,9 @@ class SliceIndex:
             np.maximum(np.maximum(sc[0], sc[1]), np.maximum(sc[2], sc[3]), out=hi[part])
         extent = float((hi - lo).max(initial=0.0))
         order = np.argsort(lo)  # any order of ties will do (introsort: ~4x a stable sort)
-        return key, dots, lo[order], hi[order], order, extent, np.sort(dots), normal.copy()
+        by_dot = np.argsort(dots)
+        return (key, dots, lo[order], hi[order], order, extent, dots[by_dot], normal.copy(),
+                by_dot)
 
     def candidate_blocks(self, normal: np.ndarray, depth: float) -> np.ndarray | None:
         """Blocks (of `block` consecutive cells) the hyperplane can reach (None: every block).

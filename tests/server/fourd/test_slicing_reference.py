@@ -263,6 +263,40 @@ def test_widened_candidates_hold_every_cut_cell():
     assert mirrored >= 10  # -n read the table of n, mirrored
 
 
+def test_widened_table_reads_the_vertices_in_its_window_exactly():
+    """A still head's tilt (1e-7) widens the table's window past a vertex 5e-8 off the
+    hyperplane: that vertex is read exactly, so no vertex is said to be near and the slice keeps
+    the fast path, while a vertex on the hyperplane is still said (the exact path); both give
+    the reference's triangles."""
+    rng = np.random.default_rng(29)
+    mesh = build("3-sphere", 5).primary
+    index = SliceIndex(mesh)
+    normal = random_unit(rng)
+    index.interval_rows(normal, 0.5)
+    index.interval_rows(normal, 0.5)  # the slider's table
+    said = []
+    for _ in range(12):
+        n = normal + rng.normal(scale=1e-7, size=4)
+        n /= np.linalg.norm(n)
+        caps = np.flatnonzero(np.abs(index.verts @ normal) > 0.85)  # a few cells cut
+        vertex = index.verts[rng.choice(caps)]
+        on = float(np.einsum("j,j->", vertex, n))
+        for depth in (on + 5e-8 * np.sign(on), on):
+            found = index.interval_rows(n, depth)
+            assert index.last_finder == "drifted table"
+            said.append(found[2])
+            section = slice_hyperplane(mesh, n, depth, index=index)
+            assert_clean_closed_surface(section)
+            if depth != on:
+                check_against_reference(mesh, section, frame_from_normal(n), depth)
+            else:  # through a vertex: the plain pass over every cell is the reference
+                plain = slice_hyperplane(mesh, n, depth,
+                                         index=SliceIndex(mesh, find_candidates=False))
+                assert canonical(section.vertices[section.cells]) == canonical(
+                    plain.vertices[plain.cells])
+    assert said == [False, True] * 12
+
+
 def test_band_and_blocks_hold_every_cut_cell():
     """For random normals (and -n) at caps, middles and just past the rim, the candidates
     include every cell whose corners straddle or touch the hyperplane: the band's rows (each
