@@ -64,9 +64,11 @@ _CHUNK = 1 << 20
 _SMALL = 4096
 _SNAP = 64 * np.finfo(np.float64).eps
 # a widened window (see `SliceIndex.interval_rows`) is used while it spans at most this many
-# times the cells of the unwidened one (plus a few): beyond that the band costs less (measured:
-# a still head's window saves 15-35 % of a band slice; at 1.25 times it already costs more)
-_LOOSE = 1.1
+# times the cells of the unwidened one (plus a few): beyond that the band costs less (measured
+# along a normal turning 0.05 degrees a slice on the 3-sphere's 1 % cut, mean of a walk: 1.1
+# 3.3-3.7 ms, 2 2.3-2.9 ms, 3 2.2-2.7 ms at 10^6 cells, but at 0.5 degrees 3 already costs
+# more than 2, whose looser slices match the band's)
+_LOOSE = 2.0
 
 
 def _edge_id(k: int, a: int, b: int) -> int:
@@ -412,7 +414,7 @@ class SliceIndex:
         d = sign * depth - float(turned @ self.centre)  # the depth of n . p' = d
         tol = 1e-9 * scale
         slack = sin * self.radius + tol
-        if 2 * slack > extent:  # the window at least twice the unwidened one: loose, surely
+        if 2 * slack > (_LOOSE - 1) * extent:  # wider than _LOOSE unwidened ones: loose
             return None
         # global window first: cos lo0' - sin R <= d <= cos hi0' + sin R, hi0 <= lo0 + extent
         i0, i1, j0, j1 = lo.searchsorted(((d - slack) / cos + c0 - extent, (d + slack) / cos + c0,
