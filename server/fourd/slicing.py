@@ -368,9 +368,9 @@ class SliceIndex:
         cells the hyperplane can cut are those whose interval, shifted and widened by that
         much, holds the depth (a superset, with every vertex's n . p by one product). Once the
         window spans more than _LOOSE times the unwidened one the band takes over (a rebuild
-        for a turning normal would not pay for itself: 4 ms at 10^5 cells, 60 ms at 10^6, each
-        about 10-15 band slices, against the few tight slices it would serve). -n reads the
-        table mirrored.
+        for a turning normal would not pay for itself: 4.5 ms at 10^5 cells, 70-75 ms at 10^6,
+        about 12 and 23 band slices, against the tight slices it would serve: at 0.5 degrees a
+        slice, about 11 at 10^5 and 5 at 10^6). -n reads the table mirrored.
         """
         key = normal.tobytes()
         table = self._intervals
