@@ -64,10 +64,10 @@ _CHUNK = 1 << 20
 _SMALL = 4096
 _SNAP = 64 * np.finfo(np.float64).eps
 # a widened window (see `SliceIndex.interval_rows`) is used while it spans at most this many
-# times the cells of the unwidened one (plus a few): beyond that the band costs less (measured
-# along a normal turning 0.05 degrees a slice on the 3-sphere's 1 % cut, mean of a walk: 1.1
-# 3.3-3.7 ms, 2 2.3-2.9 ms, 3 2.2-2.7 ms at 10^6 cells, but at 0.5 degrees 3 already costs
-# more than 2, whose looser slices match the band's)
+# times the cells of the unwidened one (plus a few): beyond that the band costs less. Measured
+# on the 3-sphere's 1 % cut at 10^6 cells, a slice's mean along a normal turning 0.05 degrees
+# a slice: 3.3-3.7 ms at 1.1, 2.3-2.9 ms at 2, 2.2-2.7 ms at 3; turning 0.5 degrees a slice, 3
+# already costs more than 2, whose loosest slices cost what the band's do
 _LOOSE = 2.0
 
 
