@@ -22,8 +22,7 @@ import numpy as np
 from server.fourd.mesh import Mesh4
 from server.fourd.refine import flat_torus_tube_implicit
 from server.fourd.shapes.base import Shape, parse_resolution, positive
-from server.fourd.shapes.expressions import parse_expression
-from server.fourd.shapes.intervals import formula_jet
+from server.fourd.shapes.intervals import cos_sin
 from server.fourd.shapes.parametric import parametric_surface
 from server.fourd.shapes.tube import check_radius, tube_segments, tube_shape
 
@@ -37,10 +36,7 @@ def _box_bound(a: float, b: float, radius: float, extents: np.ndarray, t_lo: np.
     """The gap (module docstring) per parameter box: extents (..., 3) in (u, v, t), the circle
     phase running over [t_lo, t_hi]."""
     r = radius
-    # enclosures of cos t and sin t over the phases (intervals, rounded outward)
-    box = (np.asarray(t_lo, dtype=np.float64)[None], np.asarray(t_hi, dtype=np.float64)[None])
-    cos, sin = (formula_jet(parse_expression(f, ("t",)), ("t",), *box).value
-                for f in ("cos(t)", "sin(t)"))
+    cos, sin = cos_sin(t_lo, t_hi)  # over the phases
     cmin, cmax, smin, smax = cos.lo, cos.hi, sin.lo, sin.hi
     c, s = np.maximum(cmax, -cmin), np.maximum(smax, -smin)  # sup |cos t|, sup |sin t|
     ring1 = np.maximum(np.abs(a + r * cmax), np.abs(a + r * cmin))  # sup |r1 + r cos t|

@@ -125,6 +125,12 @@ def _cos(x: Interval) -> Interval:
     return _periodic(x, np.cos, 0.0)
 
 
+def cos_sin(lo: np.ndarray, hi: np.ndarray) -> tuple[Interval, Interval]:
+    """Enclosures (rounded outward) of cos t and sin t over the intervals [lo, hi] (arrays)."""
+    t = Interval(np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64))
+    return _cos(t), _sin(t)
+
+
 def _cosh(x: Interval) -> Interval:
     a, b = np.cosh(x.lo), np.cosh(x.hi)
     spans = (x.lo < 0) & (x.hi > 0)

@@ -22,7 +22,7 @@ import numpy as np
 from server.fourd.mesh import GeometryError
 from server.fourd.shapes.base import Shape, parse_resolution, positive
 from server.fourd.shapes.expressions import parse_expression
-from server.fourd.shapes.intervals import formula_jet
+from server.fourd.shapes.intervals import cos_sin, formula_jet
 from server.fourd.shapes.parametric import parametric_surface
 from server.fourd.shapes.tube import tube_shape
 
@@ -189,9 +189,7 @@ def knotted_surface_bound(nodes: np.ndarray, spins: int, k: float) -> float:
         raise GeometryError("the knotted sphere's arc grid must have nodes on its joints")
     a2, b2, h0, h1, h2 = sups[:, :, None]  # columns: arc intervals by spin intervals
     theta = np.linspace(0.0, 2 * math.pi, spins + 1)
-    box = (theta[None, :-1], theta[None, 1:])
-    c, sn = (formula_jet(parse_expression(f, ("t",)), ("t",), *box).value.magnitude()
-             for f in ("cos(t)", "sin(t)"))
+    c, sn = (part.magnitude() for part in cos_sin(theta[None, :-1], theta[None, 1:]))
     es, et = (hi - lo)[:, None], 2 * math.pi / spins
     # e^T Q_c e per component: k a, k b, k h cos t, k h sin t
     parts = (a2 * es * es, b2 * es * es,
