@@ -114,13 +114,17 @@ def weld_index(vertices: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray
     return first, inverse.reshape(-1)
 
 
+def welded_cells(cells: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """`cells` on the welded vertices (`weld_index`'s groups), those that collapsed dropped."""
+    out_cells = group[cells]
+    srt = np.sort(out_cells, axis=1)
+    return out_cells[np.all(srt[:, 1:] != srt[:, :-1], axis=1)]
+
+
 def weld(vertices: np.ndarray, cells: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Merge vertices closer than `tol` (by rounding to a tol grid) and drop collapsed cells."""
-    first, inverse = weld_index(vertices, tol)
-    out_cells = inverse[cells]
-    srt = np.sort(out_cells, axis=1)
-    keep = np.all(srt[:, 1:] != srt[:, :-1], axis=1)
-    return vertices[first], out_cells[keep]
+    first, group = weld_index(vertices, tol)
+    return vertices[first], welded_cells(cells, group)
 
 
 def enclosing_radius(corners: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@ from collections.abc import Callable
 import numpy as np
 
 from server.fourd.mesh import Mesh4
-from server.fourd.shapes._lattice import periodic_grid, weld_index
+from server.fourd.shapes._lattice import periodic_grid, weld_index, welded_cells
 
 #: Points closer than this (times the surface's size, at least 1) are merged.
 WELD_TOL = 1e-7
@@ -33,9 +33,7 @@ def parametric_surface(fn: Callable[[np.ndarray, np.ndarray], np.ndarray], nu: i
     tris = periodic_grid(nu, nv, wrap_u=False, wrap_v=False)
     first, group = weld_index(points, WELD_TOL * max(float(np.abs(points).max()), 1.0))
     moved = float(np.linalg.norm(points[first][group] - points, axis=1).max(initial=0.0))
-    cells = group[tris]
-    srt = np.sort(cells, axis=1)
-    cells = cells[np.all(srt[:, 1:] != srt[:, :-1], axis=1)]
+    cells = welded_cells(tris, group)
     # drop triangles that became duplicates of another (opposite sheets glued onto each other)
     srt = np.sort(cells, axis=1)
     _, keep = np.unique(srt, axis=0, return_index=True)
