@@ -45,6 +45,7 @@ import itertools
 import logging
 import math
 import weakref
+from typing import NamedTuple
 
 import numpy as np
 
@@ -174,6 +175,21 @@ def _cell_measure_sq(p: np.ndarray) -> np.ndarray:
             + g02 * (g01 * g12 - g11 * g02))
 
 
+class _IntervalTable(NamedTuple):
+    """A depth slider's interval table (`SliceIndex.interval_rows`): the cells sorted by their
+    lowest n . p, for one normal."""
+
+    key: bytes  # the normal's bytes
+    dots: np.ndarray  # every vertex's n . p
+    lo: np.ndarray  # each cell's lowest n . p, ascending
+    hi: np.ndarray  # its highest, in the same order
+    order: np.ndarray  # the cells' rows in that order
+    extent: float  # the largest hi - lo
+    sorted_dots: np.ndarray  # dots ascending
+    normal: np.ndarray
+    by_dot: np.ndarray  # the vertices in that order
+
+
 class SliceIndex:
     """Per-mesh slicing acceleration: cells and vertices in Morton order, unique edges, the
     vertex -> cells table with every vertex's reach, per-block 4D boxes, and a depth slider's
@@ -264,7 +280,7 @@ class SliceIndex:
         self.packed = np.ascontiguousarray(np.concatenate(columns, axis=1))
         if k >= 2:
             self._build_band(cells)
-        self._intervals: tuple | None = None  # the interval table: its normal's bytes first
+        self._intervals: _IntervalTable | None = None
         self._last_key: bytes | None = None  # the normal of the last `interval_rows` call
         self._last_frame_key: bytes | None = None  # see `frame_rows`
         self._mapped_key: bytes | None = None
@@ -375,19 +391,20 @@ class SliceIndex:
         key = normal.tobytes()
         table = self._intervals
         last, self._last_key = self._last_key, key
-        if table is not None and table[0] != key:
+        if table is not None and table.key != key:
             found = self._drifted_rows(table, normal, depth)
             if found is not None:
                 return found
-        if table is None or table[0] != key:
+        if table is None or table.key != key:
             if last != key:
                 return None  # a normal not seen twice in a row: no build (it may not repeat)
             table = self._intervals = self._interval_table(normal, key)
-        _, dots, lo, hi, order, extent, sorted_dots, _, _ = table
+        dots, lo, hi, order, extent = table.dots, table.lo, table.hi, table.order, table.extent
         scale = abs(depth) + self.scale
         tol = 1e-9 * scale
         # any vertex within the snap threshold (5 snaps: a superset, the general path decides)
-        j0, j1 = sorted_dots.searchsorted((depth - 5 * _SNAP * scale, depth + 5 * _SNAP * scale))
+        near = 5 * _SNAP * scale
+        j0, j1 = table.sorted_dots.searchsorted((depth - near, depth + near))
         # a cell reaches depth iff lo <= depth <= hi, and hi <= lo + extent
         i0, i1 = lo.searchsorted((depth - extent - tol, depth + tol))
         self.last_finder = "table"
@@ -395,11 +412,11 @@ class SliceIndex:
             return None, dots, j1 > j0  # a large share: every cell (classifying all costs less)
         return order[i0:i1].compress(hi[i0:i1] >= depth - tol), dots, j1 > j0
 
-    def _drifted_rows(self, table: tuple, normal: np.ndarray, depth: float
+    def _drifted_rows(self, table: _IntervalTable, normal: np.ndarray, depth: float
                       ) -> tuple[np.ndarray | None, np.ndarray | None, bool] | None:
         """`interval_rows` for `normal` from the table of another normal n0, or None when the
         band should be used instead."""
-        _, _, lo, hi, order, extent, sorted_dots, n0, by_dot = table
+        lo, hi, order, extent, n0 = table.lo, table.hi, table.order, table.extent, table.normal
         sign = 1.0 if float(normal @ n0) >= 0 else -1.0
         turned = sign * normal  # s along -n0 is -(s along n0): the same table, mirrored
         # about the centre c (p' = p - c, s0' = n0 . p'): n . p' = cos s0' + u . p' with
@@ -428,17 +445,17 @@ class SliceIndex:
         # widened by the same slack: those few are then read exactly (a window as wide as the
         # tilt catches a vertex an ulp off the hyperplane's depth far more often than one on it)
         near = 5 * _SNAP * scale + slack
-        v0, v1 = sorted_dots.searchsorted(((d - near) / cos + c0, (d + near) / cos + c0))
+        v0, v1 = table.sorted_dots.searchsorted(((d - near) / cos + c0, (d + near) / cos + c0))
         # the window's cells whose widened interval reaches d (hi0 >= its lowest end); every
         # vertex's n . p by one product, for the exact test the candidates then take
         keep = hi[i0:i1] >= (d - slack) / cos + c0
         dots = dot_columns(normal, self.verts_t)
         on_plane = v1 > v0 and bool(
-            np.abs(dots.take(by_dot[v0:v1]) - depth).min() <= 4 * _SNAP * scale)
+            np.abs(dots.take(table.by_dot[v0:v1]) - depth).min() <= 4 * _SNAP * scale)
         self.last_finder = "drifted table"
         return order[i0:i1].compress(keep), dots, on_plane
 
-    def _interval_table(self, normal: np.ndarray, key: bytes) -> tuple:
+    def _interval_table(self, normal: np.ndarray, key: bytes) -> _IntervalTable:
         dots = dot_columns(normal, self.verts_t)
         lo = np.empty(len(self.cells))
         hi = np.empty(len(self.cells))
@@ -452,8 +469,8 @@ class SliceIndex:
         extent = float((hi - lo).max(initial=0.0))
         order = np.argsort(lo)  # any order of ties will do (introsort: ~4x a stable sort)
         by_dot = np.argsort(dots)
-        return (key, dots, lo[order], hi[order], order, extent, dots[by_dot], normal.copy(),
-                by_dot)
+        return _IntervalTable(key, dots, lo[order], hi[order], order, extent, dots[by_dot],
+                              normal.copy(), by_dot)
 
     def candidate_blocks(self, normal: np.ndarray, depth: float) -> np.ndarray | None:
         """Blocks (of `block` consecutive cells) the hyperplane can reach (None: every block).
