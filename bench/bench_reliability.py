@@ -20,6 +20,20 @@ from bench.results import results_dir
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "reliability.md"
 AREAS = ("bad input", "fault", "load", "security")
+#: What each area's table is about, said once above it.
+INTROS = {
+    "security": (
+        "What the server refuses, each tried below as an attacker on the render network "
+        "would: a control client's `file:NAME` outside the operator's `[scene] data_dir` (or "
+        "any, with none set), one that is not a regular file or is over `max_file_mb`; a "
+        "placeholder, empty or short (under 16 characters) control token, at start; listening "
+        "beyond loopback with no token unless `--trusted-network`; control from a client "
+        "without the token (compared as SHA-256 digests in constant time), or over "
+        "`max_controls_per_s` (slowed, then closed); a browser Origin not configured; more "
+        "connections from one address than allowed. A refusal is one `error` naming only what "
+        "the client sent, and one line in the operator's log; no reply names a server path or "
+        "quotes a file, and no log, status or error shows a token."),
+}
 
 
 def records_path() -> Path:
@@ -85,8 +99,11 @@ def render(entries: list[dict[str, Any]]) -> str:
         rows = [e for e in entries if e["area"] == area]
         if not rows:
             continue
-        lines += [f"## {area.capitalize()}", "", "| case | tried | what happened | as expected |"
-                  " where |", "|---|---:|---|---|---|"]
+        lines += [f"## {area.capitalize()}", ""]
+        if area in INTROS:
+            lines += [INTROS[area], ""]
+        lines += ["| case | tried | what happened | as expected | where |",
+                  "|---|---:|---|---|---|"]
         for e in rows:
             lines.append(f"| {_cell(e['case'])} | {e['tried']:,} | {_cell(e['outcome'])} | "
                          f"{'yes' if e['ok'] else '**no**'} | `{_cell(e['source'])}` |")

@@ -67,8 +67,25 @@ class ClientConfig:
     monitor: int = 0
     samples: int = 4
     control_token: str | None = None
+    control_token_file: str | None = None  # a file holding the token (read by `token()`)
     render: RenderOptions = field(default_factory=RenderOptions)
     walls: dict[str, WallSettings] = field(default_factory=dict)
+
+    def token(self) -> str | None:
+        """The control token: `control_token`, else $HYPERCAVE_CONTROL_TOKEN, else the first
+        line of `control_token_file` (ConfigError naming the file, never its content)."""
+        import os
+
+        token = self.control_token or os.environ.get("HYPERCAVE_CONTROL_TOKEN")
+        if token or not self.control_token_file:
+            return token
+        try:
+            with open(self.control_token_file, encoding="utf-8") as f:
+                return f.readline().strip() or None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{self.source}: client.control_token_file: cannot read "
+                              f"{self.control_token_file} "
+                              f"({getattr(exc, 'strerror', None) or exc})") from None
 
     def wall(self, name: str | None) -> WallSettings:
         """The settings of wall `name` (the only wall when None and there is one)."""
@@ -172,6 +189,7 @@ def parse_config(data: dict, source: str = "<config>") -> ClientConfig:
     cfg.monitor = c.number("monitor", cfg.monitor, 0, 64, integer=True)
     cfg.samples = c.number("samples", cfg.samples, 0, 32, integer=True)
     cfg.control_token = c.string("control_token", None)
+    cfg.control_token_file = c.string("control_token_file", None)
     c.finish()
 
     r = _Reader(source, top.take("render", {}), "render")

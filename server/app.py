@@ -11,6 +11,12 @@ from reading the tracker and writing to the screens.
 Each frame is encoded once and handed to the broadcaster, which puts the same bytes in every
 client's one-frame slot.
 
+A control's object is checked before the mapper sees it: a registered object, next / previous
+and a file already loaded go through; `file:NAME` is read from the operator's data folder
+(`server.datafiles`) in a daemon thread, so neither the loop nor a stop waits for it, and its
+object control follows once it is read; anything else is answered with one `error` to the
+client that sent it (no server path, no file content) and one line in the operator's log.
+
 When the tracker goes quiet (disconnected, reconnecting, stalled) for `lost_after_s`, frames keep
 coming at `lost_frame_interval_s` with `tracking: lost` and the view held; the tracker client
 reconnects by itself, and a source whose iterator ends or fails is restarted after a second:
@@ -36,17 +42,20 @@ import json
 import logging
 import math
 import sys
+import threading
 import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 
-from protocol.display import Frame, Head, Status, ViewState, encode
+from protocol.display import Control, ErrorCode, Frame, Head, Status, ViewState, encode
 from server.broadcast import BroadcastConfig, Broadcaster, p50_p99
 from server.config import ServerConfig
+from server.datafiles import FILE_PREFIX, DataFolder, ObjectRefused, public_name
 from server.fourd.lighting import LightingParams
 from server.fourd.mesh import GeometryError
 from server.scene import Scene, SceneConfig, SceneError
@@ -65,6 +74,8 @@ class AppCounters:
     lost_frames: int = 0  # frames published while the tracker was quiet
     frame_errors: int = 0  # frames that could not be computed (logged, skipped)
     control_errors: int = 0
+    objects_refused: int = 0  # object requests answered with an error (unknown, refused, bad)
+    files_loaded: int = 0  # file objects read for a control client
     source_restarts: int = 0
     compute_ms: deque = field(default_factory=lambda: deque(maxlen=2048), repr=False)
 
@@ -94,6 +105,9 @@ class StatusFigures:
     resolution: int
     error_px: float
     building: bool = False  # a finer or coarser mesh is being built
+    refused: int = 0  # control messages refused: no token, over the rate, an object refused
+    controls_limited: int = 0  # control messages dropped over a client's rate
+    flood_disconnects: int = 0  # clients closed for flooding control
 
     def line(self) -> str:
         """The one-line terminal form."""
@@ -106,7 +120,8 @@ class StatusFigures:
                 f"{ms(self.latency_p50_ms)} p99 {ms(self.latency_p99_ms)} ms | compute p50 "
                 f"{ms(self.compute_p50_ms)} ms | {self.tracking} | {self.object_name} "
                 f"{self.mode} res {self.resolution} ({self.error_px:.2f} px)"
-                f"{', building' if self.building else ''}")
+                f"{', building' if self.building else ''}"
+                f"{f' | control refused {self.refused}' if self.refused else ''}")
 
     def as_dict(self) -> dict[str, Any]:
         """The --log-json form."""
@@ -169,15 +184,17 @@ class ServerApp:
 
         self.config = config or ServerConfig()
         cfg = self.config
+        cfg.secure()
         host, port = cfg.listen_host_port()
         self._source_given = source is not None
         self.source = source if source is not None else self._open_source()
         self.broadcaster = Broadcaster(BroadcastConfig(
             host=host, port=port, control_token=cfg.control_token, sync=cfg.sync,
             sync_timeout_s=cfg.sync_timeout_s, tracker_rate_hz=cfg.rate_hz,
-            scene=cfg.object_name, mode=cfg.mode, room=cfg.room(),
+            scene=public_name(cfg.object_name), mode=cfg.mode, room=cfg.room(),
             allowed_origins=tuple(cfg.allowed_origins),
             max_connections_per_address=cfg.max_connections_per_address,
+            max_controls_per_s=cfg.max_controls_per_s,
         ))
         self.mapper = Mapper(mapping_config(cfg))
         if cfg.slice_normal is not None:
@@ -186,6 +203,19 @@ class ServerApp:
         # finer or coarser meshes are built here while the frames keep the one in use
         self._lod_builder = ThreadPoolExecutor(1, thread_name_prefix="hypercave-lod")
         self.scene = Scene(scene_config(cfg), builder=self._lod_builder)
+        self.files = DataFolder(Path(cfg.data_dir) if cfg.data_dir else None,
+                                cfg.max_file_bytes)
+        if cfg.object_name.startswith(FILE_PREFIX):
+            # The operator's own file, named on their command line or in their file: anywhere,
+            # read now, so a broken one stops the start with its line named.
+            from server.fourd.readers import read_shape
+
+            self.scene.add_file_object(cfg.object_name, read_shape(
+                cfg.object_name[len(FILE_PREFIX):], cfg.max_file_bytes))
+        self._loading: str | None = None  # the file object being read for a client
+        self._loaded_controls: list[Control] = []  # object controls of files just read
+        self._refusals_logged: deque[float] = deque(maxlen=10)
+        self._refusals_suppressed = 0
         self.counters = AppCounters()
         self.status_out = status_out
         self.lost_frame_interval_s = lost_frame_interval_s
@@ -334,7 +364,8 @@ class ServerApp:
             await self._publish(loop, sample)
 
     async def _publish(self, loop: asyncio.AbstractEventLoop, sample: Any) -> None:
-        controls = self.broadcaster.take_controls()
+        controls = self._loaded_controls + self._screen_objects(self.broadcaster.take_controls())
+        self._loaded_controls = []
         try:
             out, tracking = self._map(sample, controls)
             if (self._last_compute_ms <= self._inline_limit_ms
@@ -363,6 +394,91 @@ class ServerApp:
             self.counters.lost_frames += 1
         else:
             self.counters.processed += 1
+
+    def _screen_objects(self, controls: list[tuple[int, Control]]) -> list[Control]:
+        """The control messages with their object requests checked (see the module docstring):
+        an object that cannot go through now is taken out of its message."""
+        from server.fourd.shapes import registry
+
+        own = self.config.object_name
+        out = []
+        for client_id, message in controls:
+            name = message.object
+            if name is not None and name != own and name == public_name(own):
+                # the operator's own file object, by the name welcome gave it
+                message, name = replace(message, object=own), own
+            if (name is None or name in ("next", "previous") or name in registry.SPECS
+                    or self.scene.has_file_object(name)):
+                out.append(message)
+                continue
+            out.append(replace(message, object=None))
+            if not name.startswith(FILE_PREFIX):
+                self._refuse(client_id, ObjectRefused(
+                    ErrorCode.UNKNOWN_OBJECT, f"object {name!r} unknown; known: "
+                    f"{', '.join(registry.SPECS)}, or file:NAME in the data folder",
+                    f"object {name!r} unknown"))
+            elif self._loading is not None:
+                self._refuse(client_id, ObjectRefused(
+                    ErrorCode.OBJECT_REFUSED, f"object {name!r} refused: another file is being "
+                    "read; ask again in a moment", f"object {name!r} refused: busy reading "
+                    f"{self._loading!r}"))
+            else:
+                self._load_file(client_id, name)
+        return out
+
+    def _load_file(self, client_id: int, name: str) -> None:
+        """Check `file:NAME` now (no read), then read and parse it in a daemon thread."""
+        try:
+            self.files.check(name)
+        except ObjectRefused as exc:
+            self._refuse(client_id, exc)
+            return
+        self._loading = name
+        loop = asyncio.get_running_loop()
+
+        def read() -> None:
+            try:
+                result: Any = self.files.load(name)
+            except ObjectRefused as exc:
+                result = exc
+            except Exception as exc:  # noqa: BLE001 - whatever a file does, the server goes on
+                result = ObjectRefused(ErrorCode.OBJECT_UNREADABLE,
+                                       f"object {name!r} cannot be read",
+                                       f"object {name!r}: {type(exc).__name__}")
+            with contextlib.suppress(RuntimeError):  # the loop closed: the server has stopped
+                loop.call_soon_threadsafe(self._file_read, client_id, name, result)
+
+        # A daemon thread, not an executor: a stop never waits for a file being parsed.
+        threading.Thread(target=read, name="hypercave-file", daemon=True).start()
+
+    def _file_read(self, client_id: int, name: str, result: Any) -> None:
+        """On the loop: a file object read for a client, or why it could not be."""
+        self._loading = None
+        if isinstance(result, ObjectRefused):
+            self._refuse(client_id, result)
+            return
+        self.counters.files_loaded += 1
+        self.scene.add_file_object(name, result)
+        log.info("client %d: object %r read (%d vertices)", client_id, name,
+                 sum(len(m.vertices) for m in result.meshes.values()))
+        self._loaded_controls.append(Control(object=name))
+        self._wake.set()
+
+    def _refuse(self, client_id: int, exc: ObjectRefused) -> None:
+        """Answer a refused object with one `error` (the public text) and log the detail in one
+        line (past ten a second, the rest are counted into the next line)."""
+        self.counters.objects_refused += 1
+        self.broadcaster.reply_error(client_id, exc.code, exc.public)
+        now = time.monotonic()
+        logged = self._refusals_logged
+        if len(logged) == logged.maxlen and now - logged[0] < 1.0:
+            self._refusals_suppressed += 1
+            return
+        logged.append(now)
+        more = self._refusals_suppressed
+        self._refusals_suppressed = 0
+        log.warning("client %d: %s%s", client_id, exc.detail,
+                    f" ({more} more refused since, not logged)" if more else "")
 
     def _apply_controls(self, controls: list) -> None:
         from server.mapping import ControlError, controls_from_display
@@ -459,9 +575,14 @@ class ServerApp:
             compute_p50_ms=c50, compute_p99_ms=c99, superseded=self.counters.superseded,
             frames_replaced=self.broadcaster.counters.frames_replaced,
             malformed=self.broadcaster.counters.malformed, tracking=self._tracking,
-            object_name=self._good_object,
+            object_name=public_name(self._good_object),
             mode=self._last_out.view.mode if self._last_out is not None else self.config.mode,
             resolution=stats.resolution, error_px=stats.error_px, building=stats.building,
+            refused=(self.broadcaster.counters.controls_refused
+                     + self.broadcaster.counters.controls_limited
+                     + self.counters.objects_refused),
+            controls_limited=self.broadcaster.counters.controls_limited,
+            flood_disconnects=self.broadcaster.counters.flood_disconnects,
         )
 
     async def _status_loop(self) -> None:
@@ -473,7 +594,8 @@ class ServerApp:
             extra = {k: v for k, v in fig.as_dict().items()
                      if k in ("superseded", "frames_replaced", "malformed", "displays",
                               "compute_p50_ms", "compute_p99_ms", "object_name", "mode",
-                              "resolution", "error_px", "tracker_connected")
+                              "resolution", "error_px", "tracker_connected", "refused",
+                              "controls_limited", "flood_disconnects")
                      and v is not None and not (isinstance(v, float) and not math.isfinite(v))}
             self.broadcaster.publish_status(encode(Status(
                 time=fig.time, frame_id=max(fig.frame_id, 0), tracking=fig.tracking,

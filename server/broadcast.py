@@ -17,8 +17,16 @@ release, i.e. once it keeps up again.
 
 Incoming messages come in one at a time per connection: malformed ones get an `error` reply,
 one log line (rate-limited per client), and a count; the connection stays open. Control
-messages need the token (compared in constant time) or, without a configured token, a loopback
-peer; accepted ones wait in a queue the pipeline drains with `take_controls()`.
+messages need the token (compared in constant time, `server.tokens`) or, without a configured
+token, a loopback peer; accepted ones wait in a queue the pipeline drains with
+`take_controls()`, each with the id of the client that sent it, so the pipeline can answer a
+refused object with `reply_error`.
+
+Control is rate-limited per client (a token bucket of `max_controls_per_s`, bursts of twice
+that): a message over the limit is dropped (an `error` rate_limited at most once a second);
+the drops fill a second bucket that drains at the same rate, and a client that overflows it
+(sending at several times the limit for a second or more) is closed with code 1008. Frames
+and other clients are never held up by it.
 
 Browsers send an `Origin` header: a connection that carries one is accepted only when it is in
 `allowed_origins` (HTTP 403 otherwise); tools without the header are accepted. More than
@@ -30,7 +38,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import hmac
 import ipaddress
 import logging
 import time
@@ -59,6 +66,7 @@ from protocol.display import (
     error_for,
     type_of,
 )
+from server.tokens import tokens_match
 
 log = logging.getLogger("hypercave.broadcast")
 
@@ -93,6 +101,7 @@ class BroadcastConfig:
     max_pending_controls: int = 256
     allowed_origins: tuple[str, ...] = ()  # browser origins accepted; no Origin header: always
     max_connections_per_address: int = 32
+    max_controls_per_s: float = 100.0
 
 
 @dataclass
@@ -111,6 +120,8 @@ class BroadcastCounters:
     controls_accepted: int = 0
     controls_refused: int = 0
     controls_dropped: int = 0  # accepted but the queue was full: the oldest went
+    controls_limited: int = 0  # over a client's control rate: dropped
+    flood_disconnects: int = 0  # clients closed for flooding control messages
     barrier_timeouts: int = 0
     barrier_rejoins: int = 0
     refused_connections: int = 0  # over max_connections_per_address
@@ -150,6 +161,12 @@ class ClientState:
     errors: int = 0
     logged_at: float = -1e9
     log_suppressed: int = 0
+    # control rate limit: the allowance (messages), the drops not yet drained, when last seen
+    control_allowance: float = -1.0  # < 0: not yet filled
+    control_debt: float = 0.0
+    control_at: float = 0.0
+    limited_replied_at: float = -1e9
+    flooded: bool = False  # closed for a control flood; what it still sends is dropped
 
     @property
     def role(self) -> str:
@@ -211,7 +228,7 @@ class Broadcaster:
         self._sensor_times: dict[int, float] = {}
         self._sensor_order: deque[int] = deque()
         self._latency: deque[float] = deque(maxlen=2048)
-        self._controls: deque[Control] = deque()
+        self._controls: deque[tuple[int, Control]] = deque()
         # --sync state
         self._held: tuple[int, bytes] | None = None
         self._held_meshes: dict[str, bytes] = {}
@@ -223,6 +240,7 @@ class Broadcaster:
         self._swap_timer: asyncio.TimerHandle | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._per_address: dict[str, int] = {}
+        self._closing: set[asyncio.Future] = set()
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -329,11 +347,23 @@ class Broadcaster:
                 client.status = data
                 client.wake.set()
 
-    def take_controls(self) -> list[Control]:
-        """The control messages accepted since the last call, oldest first."""
+    def take_controls(self) -> list[tuple[int, Control]]:
+        """The control messages accepted since the last call, oldest first, with the id of
+        the client that sent each."""
         out = list(self._controls)
         self._controls.clear()
         return out
+
+    def reply_error(self, client_id: int, code: str, message: str,
+                    ref_type: str | None = "control") -> bool:
+        """Send one `error` to a client (the pipeline's answer to its control); False when it
+        has gone. The caller logs; the message must name nothing the client should not see."""
+        client = self._clients.get(client_id)
+        if client is None:
+            return False
+        self._reply(client, encode(Error(code=code, message=message[:1024],
+                                         ref_type=ref_type)))
+        return True
 
     def clients(self, role: str | None = None) -> int:
         """Connected clients that said hello (of `role`, when given)."""
@@ -564,8 +594,7 @@ class Broadcaster:
         expected = self.config.control_token
         if not expected:
             return False
-        # Constant time, so the comparison leaks nothing about how much of a guess was right.
-        return token is not None and hmac.compare_digest(token.encode(), expected.encode())
+        return token is not None and tokens_match(token, expected)
 
     def _control_allowed(self, client: ClientState, token: str | None) -> bool:
         if self.config.control_token:
@@ -633,6 +662,8 @@ class Broadcaster:
         return on_time
 
     def _on_control(self, client: ClientState, control: Control) -> None:
+        if not self._admit_control(client):
+            return
         if not (client.authorized or self._control_allowed(client, control.token)):
             self.counters.controls_refused += 1
             why = ("a valid control token is required" if self.config.control_token
@@ -642,4 +673,41 @@ class Broadcaster:
         if len(self._controls) >= self.config.max_pending_controls:
             self._controls.popleft()
             self.counters.controls_dropped += 1
-        self._controls.append(control)
+        self._controls.append((client.id, control))
+
+    def _admit_control(self, client: ClientState) -> bool:
+        """The control rate limit (see the module docstring): whether to take this message;
+        a client that keeps flooding is closed."""
+        if client.flooded:
+            return False
+        rate = self.config.max_controls_per_s
+        now = time.monotonic()
+        elapsed = now - client.control_at
+        client.control_at = now
+        if client.control_allowance < 0:
+            client.control_allowance = 2.0 * rate
+        else:
+            client.control_allowance = min(2.0 * rate, client.control_allowance + elapsed * rate)
+        client.control_debt = max(0.0, client.control_debt - elapsed * rate)
+        if client.control_allowance >= 1.0:
+            client.control_allowance -= 1.0
+            return True
+        self.counters.controls_limited += 1
+        client.control_debt += 1.0
+        if client.control_debt > 2.0 * rate:
+            self.counters.flood_disconnects += 1
+            log.warning("client %d (%s) closed: control messages far over the limit of %g a "
+                        "second", client.id, client.peer, rate)
+            client.flooded = True
+            closing = asyncio.ensure_future(client.ws.close(
+                1008, f"control flood: over {rate:g} control messages a second"))
+            self._closing.add(closing)  # held until done, or the loop may collect it
+            closing.add_done_callback(self._closing.discard)
+        elif now - client.limited_replied_at >= 1.0:
+            client.limited_replied_at = now
+            self._reply(client, encode(Error(
+                code=ErrorCode.RATE_LIMITED, ref_type="control",
+                message=f"over {rate:g} control messages a second: some were dropped")))
+            log.warning("client %d (%s): control over %g a second, dropping", client.id,
+                        client.peer, rate)
+        return False

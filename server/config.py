@@ -10,7 +10,9 @@ pixel size, `[render]` is the client's and ignored here).
     tracker = "sim"                 # or "tcp://192.168.0.10:6000"
     sync = false
     sync_timeout_s = 0.1
-    control_token = "change me"
+    control_token_file = "/etc/hypercave/control-token"  # or control_token = "..." (16+ chars)
+    trusted_network = false         # true: listen beyond loopback with no token (a closed network)
+    max_controls_per_s = 100        # a control client past this is slowed, then disconnected
     origins = ["https://cave.example.org"]  # browser origins accepted (default: none)
     max_connections_per_address = 32
 
@@ -23,6 +25,9 @@ pixel size, `[render]` is the client's and ignored here).
     size_m = 0.05                   # room metres per object unit (default: from the walls)
     center_m = [0.0, 1.17, -0.6]    # where the object sits (default: from the walls)
     slice_normal = [1, 1, 1, 1]     # the object turned so the home view meets it along this
+    data_dir = "objects"            # control clients may ask for file:NAME inside it (default:
+                                    # none); relative to this file's folder
+    max_file_mb = 64                # the largest object file read
 
     [light]                         # 4D light (Hanson & Heng Eq. 3 and 6)
     direction = [1, 1, 1, 1]        # toward the light (or position = [x, y, z, w]: a point light)
@@ -56,6 +61,7 @@ pixel size, `[render]` is the client's and ignored here).
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,10 +84,13 @@ DESK_WALLS = {
     }
 }
 
-_SERVER_KEYS = {"listen", "tracker", "sync", "sync_timeout_s", "control_token", "rate_hz",
+_SERVER_KEYS = {"listen", "tracker", "sync", "sync_timeout_s", "control_token",
+                "control_token_file", "trusted_network", "max_controls_per_s", "rate_hz",
                 "status_interval_s", "lost_after_s", "origins", "max_connections_per_address"}
 _SCENE_KEYS = {"object", "mode", "params", "resolution", "max_error_px", "max_cells",
-               "positions", "size_m", "center_m", "slice_normal"}
+               "positions", "size_m", "center_m", "slice_normal", "data_dir", "max_file_mb"}
+#: The environment variable a control token may come from (a service's EnvironmentFile).
+TOKEN_ENV = "HYPERCAVE_CONTROL_TOKEN"
 _TRACKER_KEYS = {"rotation", "translation_m", "metres_per_unit", "body_rotation"}
 _LIGHT_KEYS = {"direction", "position", "frame", "diffuse", "specular", "shininess", "ambient",
                "two_sided"}
@@ -107,6 +116,9 @@ class ServerConfig:
     sync: bool = False
     sync_timeout_s: float = 0.1
     control_token: str | None = None
+    control_token_file: str | None = None  # read by `secure()` at start, not at load
+    trusted_network: bool = False  # listening beyond loopback without a token is allowed
+    max_controls_per_s: float = 100.0
     allowed_origins: tuple[str, ...] = ()
     max_connections_per_address: int = 32
     object_name: str = "tesseract"
@@ -122,6 +134,10 @@ class ServerConfig:
     # this 4D direction: the slice normal at home (Murata's (1, 1, 1, 1) cut), or the line of
     # sight of the projection. None: the object as built.
     slice_normal: tuple[float, float, float, float] | None = None
+    # The folder control clients' file:NAME objects are read from (None: they are refused);
+    # the operator's own object (--scene file:PATH) may be anywhere.
+    data_dir: str | None = None
+    max_file_bytes: int = 64 << 20
     # [light] of a file: LightingParams keyword arguments, and the frame the light is given in.
     light: dict[str, Any] = field(default_factory=dict)
     light_frame: str = "view"
@@ -133,6 +149,43 @@ class ServerConfig:
     lost_after_s: float = 0.25
     log_json: bool = False
     gc_freeze: bool = True  # move start-up objects out of the garbage collector's walks
+
+    def secure(self) -> None:
+        """Check what the server would expose, before it listens; ConfigError says what to do.
+
+        Reads the token from TOKEN_ENV or `control_token_file` when none is set; refuses a
+        placeholder, empty or short token, and a listen address beyond loopback with no token
+        unless `trusted_network`. No message quotes a token.
+        """
+        from server.tokens import HOW_TO_MAKE, token_problem
+
+        env = os.environ.get(TOKEN_ENV)
+        if self.control_token is None and env is not None:
+            self.control_token, where = env, f"${TOKEN_ENV}"
+        elif self.control_token is None and self.control_token_file:
+            try:
+                self.control_token = Path(self.control_token_file).read_text(
+                    encoding="utf-8").strip()
+            except (OSError, UnicodeDecodeError) as exc:
+                raise ConfigError(
+                    f"{self.source} [server] control_token_file: cannot read "
+                    f"{self.control_token_file} ({getattr(exc, 'strerror', None) or exc}); "
+                    f"make it with `hypercave serve --new-token > FILE`") from None
+            where = f"the token file {self.control_token_file}"
+        else:
+            where = f"the control token of {self.source}"
+        if self.control_token is not None:
+            problem = token_problem(self.control_token)
+            if problem:
+                raise ConfigError(f"{where} {problem}: {HOW_TO_MAKE}")
+        if self.data_dir is not None and not Path(self.data_dir).is_dir():
+            raise ConfigError(f"{self.source} [scene] data_dir {self.data_dir} is not a folder")
+        host, _ = self.listen_host_port()
+        if self.control_token is None and not self.trusted_network and not _is_loopback(host):
+            raise ConfigError(
+                f"listening on {host} (beyond loopback) with no control token: set [server] "
+                f"control_token_file ({HOW_TO_MAKE}), or pass --trusted-network if every "
+                "machine that can reach this address may watch")
 
     def listen_host_port(self) -> tuple[str, int]:
         """(host, port) of `listen` ("HOST:PORT", "[v6]:PORT" or ":PORT" for loopback)."""
@@ -181,6 +234,18 @@ class ServerConfig:
         c = np.mean(centres, axis=0)
         # Several walls around a room: the object floats in its middle at eye height.
         return (float(c[0]), 1.5, float(c[2])), size
+
+
+def _is_loopback(host: str) -> bool:
+    """Whether a listen host is this machine only (127.0.0.0/8, ::1, localhost)."""
+    import ipaddress
+
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]").split("%", 1)[0]).is_loopback
+    except ValueError:
+        return False
 
 
 def parse_listen(text: str) -> tuple[str, int]:
@@ -324,10 +389,24 @@ def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerCon
         cfg.sync_timeout_s = _number(server["sync_timeout_s"], f"{src} [server] sync_timeout_s",
                                      positive=True)
     if "control_token" in server:
+        from server.tokens import HOW_TO_MAKE, token_problem
+
         token = server["control_token"]
-        if not isinstance(token, str) or not token:
-            raise ConfigError(f"{src} [server] control_token must be a non-empty string")
+        problem = token_problem(token)
+        if problem:
+            raise ConfigError(f"{src} [server] control_token {problem}: {HOW_TO_MAKE}")
         cfg.control_token = token
+    if "control_token_file" in server:
+        if not isinstance(server["control_token_file"], str) or not server["control_token_file"]:
+            raise ConfigError(f"{src} [server] control_token_file must be a path")
+        cfg.control_token_file = str(path.parent / server["control_token_file"])
+    if "trusted_network" in server:
+        if not isinstance(server["trusted_network"], bool):
+            raise ConfigError(f"{src} [server] trusted_network must be true or false")
+        cfg.trusted_network = server["trusted_network"]
+    if "max_controls_per_s" in server:
+        cfg.max_controls_per_s = _number(server["max_controls_per_s"],
+                                         f"{src} [server] max_controls_per_s", positive=True)
     if "origins" in server:
         origins = server["origins"]
         if not isinstance(origins, list) or not all(isinstance(o, str) and o for o in origins):
@@ -373,6 +452,13 @@ def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerCon
         cfg.center_m = tuple(_vec3(scene["center_m"], f"{src} [scene] center_m"))
     if "slice_normal" in scene:
         cfg.slice_normal = _normal4(scene["slice_normal"], f"{src} [scene] slice_normal")
+    if "data_dir" in scene:
+        if not isinstance(scene["data_dir"], str) or not scene["data_dir"]:
+            raise ConfigError(f"{src} [scene] data_dir must be a folder's path")
+        cfg.data_dir = str(path.parent / scene["data_dir"])
+    if "max_file_mb" in scene:
+        cfg.max_file_bytes = int(_number(scene["max_file_mb"], f"{src} [scene] max_file_mb",
+                                         positive=True) * (1 << 20))
 
     light = _table(data, "light", src)
     _check_keys(light, _LIGHT_KEYS, f"{src} [light]")

@@ -207,6 +207,8 @@ class Scene:
         self._references: dict[str, tuple[int, int, float]] = {}
         self._errors: dict[tuple[str, int], float] = {}  # stated error per (object, resolution)
         self._radii: dict[int, tuple[Shape, float]] = {}
+        # file objects (`file:NAME`), read by whoever may read files (the server), never here
+        self._files: dict[str, Shape] = {}
 
     # ------------------------------------------------------------------ public
 
@@ -314,9 +316,29 @@ class Scene:
         """An object-unit error in pixels on the largest wall for this view."""
         return error * self.config.max_error_px / self.required_error(view, radius)
 
+    def add_file_object(self, name: str, shape: Shape) -> None:
+        """Make a file object (`file:NAME`, already read) showable; the four newest are kept."""
+        self._files.pop(name, None)
+        while len(self._files) >= 4:
+            oldest = next(iter(self._files))
+            if oldest == self._name and len(self._files) > 1:
+                self._files[oldest] = self._files.pop(oldest)  # in use: keep, drop the next
+                continue
+            del self._files[oldest]
+        self._files[name] = shape
+
+    def has_file_object(self, name: str) -> bool:
+        """Whether `add_file_object` gave the scene this file object."""
+        return name in self._files
+
     # ------------------------------------------------------------------ level of detail
 
     def _build(self, name: str, resolution: int | None) -> Shape:
+        if name.startswith("file:"):
+            try:
+                return self._files[name]
+            except KeyError:
+                raise SceneError(f"object {name!r} was not read") from None
         key = (name, resolution)
         shape = self._shapes.get(key)
         if shape is None:

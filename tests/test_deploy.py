@@ -134,9 +134,13 @@ def test_systemd_units_run_valid_commands() -> None:
                 assert ns.wall in config.walls
 
 
-def test_chassis_calibration_reaches_the_tracker_client() -> None:
+def test_chassis_calibration_reaches_the_tracker_client(monkeypatch) -> None:
     from server.app import ServerApp
+    from server.tokens import new_token
 
+    # The shipped file reads its token from /etc/hypercave/control-token; the environment's
+    # token is the operator's other way to give it.
+    monkeypatch.setenv("HYPERCAVE_CONTROL_TOKEN", new_token())
     cfg = load_server_config(DEPLOY / "cave-server.toml")
     cfg.tracker = "tcp://127.0.0.1:9"  # never connected: the app is only constructed
     app = ServerApp(cfg)

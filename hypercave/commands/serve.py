@@ -26,8 +26,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sync", action="store_true", default=None,
                         help="swap barrier: screens present each frame together")
     parser.add_argument("--control-token", metavar="TOKEN", default=None,
-                        help="token control messages must carry (without one, control is "
-                        "accepted only from loopback)")
+                        help="token control messages must carry, 16 characters or more "
+                        "(without one, control is accepted only from loopback); on a shared "
+                        "machine prefer $HYPERCAVE_CONTROL_TOKEN or [server] control_token_file, "
+                        "which other users' `ps` does not show")
+    parser.add_argument("--new-token", action="store_true",
+                        help="print a new random control token and exit")
+    parser.add_argument("--trusted-network", action="store_true", default=None,
+                        help="allow listening beyond loopback with no control token (every "
+                        "machine that reaches the address may watch)")
+    parser.add_argument("--data-dir", metavar="DIR", default=None,
+                        help="folder whose files control clients may show as file:NAME "
+                        "(default: none, such requests are refused)")
     parser.add_argument("--log-json", action="store_true",
                         help="one JSON line of figures per second on stdout instead of the "
                         "status line")
@@ -51,6 +61,10 @@ def build_config(args: argparse.Namespace):  # noqa: ANN201 - ServerConfig, impo
         cfg.sync = True
     if args.control_token is not None:
         cfg.control_token = args.control_token
+    if args.trusted_network:
+        cfg.trusted_network = True
+    if args.data_dir is not None:
+        cfg.data_dir = args.data_dir
     cfg.log_json = bool(args.log_json)
     return cfg
 
@@ -62,8 +76,14 @@ def run(args: argparse.Namespace) -> int:
     from server.config import ConfigError
     from server.fourd.mesh import GeometryError
 
+    if args.new_token:
+        from server.tokens import new_token
+
+        print(new_token())
+        return 0
     try:
         cfg = build_config(args)
+        cfg.secure()
         if not (cfg.tracker == "sim" or cfg.tracker.startswith(("sim:", "tcp://"))):
             raise ConfigError(f"--tracker {cfg.tracker!r}: use sim, sim:SCRIPT or "
                               "tcp://HOST:PORT")

@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
             size=args.size or ws.size or cfg.size,
             samples=args.samples if args.samples is not None else cfg.samples,
             render=render, name=args.name or cfg.name,
-            control_token=args.control_token or cfg.control_token,
+            control_token=args.control_token or cfg.token(),
         )
         if args.headless:
             return run_headless(settings, frames=args.frames, screenshot=args.screenshot,

@@ -18,6 +18,10 @@ class ErrorCode:
     UNAUTHORIZED = "unauthorized"  # control without a valid token (or from a non-loopback peer)
     UNEXPECTED = "unexpected"  # a valid message that this peer may not send now (e.g. no hello)
     INTERNAL = "internal"  # the receiver failed on a valid message; its log says why
+    UNKNOWN_OBJECT = "unknown_object"  # control names an object the server does not have
+    OBJECT_REFUSED = "object_refused"  # a file object outside the data folder, not a file, ...
+    OBJECT_UNREADABLE = "object_unreadable"  # a file object that is no readable 4D mesh
+    RATE_LIMITED = "rate_limited"  # control messages faster than the server takes them
 
     ALL = frozenset(
         {
@@ -33,6 +37,10 @@ class ErrorCode:
             UNAUTHORIZED,
             UNEXPECTED,
             INTERNAL,
+            UNKNOWN_OBJECT,
+            OBJECT_REFUSED,
+            OBJECT_UNREADABLE,
+            RATE_LIMITED,
         }
     )
 

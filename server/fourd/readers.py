@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import itertools
 import logging
+import os
 import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,8 +32,22 @@ from server.fourd.transforms import cross4
 log = logging.getLogger(__name__)
 
 
+#: The largest mesh file read unless the caller says otherwise: a 4OFF of 10^5 cells is about
+#: 10 MB, and parsing takes some ten times its size in memory.
+MAX_FILE_BYTES = 64 << 20
+
+
 class MeshFileError(GeometryError):
-    """A mesh file that cannot be read; the message names the file and the line."""
+    """A mesh file that cannot be read; the message names the file and the line.
+
+    `content`, when given, is the piece of the file the message quotes (at its end);
+    `without_content` is the message without it, for a file someone other than the operator
+    named (the log must not show what such a file holds).
+    """
+
+    def __init__(self, message: str, content: str | None = None) -> None:
+        super().__init__(message if content is None else f"{message} {content!r}")
+        self.without_content = message if content is None else f"{message} (not quoted)"
 
 
 @dataclass(frozen=True)
@@ -55,16 +71,53 @@ def _lines(text: str) -> list[tuple[int, list[str]]]:
     return out
 
 
-def _read_text(path: str | Path) -> str:
+def read_file_bytes(path: str | Path, max_bytes: int = MAX_FILE_BYTES,
+                    expect: os.stat_result | None = None) -> bytes:
+    """The bytes of a regular file of at most `max_bytes`, checked on the open file itself.
+
+    A FIFO, a device (/dev/zero) or a directory is refused without a read that could block or
+    never end; the size is checked before reading and again while reading (a file that grows).
+    `expect`, when given, is the stat of the path the caller checked: a file swapped for
+    another since (a symlink race) is refused.
+    """
     p = Path(path)
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOFOLLOW", 0)
     try:
-        data = p.read_bytes()
+        fd = os.open(p, flags)
     except OSError as exc:
         raise MeshFileError(f"{p}: cannot read: {exc.strerror or exc}") from exc
     try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise MeshFileError(f"{p}: not a regular file")
+        if expect is not None and (st.st_dev, st.st_ino) != (expect.st_dev, expect.st_ino):
+            raise MeshFileError(f"{p}: changed while it was being opened")
+        if st.st_size > max_bytes:
+            raise MeshFileError(f"{p}: {st.st_size} bytes, over the limit of {max_bytes}")
+        os.set_blocking(fd, True)
+        chunks, total = [], 0
+        while chunk := os.read(fd, min(1 << 20, max_bytes + 1 - total)):
+            chunks.append(chunk)
+            total += len(chunk)
+            if total > max_bytes:
+                raise MeshFileError(f"{p}: grew past the limit of {max_bytes} bytes while "
+                                    "being read")
+        return b"".join(chunks)
+    except OSError as exc:
+        raise MeshFileError(f"{p}: cannot read: {exc.strerror or exc}") from exc
+    finally:
+        os.close(fd)
+
+
+def _decode_text(data: bytes, source: str) -> str:
+    try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise MeshFileError(f"{p}: not a text file (binary OFF is not supported)") from exc
+        raise MeshFileError(f"{source}: not a text file (binary OFF is not supported)") from exc
+
+
+def _read_text(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> str:
+    return _decode_text(read_file_bytes(path, max_bytes), str(path))
 
 
 def _numbers(where: str, tokens: list[str], count: int, kind: type, what: str) -> list:
@@ -73,8 +126,8 @@ def _numbers(where: str, tokens: list[str], count: int, kind: type, what: str) -
     try:
         values = [kind(t) for t in tokens[:count]]
     except ValueError:
-        raise MeshFileError(f"{where}: {what} must be {kind.__name__} numbers, got "
-                            f"{' '.join(tokens[:count])!r}") from None
+        raise MeshFileError(f"{where}: {what} must be {kind.__name__} numbers, got",
+                            " ".join(tokens[:count])) from None
     if kind is float and not all(np.isfinite(values)):
         raise MeshFileError(f"{where}: {what} has a non-finite value")
     return values
@@ -147,7 +200,7 @@ def parse_off(text: str, source: str = "<text>") -> Shape:
     match = _HEADER.match(tokens[0])
     if not match:
         raise MeshFileError(f"{source}:{number}: expected an OFF header such as 4OFF or nOFF, "
-                            f"got {tokens[0]!r}")
+                            "got", tokens[0])
     if tokens[1:2] == ["BINARY"]:
         raise MeshFileError(f"{source}:{number}: binary OFF is not supported")
     st, colour, normal, four, ndim_flag = match.groups()
@@ -622,14 +675,19 @@ def _shape_from_polytope(verts: np.ndarray, faces: list[list[int]], cells: list[
     return Shape(name, meshes, 0.0, 1, {}, smooth=False, error_kind="exact")
 
 
-def read_off(path: str | Path) -> Shape:
-    """Read a 4D OFF file (see `parse_off`)."""
-    return parse_off(_read_text(path), str(path))
+def read_off(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> Shape:
+    """Read a 4D OFF file (see `parse_off`) of at most `max_bytes`."""
+    return parse_off(_read_text(path, max_bytes), str(path))
 
 
-def read_shape(path: str | Path) -> Shape:
-    """Read a 4D mesh file by its contents (OFF dialects)."""
-    return read_off(path)
+def read_shape(path: str | Path, max_bytes: int = MAX_FILE_BYTES) -> Shape:
+    """Read a 4D mesh file by its contents (OFF dialects) of at most `max_bytes`."""
+    return read_off(path, max_bytes)
+
+
+def parse_shape(data: bytes, source: str) -> Shape:
+    """A 4D mesh from a file's bytes already read (`read_file_bytes`); `source` names it."""
+    return parse_off(_decode_text(data, source), source)
 
 
 def parse_obj(text: str, source: str = "<text>") -> Mesh3Data:
@@ -652,7 +710,7 @@ def parse_obj(text: str, source: str = "<text>") -> Mesh3Data:
                 try:
                     k = int(tok.split("/", 1)[0])
                 except ValueError:
-                    raise MeshFileError(f"{where}: bad face index {tok!r}") from None
+                    raise MeshFileError(f"{where}: bad face index", tok) from None
                 k = k - 1 if k > 0 else len(verts) + k
                 if not 0 <= k < len(verts):
                     raise MeshFileError(f"{where}: face index {tok} outside 1..{len(verts)}")

@@ -12,6 +12,7 @@ from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
 from protocol.display import SUBPROTOCOL, Control, ErrorCode, Hello, decode, encode
+from server import tokens
 from server.broadcast import BroadcastConfig, Broadcaster
 from server.broadcast_client import DisplayProbe
 from server.config import ServerConfig, load_config
@@ -28,7 +29,7 @@ async def test_default_listen_address_is_loopback(rec):
     rec("security", "default listen address", 1, f"bound to {sorted(hosts)} only")
 
 
-async def test_control_token_wrong_refused_right_accepted(rec):
+async def test_control_token_wrong_refused_right_accepted(rec, monkeypatch):
     token = "s3cret-token-0123456789"
     guesses = ["", "s", token[:-1], token[:-1] + "X", token + "0", "x" * len(token), "é" * 4]
     async with Broadcaster(BroadcastConfig(port=0, control_token=token,
@@ -42,17 +43,24 @@ async def test_control_token_wrong_refused_right_accepted(rec):
             assert b.take_controls() == []
             await p.send(Control(token=token, mode="slice"))
             await asyncio.sleep(0.1)
-            assert [c.mode for c in b.take_controls()] == ["slice"]
-    # Constant time: the comparison is hmac.compare_digest, not ==, in the token check.
-    tree = ast.parse((ROOT / "server/broadcast.py").read_text())
-    fn = next(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == "_token_ok")
-    calls = {ast.unparse(c.func) for c in ast.walk(fn) if isinstance(c, ast.Call)}
-    assert "hmac.compare_digest" in calls
+            assert [c.mode for _, c in b.take_controls()] == ["slice"]
+    # Constant time: both sides are hashed to 32 bytes before hmac.compare_digest, so neither
+    # a guess's right prefix nor its length changes the comparison's work.
+    seen = []
+    real = tokens.hmac.compare_digest
+    monkeypatch.setattr(tokens.hmac, "compare_digest",
+                        lambda a, b: seen.append((len(a), len(b))) or real(a, b))
+    results = [tokens.tokens_match(g, token) for g in [*guesses, None, token]]
+    assert results == [False] * (len(guesses) + 1) + [True]
+    assert set(seen) == {(32, 32)} and len(seen) == len(guesses) + 2
+    tree = ast.parse((ROOT / "server/tokens.py").read_text())
+    fn = next(n for n in ast.walk(tree)
+              if isinstance(n, ast.FunctionDef) and n.name == "tokens_match")
     assert not any(isinstance(c, ast.Compare) and any(isinstance(o, ast.Eq | ast.NotEq)
                                                       for o in c.ops) for c in ast.walk(fn))
     rec("security", "control with a wrong / missing token", len(guesses) + 1,
         "each answered `error` unauthorized, none applied; the right token applied "
-        "(hmac.compare_digest)")
+        "(SHA-256 digests of both, 32 bytes each, through hmac.compare_digest)")
 
 
 async def _handshake(url: str, origin: str | None):

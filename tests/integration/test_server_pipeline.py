@@ -121,7 +121,7 @@ async def test_garbage_gets_an_error_and_the_others_are_unaffected():
 
 
 async def test_control_is_refused_without_the_token_and_applied_with_it():
-    async with tracked_server(control_token="letmein") as (_, app):
+    async with tracked_server(control_token="letmein-0123456789") as (_, app):
         screen = DisplayProbe(app.url, "screen")
         panel = DisplayProbe(app.url, "panel", role="control")
         for p in (screen, panel):
@@ -132,7 +132,7 @@ async def test_control_is_refused_without_the_token_and_applied_with_it():
         await asyncio.sleep(0.2)
         assert app.mapper.draw_mode == "polygon"
         assert any(o.draw_mode != "wireframe" for o in screen.state.frames[-1].frame.objects)
-        await panel.send(Control(draw_mode="wireframe", token="letmein"))
+        await panel.send(Control(draw_mode="wireframe", token="letmein-0123456789"))
         assert await screen.wait_for(lambda s: s.frames and all(
             o.draw_mode == "wireframe" for o in s.frames[-1].frame.objects))
         assert app.broadcaster.counters.controls_refused == 1

@@ -198,7 +198,7 @@ async def test_control_needs_the_token_when_one_is_set():
             await asyncio.sleep(0.05)
             assert not good.state.errors
         controls = b.take_controls()
-        assert [(c.mode, c.object) for c in controls] == [("slice", None), (None, "tesseract")]
+        assert [(c.mode, c.object) for _, c in controls] == [("slice", None), (None, "tesseract")]
         assert (b.counters.controls_refused, b.counters.controls_accepted) == (2, 2)
         assert b.take_controls() == []
 

@@ -57,7 +57,7 @@ def test_a_server_file(tmp_path):
 listen = "0.0.0.0:9001"
 tracker = "tcp://10.0.0.5:6000"
 sync = true
-control_token = "abc"
+control_token = "abc-0123456789-xyz"
 [scene]
 object = "3-sphere"
 mode = "slice"
@@ -75,7 +75,7 @@ size = [1400, 1050]
 """)
     cfg = load_config(path)
     assert (cfg.listen, cfg.tracker, cfg.sync, cfg.control_token) == (
-        "0.0.0.0:9001", "tcp://10.0.0.5:6000", True, "abc")
+        "0.0.0.0:9001", "tcp://10.0.0.5:6000", True, "abc-0123456789-xyz")
     assert (cfg.object_name, cfg.mode, cfg.positions_dtype, cfg.max_error_px) == (
         "3-sphere", "slice", "float16", 1.0)
     assert cfg.mapping == {"radius_m": 1.2, "home_m": (0.0, 1.7, 0.0)}
