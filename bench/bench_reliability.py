@@ -30,7 +30,8 @@ INTROS = {
         "beyond loopback with no token unless `--trusted-network`; control from a client "
         "without the token (compared as SHA-256 digests in constant time), or over "
         "`max_controls_per_s` (slowed, then closed); a browser Origin not configured; more "
-        "connections from one address than allowed. A refusal is one `error` naming only what "
+        "connections from one address than allowed; with a certificate, anything but TLS. "
+        "A refusal is one `error` naming only what "
         "the client sent, and one line in the operator's log; no reply names a server path or "
         "quotes a file, and no log, status or error shows a token."),
 }

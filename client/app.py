@@ -8,12 +8,14 @@ import socket
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import moderngl
 import numpy as np
 
 from client.connection import Connection
 from client.controls import HELP_LINES
+from client.errors import ClientError
 from client.messages import SceneUpdater, merge_frames, walls_from_room
 from client.offaxis import Wall
 from client.renderer import Renderer, RenderOptions
@@ -41,6 +43,20 @@ class ViewerSettings:
     render: RenderOptions = field(default_factory=RenderOptions)
     name: str = ""
     control_token: str | None = None
+    tls_ca: str | None = None  # wss://: the CA (or self-signed certificate) to trust, PEM
+
+    def ssl_context(self) -> Any:
+        """For a wss:// server: a context that checks its certificate against `tls_ca` (or
+        the system's CAs); None for ws://. ClientError when the file cannot be loaded."""
+        if not self.server.startswith("wss://"):
+            return None
+        import ssl
+
+        try:
+            return ssl.create_default_context(cafile=self.tls_ca)
+        except (OSError, ssl.SSLError) as exc:
+            raise ClientError(f"cannot load the CA file {self.tls_ca}: "
+                              f"{getattr(exc, 'strerror', None) or exc}") from None
 
     def hello(self) -> Hello:
         """The hello this viewer sends on every (re)connection."""
@@ -66,7 +82,8 @@ class Viewer:
         self.scene = ClientScene()
         self.updater = SceneUpdater(self.scene, legend=settings.render.legend)
         self.renderer = Renderer(ctx, settings.render)
-        self.connection = connection or Connection(settings.server, settings.hello())
+        self.connection = connection or Connection(settings.server, settings.hello(),
+                                                   ssl_context=settings.ssl_context())
         self.wall = settings.wall
         self.mode = settings.stereo
         self.show_help = False

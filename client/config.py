@@ -68,6 +68,7 @@ class ClientConfig:
     samples: int = 4
     control_token: str | None = None
     control_token_file: str | None = None  # a file holding the token (read by `token()`)
+    tls_ca: str | None = None  # wss://: the CA file that vouches for the server's certificate
     render: RenderOptions = field(default_factory=RenderOptions)
     walls: dict[str, WallSettings] = field(default_factory=dict)
 
@@ -190,6 +191,7 @@ def parse_config(data: dict, source: str = "<config>") -> ClientConfig:
     cfg.samples = c.number("samples", cfg.samples, 0, 32, integer=True)
     cfg.control_token = c.string("control_token", None)
     cfg.control_token_file = c.string("control_token_file", None)
+    cfg.tls_ca = c.string("tls_ca", None)
     c.finish()
 
     r = _Reader(source, top.take("render", {}), "render")

@@ -56,9 +56,12 @@ class Connection:
     """A display client's websocket connection to `url`, kept up until `stop()`."""
 
     def __init__(self, url: str, hello: Hello, retry_min_s: float = 0.1,
-                 retry_max_s: float = 2.0, open_timeout_s: float = 3.0) -> None:
+                 retry_max_s: float = 2.0, open_timeout_s: float = 3.0,
+                 ssl_context: Any = None) -> None:
         self.url = url
         self.hello = hello
+        # wss:// only: the context that checks the server's certificate (None: the system's)
+        self.ssl_context = ssl_context
         self.retry_min_s, self.retry_max_s = retry_min_s, retry_max_s
         self.open_timeout_s = open_timeout_s
         self.stats = DecodeStats()
@@ -145,9 +148,12 @@ class Connection:
         delay = self.retry_min_s
         while not self._stopping:
             try:
+                tls = {"ssl": self.ssl_context} if self.url.startswith("wss://") and \
+                    self.ssl_context is not None else {}
                 async with connect(self.url, subprotocols=[SUBPROTOCOL], compression=None,
                                    max_size=MAX_MESSAGE_BYTES, open_timeout=self.open_timeout_s,
-                                   ping_interval=5, ping_timeout=10, max_queue=64) as ws:
+                                   ping_interval=5, ping_timeout=10, max_queue=64,
+                                   **tls) as ws:
                     await ws.send(encode(self.hello))
                     self._outbox = asyncio.Queue(maxsize=256)
                     self.connects += 1

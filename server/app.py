@@ -194,8 +194,11 @@ class ServerApp:
             scene=public_name(cfg.object_name), mode=cfg.mode, room=cfg.room(),
             allowed_origins=tuple(cfg.allowed_origins),
             max_connections_per_address=cfg.max_connections_per_address,
-            max_controls_per_s=cfg.max_controls_per_s,
+            max_controls_per_s=cfg.max_controls_per_s, ssl=cfg.tls_context(),
         ))
+        if cfg.exposed_in_clear():
+            log.warning("the control token crosses the network in clear: give the server a "
+                        "certificate (tls_cert, tls_key) so screens connect with wss://")
         self.mapper = Mapper(mapping_config(cfg))
         if cfg.slice_normal is not None:
             for control in orientation_controls(cfg.slice_normal):

@@ -102,6 +102,7 @@ class BroadcastConfig:
     allowed_origins: tuple[str, ...] = ()  # browser origins accepted; no Origin header: always
     max_connections_per_address: int = 32
     max_controls_per_s: float = 100.0
+    ssl: Any = None  # an ssl.SSLContext: serve wss://
 
 
 @dataclass
@@ -264,6 +265,7 @@ class Broadcaster:
                 close_timeout=self.config.close_timeout_s,
                 # None: a client that sends no Origin (not a browser) is always accepted.
                 origins=[None, *self.config.allowed_origins],
+                ssl=self.config.ssl,
             )
         except OSError as exc:
             raise BroadcastError(
@@ -298,10 +300,10 @@ class Broadcaster:
 
     @property
     def url(self) -> str:
-        """ws://host:port of this server."""
+        """ws://host:port of this server (wss:// with TLS)."""
         host = self.config.host
         host = f"[{host}]" if ":" in host else host
-        return f"ws://{host}:{self.port}"
+        return f"{'wss' if self.config.ssl is not None else 'ws'}://{host}:{self.port}"
 
     # ------------------------------------------------------------------ what the pipeline calls
 

@@ -77,8 +77,10 @@ class DisplayProbe:
         eye: str = "mono",
         report: bool = False,
         keep_frames: int = 100_000,
+        ssl: Any = None,
     ) -> None:
         self.url = url
+        self.ssl = ssl  # wss://: the context checking the server's certificate
         self.hello = Hello(client=name, role=role, wall=wall, eye=eye,
                            capabilities=list(capabilities), token=token)
         self.report = report
@@ -92,8 +94,9 @@ class DisplayProbe:
         """Open the websocket (hypercave.v1, no compression), send hello, wait for welcome."""
         from websockets.asyncio.client import connect
 
+        tls = {"ssl": self.ssl} if self.ssl is not None else {}
         self.ws = await connect(self.url, subprotocols=[SUBPROTOCOL], compression=None,
-                                max_size=MAX_MESSAGE_BYTES, open_timeout=timeout)
+                                max_size=MAX_MESSAGE_BYTES, open_timeout=timeout, **tls)
         await self.ws.send(encode(self.hello))
         self._reader = asyncio.create_task(self._read_loop())
         await self.wait_for(lambda s: s.welcome is not None or s.errors, timeout)

@@ -13,6 +13,8 @@ pixel size, `[render]` is the client's and ignored here).
     control_token_file = "/etc/hypercave/control-token"  # or control_token = "..." (16+ chars)
     trusted_network = false         # true: listen beyond loopback with no token (a closed network)
     max_controls_per_s = 100        # a control client past this is slowed, then disconnected
+    tls_cert = "/etc/hypercave/tls/cert.pem"   # with tls_key: wss:// (the token not in clear)
+    tls_key = "/etc/hypercave/tls/key.pem"
     origins = ["https://cave.example.org"]  # browser origins accepted (default: none)
     max_connections_per_address = 32
 
@@ -62,6 +64,7 @@ from __future__ import annotations
 
 import math
 import os
+import ssl
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -85,7 +88,8 @@ DESK_WALLS = {
 }
 
 _SERVER_KEYS = {"listen", "tracker", "sync", "sync_timeout_s", "control_token",
-                "control_token_file", "trusted_network", "max_controls_per_s", "rate_hz",
+                "control_token_file", "trusted_network", "max_controls_per_s", "tls_cert",
+                "tls_key", "rate_hz",
                 "status_interval_s", "lost_after_s", "origins", "max_connections_per_address"}
 _SCENE_KEYS = {"object", "mode", "params", "resolution", "max_error_px", "max_cells",
                "positions", "size_m", "center_m", "slice_normal", "data_dir", "max_file_mb"}
@@ -119,6 +123,8 @@ class ServerConfig:
     control_token_file: str | None = None  # read by `secure()` at start, not at load
     trusted_network: bool = False  # listening beyond loopback without a token is allowed
     max_controls_per_s: float = 100.0
+    tls_cert: str | None = None  # PEM certificate (chain) and its key: serve wss://
+    tls_key: str | None = None
     allowed_origins: tuple[str, ...] = ()
     max_connections_per_address: int = 32
     object_name: str = "tesseract"
@@ -178,6 +184,10 @@ class ServerConfig:
             problem = token_problem(self.control_token)
             if problem:
                 raise ConfigError(f"{where} {problem}: {HOW_TO_MAKE}")
+        if (self.tls_cert is None) != (self.tls_key is None):
+            raise ConfigError(f"{self.source}: tls_cert and tls_key go together (a certificate "
+                              "and its private key, PEM)")
+        self.tls_context()  # a certificate that cannot be loaded stops the start here
         if self.data_dir is not None and not Path(self.data_dir).is_dir():
             raise ConfigError(f"{self.source} [scene] data_dir {self.data_dir} is not a folder")
         host, _ = self.listen_host_port()
@@ -186,6 +196,26 @@ class ServerConfig:
                 f"listening on {host} (beyond loopback) with no control token: set [server] "
                 f"control_token_file ({HOW_TO_MAKE}), or pass --trusted-network if every "
                 "machine that can reach this address may watch")
+
+    def tls_context(self) -> ssl.SSLContext | None:
+        """The server's TLS context from `tls_cert` and `tls_key` (None: plain ws://)."""
+        if self.tls_cert is None or self.tls_key is None:
+            return None
+        context = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+        context.minimum_version = ssl.TLSVersion.TLSv1_2
+        try:
+            context.load_cert_chain(self.tls_cert, self.tls_key)
+        except (OSError, ssl.SSLError) as exc:
+            raise ConfigError(f"{self.source}: cannot load the TLS certificate {self.tls_cert} "
+                              f"with key {self.tls_key}: {getattr(exc, 'strerror', None) or exc}"
+                              ) from None
+        return context
+
+    def exposed_in_clear(self) -> bool:
+        """Whether a control token would cross the network unencrypted (beyond loopback,
+        no TLS): worth one warning at start."""
+        return (self.control_token is not None and self.tls_cert is None
+                and not _is_loopback(self.listen_host_port()[0]))
 
     def listen_host_port(self) -> tuple[str, int]:
         """(host, port) of `listen` ("HOST:PORT", "[v6]:PORT" or ":PORT" for loopback)."""
@@ -404,6 +434,11 @@ def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerCon
         if not isinstance(server["trusted_network"], bool):
             raise ConfigError(f"{src} [server] trusted_network must be true or false")
         cfg.trusted_network = server["trusted_network"]
+    for key in ("tls_cert", "tls_key"):
+        if key in server:
+            if not isinstance(server[key], str) or not server[key]:
+                raise ConfigError(f"{src} [server] {key} must be a path to a PEM file")
+            setattr(cfg, key, str(path.parent / server[key]))
     if "max_controls_per_s" in server:
         cfg.max_controls_per_s = _number(server["max_controls_per_s"],
                                          f"{src} [server] max_controls_per_s", positive=True)

@@ -35,6 +35,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trusted-network", action="store_true", default=None,
                         help="allow listening beyond loopback with no control token (every "
                         "machine that reaches the address may watch)")
+    parser.add_argument("--tls-cert", metavar="PEM", default=None,
+                        help="serve wss:// with this certificate (chain); needs --tls-key")
+    parser.add_argument("--tls-key", metavar="PEM", default=None,
+                        help="the certificate's private key")
     parser.add_argument("--data-dir", metavar="DIR", default=None,
                         help="folder whose files control clients may show as file:NAME "
                         "(default: none, such requests are refused)")
@@ -65,6 +69,10 @@ def build_config(args: argparse.Namespace):  # noqa: ANN201 - ServerConfig, impo
         cfg.trusted_network = True
     if args.data_dir is not None:
         cfg.data_dir = args.data_dir
+    if args.tls_cert is not None:
+        cfg.tls_cert = args.tls_cert
+    if args.tls_key is not None:
+        cfg.tls_key = args.tls_key
     cfg.log_json = bool(args.log_json)
     return cfg
 

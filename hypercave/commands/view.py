@@ -49,6 +49,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--floor-grid", action="store_true", help="draw a floor grid")
     parser.add_argument("--control-token", help="token for forwarding control messages")
     parser.add_argument("--name", help="client name reported to the server")
+    parser.add_argument("--tls-ca", metavar="PEM",
+                        help="for a wss:// server: the CA (or self-signed certificate) to trust")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -76,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
             samples=args.samples if args.samples is not None else cfg.samples,
             render=render, name=args.name or cfg.name,
             control_token=args.control_token or cfg.token(),
+            tls_ca=args.tls_ca or cfg.tls_ca,
         )
         if args.headless:
             return run_headless(settings, frames=args.frames, screenshot=args.screenshot,
