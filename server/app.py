@@ -129,10 +129,14 @@ class StatusFigures:
 
 
 def mapping_config(config: ServerConfig) -> Any:
-    """The MappingConfig this server configuration asks for."""
+    """The MappingConfig this server configuration asks for (home and R from the room's
+    staging unless the file sets them)."""
     from server.mapping import MappingConfig
 
-    return MappingConfig(object_name=config.object_name, mode=config.mode, **config.mapping)
+    staging = config.staging()
+    return MappingConfig(object_name=config.object_name, mode=config.mode,
+                         **{"home_m": staging.home_m, "radius_m": staging.radius_m,
+                            **config.mapping})
 
 
 def orientation_controls(normal: Any) -> list:
@@ -156,13 +160,17 @@ def orientation_controls(normal: Any) -> list:
 
 
 def scene_config(config: ServerConfig) -> SceneConfig:
-    """The SceneConfig this server configuration asks for (placement and LOD from the walls)."""
-    center, size = config.placement()
+    """The SceneConfig this server configuration asks for (placement from the room's staging,
+    LOD from the largest wall)."""
+    staging = config.staging()
     _, _, _, px_per_m = config.largest_wall()
+    eye_distance = mapping_config(config).eye_distance.neutral
     return SceneConfig(
         object_name=config.object_name, params=dict(config.params),
         resolution=config.resolution, max_error_px=config.max_error_px, px_per_m=px_per_m,
-        size_m=size, center_m=center, max_cells=config.max_cells,
+        size_m=config.size_m, center_m=staging.object_center_m,
+        object_radius_m=staging.object_radius_m, reference_eye_distance=eye_distance,
+        max_cells=config.max_cells,
         positions_dtype=config.positions_dtype,
         light=LightingParams(**config.light) if config.light else LightingParams(),
         light_frame=config.light_frame,
@@ -252,7 +260,7 @@ class ServerApp:
 
             transform = TrackerToRoom.from_config(self.config.tracker_to_room)
         return open_source(self.config.tracker, rate_hz=self.config.rate_hz,
-                           transform=transform)
+                           transform=transform, floor=self.config.staging().floor())
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -270,8 +278,14 @@ class ServerApp:
             asyncio.create_task(self._frame_loop(), name="hypercave-frames"),
             asyncio.create_task(self._status_loop(), name="hypercave-status"),
         ]
-        log.info("serving %s %s to %s from tracker %s", self.config.object_name,
+        log.info("serving %s %s to %s from tracker %s", public_name(self.config.object_name),
                  self.config.mode, self.url, self.config.tracker)
+        why = self.config.staging().why
+        log.info("room: %s", why)
+        if self.status_out is not None and not self.config.log_json:
+            # what the room chose, once, above the status lines
+            self.status_out.write(f"room: {why}\n")
+            self.status_out.flush()
 
     async def stop(self) -> None:
         """Stop every task, close the tracker source and every connection."""

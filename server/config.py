@@ -24,7 +24,8 @@ pixel size, `[render]` is the client's and ignored here).
     max_error_px = 0.5              # level of detail: on-screen error bound on the largest wall
     max_cells = 400000
     positions = "float32"           # or "float16"
-    size_m = 0.05                   # room metres per object unit (default: from the walls)
+    size_m = 0.05                   # room metres per object unit (default: the room's staging
+                                    # sizes each object to its share of the view)
     center_m = [0.0, 1.17, -0.6]    # where the object sits (default: from the walls)
     slice_normal = [1, 1, 1, 1]     # the object turned so the home view meets it along this
     data_dir = "objects"            # control clients may ask for file:NAME inside it (default:
@@ -71,6 +72,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from server.room import Staging, stage_room
 
 
 class ConfigError(ValueError):
@@ -222,17 +225,24 @@ class ServerConfig:
         return parse_listen(self.listen)
 
     def room(self) -> dict[str, Any]:
-        """The `welcome.room` map: walls (corners, pixels) and the object's placement."""
-        center, size = self.placement()
+        """The `welcome.room` map: walls (corners, pixels) and how the room stages the scene."""
+        staging = self.staging()
         return {
             "units": "m",
             "walls": {name: {k: list(v) if isinstance(v, list | tuple) else v
                              for k, v in w.items() if k in ("lower_left", "lower_right",
                                                             "upper_left", "size")}
                       for name, w in self.walls.items()},
-            "object_center_m": list(center),
-            "object_size_m": size,
+            "object_center_m": list(staging.object_center_m),
+            "object_radius_m": staging.object_radius_m,
+            "staging": staging.as_dict(),
         }
+
+    def staging(self) -> Staging:
+        """How the walls stage the scene (home, R, the object), with the file's explicit
+        [mapping] home_m / radius_m and [scene] center_m winning."""
+        return stage_room(self.walls, home_m=self.mapping.get("home_m"),
+                          radius_m=self.mapping.get("radius_m"), center_m=self.center_m)
 
     def largest_wall(self) -> tuple[str, float, float, float]:
         """(name, width m, height m, pixels per metre) of the wall with the largest area."""
@@ -247,24 +257,6 @@ class ServerConfig:
                 best = (name, width, height, ppm)
         assert best is not None
         return best
-
-    def placement(self) -> tuple[tuple[float, float, float], float]:
-        """The object's room centre and metres per object unit (given, or from the walls)."""
-        _, width, height, _ = self.largest_wall()
-        size = self.size_m if self.size_m is not None else 0.15 * min(width, height)
-        if self.center_m is not None:
-            return tuple(self.center_m), size  # type: ignore[return-value]
-        centres = []
-        for w in self.walls.values():
-            ll, lr, ul = (np.asarray(w[k], dtype=float) for k in ("lower_left", "lower_right",
-                                                                   "upper_left"))
-            centres.append((lr + ul) / 2.0)
-        if len(centres) == 1:
-            return tuple(float(v) for v in centres[0]), size  # type: ignore[return-value]
-        c = np.mean(centres, axis=0)
-        # Several walls around a room: the object floats in its middle at eye height.
-        return (float(c[0]), 1.5, float(c[2])), size
-
 
 def _is_loopback(host: str) -> bool:
     """Whether a listen host is this machine only (127.0.0.0/8, ::1, localhost)."""

@@ -15,7 +15,7 @@ the section's triangles, triangles to its outline, edges to points).
 
 Level of detail. For smooth objects the scene takes the coarsest resolution whose stated error
 (the registry's bound, in object units) maps to less than `max_error_px` on the largest wall:
-px = error * magnification * scale * size_m * px_per_m, magnification R / (R - r) for a
+px = error * magnification * scale * unit_m * px_per_m, magnification R / (R - r) for a
 perspective projection from distance R of an object of radius r (1 for a slice). A coarser mesh
 is taken again only once it would be 4x finer than needed (hysteresis: no flicker); the finer
 one aims `lod_margin` under the bound and is started before the bound is crossed; never
@@ -83,7 +83,12 @@ class SceneConfig:
     resolution: int | None = None  # fixed resolution; None: level of detail by on-screen error
     max_error_px: float = 0.5
     px_per_m: float = 1280 / 0.6  # pixels per metre of the largest wall (desk: 1280 px, 0.6 m)
-    size_m: float = 0.085  # room metres per object unit at scale 1
+    # Room metres per object unit at scale 1; None: each object is sized so that it reaches
+    # `object_radius_m` from its centre in any view (see `unit_m`).
+    size_m: float | None = None
+    object_radius_m: float = 0.136
+    # The eye distance of the hands at rest, for the projection's largest extent.
+    reference_eye_distance: float = 4.0
     center_m: tuple[float, float, float] = (0.0, 1.17, -0.6)  # where the object's origin sits
     max_cells: int = 400_000  # holds 80 Hz here: see bench capacity_lod (its first table)
     positions_dtype: str = "float32"  # or "float16" (see bench_frame_bytes for its error)
@@ -107,8 +112,10 @@ class SceneConfig:
             raise SceneError(f"light_frame must be 'view' or 'world', got {self.light_frame!r}")
         if not (math.isfinite(self.px_per_m) and self.px_per_m > 0):
             raise SceneError(f"px_per_m must be > 0, got {self.px_per_m}")
-        if not (math.isfinite(self.size_m) and self.size_m > 0):
+        if self.size_m is not None and not (math.isfinite(self.size_m) and self.size_m > 0):
             raise SceneError(f"size_m must be > 0, got {self.size_m}")
+        if not (math.isfinite(self.object_radius_m) and self.object_radius_m > 0):
+            raise SceneError(f"object_radius_m must be > 0, got {self.object_radius_m}")
         if self.positions_dtype not in ("float16", "float32"):
             raise SceneError(f"positions_dtype must be float16 or float32, got "
                              f"{self.positions_dtype!r}")
@@ -206,7 +213,7 @@ class Scene:
         # per object: (default resolution, its cells, its error), the level of detail's yardstick
         self._references: dict[str, tuple[int, int, float]] = {}
         self._errors: dict[tuple[str, int], float] = {}  # stated error per (object, resolution)
-        self._radii: dict[int, tuple[Shape, float]] = {}
+        self._radii: dict[int, tuple[Shape, tuple[float, float]]] = {}
         # file objects (`file:NAME`), read by whoever may read files (the server), never here
         self._files: dict[str, Shape] = {}
 
@@ -295,10 +302,27 @@ class Scene:
                 out[part.name] = self._project_part(part, view, rotation, translation, light)
         return out
 
+    def unit_m(self, mode: str) -> float:
+        """Room metres per object unit at scale 1 for the shape in use: the file's size_m, or
+        what brings the object's largest extent in `mode` to `object_radius_m`. A slice lies
+        within the object's radius r (of 90 % of its vertices); a perspective projection from
+        distance R reaches at most r R / sqrt(R^2 - r^2) (the widest point sits at
+        n . P = r^2 / R), over every view."""
+        cfg = self.config
+        if cfg.size_m is not None:
+            return cfg.size_m
+        r = self._radii_of(self._shape)[1] if self._shape is not None else 1.0
+        if r <= 0:
+            return cfg.object_radius_m
+        extent = r
+        if mode == "projection":
+            extent = r / math.sqrt(1.0 - min(r / cfg.reference_eye_distance, 0.95) ** 2)
+        return cfg.object_radius_m / extent
+
     def room_transform(self, view: View4) -> np.ndarray:
-        """Object-local image coordinates -> room metres: centre + size * scale * rotation3."""
+        """Object-local image coordinates -> room metres: centre + unit * scale * rotation3."""
         m = np.eye(4)
-        m[:3, :3] = (self.config.size_m * float(view.scale)) * np.asarray(view.rotation3)
+        m[:3, :3] = (self.unit_m(view.mode) * float(view.scale)) * np.asarray(view.rotation3)
         m[:3, 3] = self.config.center_m
         return m
 
@@ -310,7 +334,8 @@ class Scene:
             eye = float(view.eye_distance)
             # Points nearer the eye are magnified more; clipping caps the factor at 1 / 1 %.
             mag = eye / max(eye - radius, 0.01 * eye)
-        return cfg.max_error_px / (mag * float(view.scale) * cfg.size_m * cfg.px_per_m)
+        return cfg.max_error_px / (mag * float(view.scale) * self.unit_m(view.mode)
+                                   * cfg.px_per_m)
 
     def error_px(self, error: float, view: View4, radius: float) -> float:
         """An object-unit error in pixels on the largest wall for this view."""
@@ -539,11 +564,17 @@ class Scene:
         return error
 
     def _radius(self, shape: Shape) -> float:
+        return self._radii_of(shape)[0]
+
+    def _radii_of(self, shape: Shape) -> tuple[float, float]:
+        """(largest, 90th percentile) distance of a shape's vertices from the origin: the
+        first bounds errors and clipping; the second sizes the object, so that a spike (the
+        pole of 1/z) does not shrink the rest of it to a speck."""
         cached = self._radii.get(id(shape))
         if cached is None or cached[0] is not shape:
-            r = max(float(np.sqrt((m.vertices ** 2).sum(axis=1).max(initial=0.0)))
-                    for m in shape.meshes.values())
-            cached = (shape, r)
+            r = np.concatenate([np.sqrt((m.vertices ** 2).sum(axis=1))
+                                for m in shape.meshes.values()] or [np.zeros(1)])
+            cached = (shape, (float(r.max(initial=0.0)), float(np.percentile(r, 90))))
             if len(self._radii) > 16:
                 self._radii.clear()
             self._radii[id(shape)] = cached

@@ -42,7 +42,7 @@ from protocol.motionstar.codes import (
 from protocol.motionstar.poses import pose_records
 from protocol.motionstar.status import clamp_rate
 from simulators.faults import Fault, FaultSchedule
-from simulators.motion import MotionScript, make_script
+from simulators.motion import Floor, MotionScript, make_script
 from simulators.schedule import Ticker
 
 log = logging.getLogger(__name__)
@@ -72,8 +72,9 @@ class SimulatedChassis:
                  transform: TrackerToRoom | None = None, buttons: bool = True,
                  wireless: bool = False, answer_shutdown: bool = SIMULATOR_ANSWERS_SHUTDOWN,
                  spin_s: float = 0.0015, record_sends: bool = False,
-                 transmitter_on: bool = True, illegal_wake_when_awake: bool = False) -> None:
-        self.script = make_script(script, sensors=sensors, seed=seed) \
+                 transmitter_on: bool = True, illegal_wake_when_awake: bool = False,
+                 floor: Floor | None = None) -> None:
+        self.script = make_script(script, sensors=sensors, seed=seed, floor=floor) \
             if isinstance(script, str) else script
         self.sensors = self.script.sensors
         self.rate_hz = clamp_rate(rate_hz)

@@ -18,12 +18,40 @@ import numpy as np
 from protocol.motionstar.frames import quat_multiply, quat_normalise
 
 HEAD_HEIGHT_M = 1.60  # the mapping's default home height, so scripts start at the identity view
-#: The walk goes this far out: beyond pi*R for R = 0.95 m (a 3 m CAVE walk to the antipode),
-#: with 20 % margin: 1.2 * pi * 0.95 = 3.58 m.
-WALK_OUT_M = 3.6
-WALK_LOOP_RADIUS_M = 1.0
 _OUT_S, _BACK_S, _LOOP_S = 4.0, 4.0, 8.0
 WALK_PERIOD_S = _OUT_S + _BACK_S + _LOOP_S
+
+
+@dataclass(frozen=True)
+class Floor:
+    """Where a simulated visitor may put their eyes: a rectangle of the floor (x and z ranges,
+    room metres), home (where every script starts, the identity view), a box around the object
+    (x and z ranges) the walk keeps out of, and whether the visitor sits (a desk).
+
+    The default is a 3 m CAVE's floor less a body's margin, home at its centre, no object."""
+
+    x: tuple[float, float] = (-1.25, 1.25)
+    z: tuple[float, float] = (-1.25, 1.25)
+    home: tuple[float, float, float] = (0.0, HEAD_HEIGHT_M, 0.0)
+    keep_out_x: tuple[float, float] | None = None
+    keep_out_z: tuple[float, float] | None = None
+    seated: bool = False
+
+    def contains(self, x: float, z: float) -> bool:
+        """Whether (x, z) is on the floor and outside the keep-out box."""
+        on = self.x[0] - 1e-9 <= x <= self.x[1] + 1e-9 and self.z[0] - 1e-9 <= z <= self.z[1] + 1e-9
+        return on and not self._kept_out(x, z)
+
+    def _kept_out(self, x: float, z: float) -> bool:
+        if self.keep_out_x is None or self.keep_out_z is None:
+            return False
+        # a point on the box's edge is out of it (the scripts walk along it)
+        return (self.keep_out_x[0] + 1e-6 < x < self.keep_out_x[1] - 1e-6
+                and self.keep_out_z[0] + 1e-6 < z < self.keep_out_z[1] - 1e-6)
+
+    def segment_clear(self, a: np.ndarray, b: np.ndarray, steps: int = 64) -> bool:
+        """Whether the straight walk from a to b ((x, z) each) stays on the floor."""
+        return all(self.contains(*(a + (b - a) * u)) for u in np.linspace(0.0, 1.0, steps))
 
 
 class ScriptError(ValueError):
@@ -116,12 +144,16 @@ class MotionScript:
 
 
 class Still(MotionScript):
-    """Standing at the room centre, facing the front wall, hands still."""
+    """Standing at home, facing the front wall, hands still."""
 
     name = "still"
 
+    def __init__(self, sensors: int = 3, floor: Floor | None = None) -> None:
+        super().__init__(sensors)
+        self.floor = floor or Floor()
+
     def body(self, t: float) -> tuple[np.ndarray, float, float]:
-        return np.array([0.0, HEAD_HEIGHT_M, 0.0]), 0.0, 0.0
+        return np.array(self.floor.home, dtype=np.float64), 0.0, 0.0
 
     def hands(self, t: float) -> tuple[float, float, int]:
         return 0.25, 0.0, 0
@@ -133,40 +165,107 @@ def _ease(u: float) -> float:
 
 
 class Walk(MotionScript):
-    """Out along -z for WALK_OUT_M (beyond the antipode) and back, then a closed loop of
-    radius WALK_LOOP_RADIUS_M through the start; hands move apart and together and turn."""
+    """From home to the floor's farthest corner that a straight walk reaches without crossing
+    the object's box (the antipode, when R is the room's), and back; then a closed loop through
+    home, as large as the floor allows away from the object (its holonomy turns the view).
+    Hands move apart and together and turn. Eyes never leave `floor`."""
 
     name = "walk"
 
+    def __init__(self, sensors: int = 3, floor: Floor | None = None) -> None:
+        super().__init__(sensors)
+        self.floor = floor or Floor()
+        f = self.floor
+        home = np.array([f.home[0], f.home[2]])
+        corners = [np.array([x, z]) for x in f.x for z in f.z]
+        reachable = [c for c in corners if f.segment_clear(home, c)] or [home]
+        self.far = max(reachable, key=lambda c: float(np.linalg.norm(c - home)))
+        # The loop: a circle through home, centred away from the object's box, as large as
+        # the floor lets it be.
+        away = home - (np.array([np.mean(f.keep_out_x), np.mean(f.keep_out_z)])
+                       if f.keep_out_x and f.keep_out_z else np.array([home[0], home[1] + 1]))
+        if np.linalg.norm(away) < 1e-9:
+            away = np.array([1.0, 0.0])
+        self.loop_dir = away / np.linalg.norm(away)
+        self.loop_r = 0.0
+        for r in np.linspace(1.5, 0.1, 57):
+            centre = home + r * self.loop_dir
+            a = np.linspace(0, 2 * np.pi, 48)
+            ring = centre + r * np.stack([np.cos(a), np.sin(a)], axis=1)
+            if all(f.contains(*p) for p in ring):
+                self.loop_r = float(r)
+                break
+
     def body(self, t: float) -> tuple[np.ndarray, float, float]:
+        f = self.floor
+        home = np.array([f.home[0], f.home[2]])
         u = t % WALK_PERIOD_S
         look = math.radians(15.0) * math.sin(2 * math.pi * t * 3.0 / WALK_PERIOD_S)
-        if u < _OUT_S:
-            d = WALK_OUT_M * _ease(u / _OUT_S)
-            return np.array([0.0, HEAD_HEIGHT_M, -d]), 0.0, look
+        out = self.far - home
+        yaw_out = math.atan2(-out[0], -out[1]) if np.linalg.norm(out) > 1e-9 else 0.0
         if u < _OUT_S + _BACK_S:
-            d = WALK_OUT_M * (1.0 - _ease((u - _OUT_S) / _BACK_S))
-            return np.array([0.0, HEAD_HEIGHT_M, -d]), 0.0, look
+            k = _ease(u / _OUT_S) if u < _OUT_S else 1.0 - _ease((u - _OUT_S) / _BACK_S)
+            x, z = home + k * out
+            return np.array([x, f.home[1], z]), yaw_out, look
         theta = 2.0 * math.pi * _ease((u - _OUT_S - _BACK_S) / _LOOP_S)
-        r = WALK_LOOP_RADIUS_M
-        # Circle centred at (r, 0) through the origin, walked counter-clockwise seen from above,
-        # facing along the path (starting toward -z).
-        x, z = r - r * math.cos(theta), -r * math.sin(theta)
-        return np.array([x, HEAD_HEIGHT_M, z]), -theta, look
+        r = self.loop_r
+        # Round the circle from home, counter-clockwise seen from above, facing along the path.
+        d = self.loop_dir
+        centre = home + r * d
+        start = math.atan2(-d[1], -d[0])
+        a = start - theta
+        x, z = centre + r * np.array([math.cos(a), math.sin(a)])
+        tangent = np.array([math.sin(a), -math.cos(a)])
+        yaw = math.atan2(-tangent[0], -tangent[1])
+        return np.array([x, f.home[1], z]), yaw, look
 
 
 class Orbit(MotionScript):
-    """Circling the room centre at 1.2 m, always facing the centre."""
+    """Circling home at the largest radius (up to 1.2 m) the floor allows away from the
+    object, always facing home's centre."""
 
     name = "orbit"
-    radius_m = 1.2
     period_s = 20.0
+
+    def __init__(self, sensors: int = 3, floor: Floor | None = None) -> None:
+        super().__init__(sensors)
+        self.floor = floor or Floor()
+        home = np.array([self.floor.home[0], self.floor.home[2]])
+        a = np.linspace(0, 2 * np.pi, 72)
+        self.radius_m = 0.1
+        for r in np.linspace(1.2, 0.1, 45):
+            ring = home + r * np.stack([np.sin(a), np.cos(a)], axis=1)
+            if all(self.floor.contains(*p) for p in ring):
+                self.radius_m = float(r)
+                break
 
     def body(self, t: float) -> tuple[np.ndarray, float, float]:
         a = 2 * math.pi * t / self.period_s
-        pos = np.array([self.radius_m * math.sin(a), HEAD_HEIGHT_M, self.radius_m * math.cos(a)])
+        hx, hy, hz = self.floor.home
+        pos = np.array([hx + self.radius_m * math.sin(a), hy, hz + self.radius_m * math.cos(a)])
         # Facing the centre: forward (-z body) must point along -pos, i.e. yaw = a.
         return pos, a, 0.0
+
+
+class Seated(MotionScript):
+    """A visitor at a desk: the head sways and leans within DESK reach (0.3 m) of home, looking
+    at the screen, while the hands work (apart, together, turning, the mode button)."""
+
+    name = "seated"
+    reach_m = 0.25
+
+    def __init__(self, sensors: int = 3, floor: Floor | None = None) -> None:
+        super().__init__(sensors)
+        self.floor = floor or Floor(x=(-0.3, 0.3), z=(-0.3, 0.3), home=(0.0, 1.17, 0.0),
+                                    seated=True)
+
+    def body(self, t: float) -> tuple[np.ndarray, float, float]:
+        w = 2 * math.pi * t / WALK_PERIOD_S
+        hx, hy, hz = self.floor.home
+        # a Lissajous sway: side to side twice, lean in and out three times a period
+        pos = np.array([hx + self.reach_m * math.sin(2 * w), hy + 0.04 * math.sin(5 * w),
+                        hz + 0.6 * self.reach_m * math.sin(3 * w)])
+        return pos, 0.0, math.radians(10.0) * math.sin(w)
 
 
 class CsvPlayback(MotionScript):
@@ -243,14 +342,16 @@ class Noisy(MotionScript):
         return Poses(pos, quat, p.buttons)
 
 
-SCRIPTS: dict[str, Callable[..., MotionScript]] = {"still": Still, "walk": Walk, "orbit": Orbit}
+SCRIPTS: dict[str, Callable[..., MotionScript]] = {"still": Still, "walk": Walk, "orbit": Orbit,
+                                                   "seated": Seated}
 
 
 def make_script(name: str, *, sensors: int = 3, seed: int = 0, noise_m: float = 0.0,
-                noise_deg: float = 0.0) -> MotionScript:
-    """A script by name (`still`, `walk`, `orbit`, or a path to a CSV file), with noise."""
+                noise_deg: float = 0.0, floor: Floor | None = None) -> MotionScript:
+    """A script by name (`still`, `walk`, `orbit`, `seated`, or a path to a CSV file), with
+    noise; the named scripts move on `floor` (default: a 3 m CAVE's)."""
     if name in SCRIPTS:
-        script = SCRIPTS[name](sensors)
+        script = SCRIPTS[name](sensors, floor)
     elif name.endswith(".csv") or Path(name).is_file():
         script = CsvPlayback(name, sensors)
     else:

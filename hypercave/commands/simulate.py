@@ -16,9 +16,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=6000, help="TCP port (MotionStar: 6000)")
     parser.add_argument("--rate", type=float, default=80.0,
                         help="measurement rate in Hz (20..144; the client may set it)")
-    parser.add_argument("--script", default="walk",
-                        help="motion: still, walk, orbit, or a CSV file "
-                             "(t,address,x,y,z,qw,qx,qy,qz[,buttons], room frame, metres)")
+    parser.add_argument("--script", default=None,
+                        help="motion: still, walk, orbit, seated, or a CSV file "
+                             "(t,address,x,y,z,qw,qx,qy,qz[,buttons], room frame, metres); "
+                             "default: seated at a desk, else walk")
+    parser.add_argument("--config", metavar="FILE",
+                        help="a server or client file: the visitor walks on its room's floor "
+                             "(default: the desk monitor, as `hypercave serve`)")
     parser.add_argument("--sensors", type=int, default=3,
                         help="sensors at FBB addresses 2.. (head, left hand, right hand, ...)")
     parser.add_argument("--seed", type=int, default=0, help="seed of noise and garbage bytes")
@@ -44,16 +48,20 @@ def run(args: argparse.Namespace) -> int:
     import asyncio
     import sys
 
+    from server.config import ConfigError, ServerConfig, load_config
     from simulators.chassis import SimulatedChassis
     from simulators.faults import FaultSchedule, parse_faults
     from simulators.motion import ScriptError, make_script
 
     try:
+        staging = (load_config(args.config) if args.config else ServerConfig()).staging()
+        floor = staging.floor()
+        args.script = args.script or ("seated" if floor.seated else "walk")
         script = make_script(args.script, sensors=args.sensors, seed=args.seed,
-                             noise_m=args.noise, noise_deg=args.noise_deg)
+                             noise_m=args.noise, noise_deg=args.noise_deg, floor=floor)
         faults = FaultSchedule(parse_faults(args.faults))
         transform = transmitter_transform(args.transmitter)
-    except (ScriptError, ValueError) as exc:  # FaultSpecError is a ValueError
+    except (ScriptError, ConfigError, ValueError) as exc:  # FaultSpecError: a ValueError
         print(f"simulate: {exc}", file=sys.stderr)
         return 2
     chassis = SimulatedChassis(script, rate_hz=args.rate, seed=args.seed, faults=faults,
@@ -72,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"simulated MotionStar on {args.host}:{port}: {chassis.sensors} sensors at "
               f"addresses 2..{chassis.sensors + 1}, script {args.script}, {chassis.rate_hz:g} Hz"
               f"; connect with: hypercave track --connect {args.host}:{port}", flush=True)
+        print(f"room: {staging.why}", flush=True)
         loop = asyncio.get_running_loop()
         end = None if args.duration is None else loop.time() + args.duration
         tty = sys.stderr.isatty()

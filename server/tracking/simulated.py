@@ -9,7 +9,7 @@ from collections.abc import AsyncIterator
 from server.tracking.counters import TrackerCounters
 from server.tracking.sample import Sample, SensorPose
 from simulators.chassis import FIRST_SENSOR_ADDRESS
-from simulators.motion import MotionScript, make_script
+from simulators.motion import Floor, MotionScript, make_script
 from simulators.schedule import Ticker
 
 
@@ -22,11 +22,15 @@ class SimulatedSource:
 
     def __init__(self, script: MotionScript | str = "walk", *, rate_hz: float = 80.0,
                  sensors: int = 3, seed: int = 0, noise_m: float = 0.0,
-                 noise_deg: float = 0.0) -> None:
-        if rate_hz <= 0:
-            raise ValueError("rate_hz must be > 0")
+                 noise_deg: float = 0.0, floor: Floor | None = None,
+                 time_scale: float = 1.0) -> None:
+        if rate_hz <= 0 or time_scale <= 0:
+            raise ValueError("rate_hz and time_scale must be > 0")
         self.script = make_script(script, sensors=sensors, seed=seed, noise_m=noise_m,
-                                  noise_deg=noise_deg) if isinstance(script, str) else script
+                                  noise_deg=noise_deg, floor=floor) \
+            if isinstance(script, str) else script
+        # script seconds per real second: a test walks a whole period in a fraction of it
+        self.time_scale = float(time_scale)
         self.rate_hz = float(rate_hz)
         self.counters = TrackerCounters()
         self._closing = False
@@ -52,7 +56,8 @@ class SimulatedSource:
         try:
             while not self._closing:
                 due = await ticker.wait()
-                sample = self.sample_at(due - start, self._sequence, time.monotonic())
+                sample = self.sample_at((due - start) * self.time_scale, self._sequence,
+                                        time.monotonic())
                 self._sequence = (self._sequence + 1) & 0xFFFF
                 self.counters.last_sequence = sample.sequence
                 self.counters.note_sample(sample.receive_time)

@@ -10,6 +10,7 @@ from protocol.motionstar import TrackerToRoom
 from protocol.motionstar.codes import TCP_PORT
 from server.tracking.counters import TrackerCounters
 from server.tracking.sample import Sample
+from simulators.motion import Floor
 
 
 class TrackerSource(Protocol):
@@ -40,14 +41,16 @@ def parse_host_port(text: str, default_port: int = TCP_PORT) -> tuple[str, int]:
 
 
 def open_source(spec: str, *, rate_hz: float = 80.0, sensors: int = 3, seed: int = 0,
-                noise_m: float = 0.0, transform: TrackerToRoom | None = None) -> TrackerSource:
-    """`sim`, `sim:walk|still|orbit|FILE.csv` -> SimulatedSource; `tcp://HOST:PORT` -> client."""
+                noise_m: float = 0.0, transform: TrackerToRoom | None = None,
+                floor: Floor | None = None) -> TrackerSource:
+    """`sim`, `sim:walk|still|orbit|seated|FILE.csv` -> SimulatedSource moving on `floor`
+    (plain `sim`: `seated` at a desk, else `walk`); `tcp://HOST:PORT` -> client."""
     if spec == "sim" or spec.startswith("sim:"):
         from server.tracking.simulated import SimulatedSource
 
-        script = spec[4:] or "walk"
+        script = spec[4:] or ("seated" if floor is not None and floor.seated else "walk")
         return SimulatedSource(script, rate_hz=rate_hz, sensors=sensors, seed=seed,
-                               noise_m=noise_m)
+                               noise_m=noise_m, floor=floor)
     if spec.startswith("tcp://"):
         from server.tracking.client import TrackerClient
 

@@ -17,9 +17,11 @@ def test_defaults_are_the_desk_monitor_on_loopback():
     name, width, height, ppm = cfg.largest_wall()
     assert (name, width, height) == ("desk", pytest.approx(0.6), pytest.approx(0.34))
     assert ppm == pytest.approx(max(1280 / 0.6, 720 / 0.34))
-    centre, size = cfg.placement()
-    assert centre == pytest.approx((0.0, 1.17, -0.6))  # the middle of the screen
-    assert size == pytest.approx(0.15 * 0.34)
+    staging = cfg.staging()
+    assert staging.kind == "desk"
+    assert staging.object_center_m == pytest.approx((0.0, 1.17, -0.6))  # the screen's middle
+    assert 2 * staging.object_radius_m < 0.34  # inside the screen's height
+    assert staging.home_m == pytest.approx((0.0, 1.17, 0.0))  # seated in front of it
     assert set(cfg.room()["walls"]) == {"desk"}
 
 
@@ -46,8 +48,11 @@ def test_the_clients_cave_file_gives_four_walls_and_a_room_centre():
     _, width, height, ppm = cfg.largest_wall()
     assert (width, height) == (pytest.approx(3.0), pytest.approx(3.0))
     assert ppm == pytest.approx(1920 / 3.0)  # [client] size is every wall's default
-    centre, _ = cfg.placement()
-    assert centre[1] == 1.5
+    staging = cfg.staging()
+    assert staging.kind == "cave"
+    # the farthest walk inside the walls, less the body's margin, reaches the antipode
+    assert 3.14159 * staging.radius_m == pytest.approx(2**0.5 * 1.25, rel=1e-6)
+    assert staging.object_center_m[2] < staging.home_m[2]  # in front, toward the front wall
 
 
 def test_a_server_file(tmp_path):
@@ -80,7 +85,9 @@ size = [1400, 1050]
         "3-sphere", "slice", "float16", 1.0)
     assert cfg.mapping == {"radius_m": 1.2, "home_m": (0.0, 1.7, 0.0)}
     assert cfg.largest_wall()[3] == pytest.approx(1400 / 3.0)
-    assert cfg.placement()[0] == (0, 1.5, 0)
+    staging = cfg.staging()  # the file's values win over the walls'
+    assert (staging.object_center_m, staging.home_m, staging.radius_m) == (
+        (0, 1.5, 0), (0, 1.7, 0), 1.2)
 
 
 @pytest.mark.parametrize(("body", "needle"), [

@@ -10,6 +10,7 @@ from protocol.motionstar.frames import matrix_from_quat
 from simulators.motion import (
     WALK_PERIOD_S,
     CsvPlayback,
+    Floor,
     ScriptError,
     make_script,
 )
@@ -21,23 +22,55 @@ def forward(q):
     return matrix_from_quat(q) @ np.array([0.0, 0.0, -1.0])
 
 
-def test_walk_goes_beyond_the_antipode_and_back_then_closes_a_loop():
-    walk = make_script("walk")
+def test_walk_reaches_the_farthest_corner_and_back_then_closes_a_loop():
+    floor = Floor()  # a 3 m CAVE less the body's margin, home at the centre
+    walk = make_script("walk", floor=floor)
     heads = np.array([walk.poses(t).positions_m[0] for t in T])
     start = heads[0]
+    assert start == pytest.approx(floor.home)
     dist = np.linalg.norm(heads - start, axis=1)
-    assert dist.max() >= 1.2 * math.pi * 0.95  # beyond pi*R for R = 0.95 m, with margin
-    # The out-and-back leg is a straight line along -z.
+    assert dist.max() == pytest.approx(math.hypot(1.25, 1.25))  # pi R for the room's R
+    # The out-and-back leg is a straight line at eye height.
     leg = heads[T < 8.0]
-    assert np.allclose(leg[:, 0], start[0]) and np.allclose(leg[:, 1], start[1])
+    assert np.allclose(leg[:, 1], start[1])
+    along = (walk.far - start[[0, 2]]) / np.linalg.norm(walk.far - start[[0, 2]])
+    off = leg[:, [0, 2]] - start[[0, 2]]
+    assert np.allclose(off[:, 0] * along[1] - off[:, 1] * along[0], 0)
     assert np.allclose(walk.poses(8.0).positions_m[0], start, atol=1e-9)
     # Then a closed loop: away from the line, and back at the start at the period.
     loop = heads[T >= 8.0]
-    assert np.abs(loop[:, 0]).max() > 1.5
+    assert np.linalg.norm(loop - start, axis=1).max() > 1.2  # the floor's half-width
     assert np.allclose(walk.poses(WALK_PERIOD_S).positions_m, walk.poses(0.0).positions_m)
     # Continuous: no step over 1/80 s is faster than a brisk walk (2.5 m/s).
     steps = np.linalg.norm(np.diff(heads, axis=0), axis=1)
     assert steps.max() < 2.5 / 80
+
+
+@pytest.mark.parametrize("name", ["walk", "orbit", "seated", "still"])
+@pytest.mark.parametrize("floor", [
+    Floor(),
+    Floor(x=(-1.25, 1.25), z=(-1.25, 1.25), keep_out_x=(-0.7, 0.7), keep_out_z=(-1.6, -0.2)),
+    Floor(x=(-1.0, 1.0), z=(-0.55, 1.2), home=(0.0, 1.6, 0.3)),
+    Floor(x=(-0.3, 0.3), z=(-0.3, 0.3), home=(0.0, 1.17, 0.0), seated=True),
+], ids=["cave", "cave-with-object", "screen", "desk"])
+def test_every_script_keeps_the_eyes_on_the_floor(name, floor):
+    script = make_script(name, floor=floor)
+    heads = np.array([script.poses(t).positions_m[0] for t in np.arange(0.0, 20.0, 1 / 40)])
+    assert np.all(heads[:, 0] >= floor.x[0] - 1e-9) and np.all(heads[:, 0] <= floor.x[1] + 1e-9)
+    assert np.all(heads[:, 2] >= floor.z[0] - 1e-9) and np.all(heads[:, 2] <= floor.z[1] + 1e-9)
+    assert all(floor.contains(h[0], h[2]) for h in heads)  # and out of the object's box
+
+
+def test_seated_sways_within_reach_and_the_hands_work():
+    floor = Floor(x=(-0.3, 0.3), z=(-0.3, 0.3), home=(0.0, 1.17, 0.0), seated=True)
+    seated = make_script("seated", floor=floor)
+    poses = [seated.poses(t) for t in T]
+    heads = np.array([p.positions_m[0] for p in poses])
+    off = heads - np.array(floor.home)
+    assert np.abs(off).max() <= 0.3 and np.abs(off[:, 0]).max() > 0.15  # a real lean
+    spread = np.array([np.linalg.norm(p.positions_m[1] - p.positions_m[2]) for p in poses])
+    assert spread.max() - spread.min() > 0.5
+    assert {int(p.buttons[2]) for p in poses} == {0, 1}
 
 
 def test_walk_hands_move_apart_and_together_and_turn():
