@@ -124,16 +124,20 @@ def off_axis(wall: Wall, eye: np.ndarray, near: float = 0.05,
     return proj, rot @ trans
 
 
-def eye_in_front(wall: Wall, eye: np.ndarray, min_distance: float = 0.05,
+def eye_in_front(wall: Wall, eye: np.ndarray, min_distance: float = 0.01,
                  ) -> tuple[np.ndarray, bool]:
     """`eye`, or its push along the wall's normal to `min_distance` in front of the wall when it
-    stands behind or on it (a simulated walk through a desk screen); and whether it was moved."""
+    is nearer than that (an off-axis frustum needs the eye off the plane); and whether the eye
+    stood behind the wall's plane (a walk through the screen: only then is it worth a caption).
+
+    An eye in front of the wall, however near, sees what a CAVE shows: the scene clipped at the
+    near plane, nothing else changed."""
     eye = np.asarray(eye, np.float64).reshape(3)
     _, _, vn = wall.basis()
     dist = float((eye - wall.corners()[0]) @ vn)
     if not np.isfinite(dist) or dist >= min_distance:
         return eye, False
-    return eye + (min_distance - dist) * vn, True
+    return eye + (min_distance - dist) * vn, dist < 0.0
 
 
 def wall_matrix(wall: Wall, eye: np.ndarray, near: float = 0.05, far: float = 100.0) -> np.ndarray:

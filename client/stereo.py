@@ -104,11 +104,11 @@ def compose_frame(renderer: Renderer, scene: ClientScene, wall: Wall, mode: str,
             fbo.clear(depth=1.0, viewport=p.viewport)
         fbo.color_mask = p.color_mask
         try:
-            # A head behind the wall (a simulated walk through a desk screen) is drawn from just
-            # in front of it, so the picture goes on, with a note saying so.
-            eye, moved = eye_in_front(wall, np.asarray(scene.eye(p.eye, separation)))
+            # A head behind the wall (it walked through the screen) is drawn from just in front
+            # of it, so the picture goes on, with a note saying so.
+            eye, behind = eye_in_front(wall, np.asarray(scene.eye(p.eye, separation)))
             renderer.draw_scene(scene, wall, eye, fbo, p.viewport)
-            if moved:
+            if behind:
                 fbo.color_mask = ALL
                 renderer.draw_text(fbo, p.viewport, [f"head behind wall {wall.name!r}: "
                                                      "drawn from its front"], "bottom-left")

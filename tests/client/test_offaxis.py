@@ -79,7 +79,17 @@ def test_eye_positions_follow_the_head_orientation():
 def test_an_eye_behind_the_wall_is_pushed_just_in_front_of_it():
     from client.offaxis import eye_in_front
 
-    eye, moved = eye_in_front(FRONT, np.array([0.3, 1.5, -2.0]), 0.05)
-    assert moved and np.allclose(eye, [0.3, 1.5, -1.45])  # the front wall is at z = -1.5
-    same, moved = eye_in_front(FRONT, np.array([0.3, 1.5, 0.2]), 0.05)
-    assert not moved and np.array_equal(same, [0.3, 1.5, 0.2])
+    eye, behind = eye_in_front(FRONT, np.array([0.3, 1.5, -2.0]), 0.05)
+    assert behind and np.allclose(eye, [0.3, 1.5, -1.45])  # the front wall is at z = -1.5
+    same, behind = eye_in_front(FRONT, np.array([0.3, 1.5, 0.2]), 0.05)
+    assert not behind and np.array_equal(same, [0.3, 1.5, 0.2])
+
+
+def test_an_eye_just_in_front_of_the_wall_is_not_called_behind_it():
+    from client.offaxis import eye_in_front
+
+    # 2 mm in front: nudged off the plane for the frustum, but it is not behind the wall
+    eye, behind = eye_in_front(FRONT, np.array([0.3, 1.5, -1.498]), 0.01)
+    assert not behind and np.allclose(eye, [0.3, 1.5, -1.49])
+    eye, behind = eye_in_front(FRONT, np.array([0.3, 1.5, -1.5]), 0.01)
+    assert not behind  # on the plane: the visitor's nose on the screen
