@@ -95,6 +95,18 @@ class Viewer:
         self._held = None  # a frame waiting for its swap (--sync servers)
         self._pending: tuple[int, float, float] | None = None  # frame id, arrival, decode ms
         self._last_status: tuple | None = None  # so the first update draws the status
+        self._caption: tuple[list[str], float] | None = None  # lines, shown until (perf s)
+
+    def show_caption(self, lines: list[str], seconds: float = 4.0) -> None:
+        """Show these lines at the top left of the picture for `seconds` (a scene's title and
+        where it comes from, as it starts). Safe to call from another thread."""
+        self._caption = (list(lines), time.perf_counter() + seconds)
+
+    @property
+    def caption(self) -> list[str] | None:
+        """The caption's lines while it shows, else None."""
+        c = self._caption
+        return c[0] if c is not None and time.perf_counter() < c[1] else None
 
     def start(self) -> Viewer:
         """Start the connection thread."""
@@ -150,6 +162,9 @@ class Viewer:
         compose_frame(self.renderer, self.scene, self.wall, self.mode, fbo, size,
                       self.settings.eye_separation, HELP_LINES if self.show_help else None,
                       self.set_draw_buffer)
+        caption = self.caption
+        if caption and not self.show_help:
+            self.renderer.draw_text(fbo, (0, 0, size[0], size[1]), caption, "top-left", 22)
         self._draw_start = t0
 
     def frame_presented(self) -> None:

@@ -8,6 +8,7 @@ import logging
 import sys
 import time
 import warnings
+from collections.abc import Callable
 
 from client.app import Viewer, ViewerSettings
 from client.controls import ControlState
@@ -75,8 +76,10 @@ def window_available() -> bool:
 
 def run_window(settings: ViewerSettings, fullscreen: bool = False, monitor: int = 0,
                frames: int = 0, screenshot: str | None = None,
-               timeout_s: float | None = None, out=None) -> int:
-    """Open the window and draw until it is closed (or `frames` were presented)."""
+               timeout_s: float | None = None, out=None,
+               on_viewer: Callable[[Viewer, Callable[[str], None]], None] | None = None) -> int:
+    """Open the window and draw until it is closed (or `frames` were presented).
+    `on_viewer(viewer, set_title)` is called once the viewer runs (the demo's captions)."""
     import glfw
     import moderngl
 
@@ -134,6 +137,9 @@ def run_window(settings: ViewerSettings, fullscreen: bool = False, monitor: int 
         screen = ctx.screen  # the default framebuffer; every pass sets its own viewport
         viewer = Viewer(ctx, settings).start()
         viewer.mode = mode
+        titles: list[str] = []  # asked for from any thread, set here (glfw: main thread only)
+        if on_viewer is not None:
+            on_viewer(viewer, titles.append)
         if mode == "quad-buffer":
             draw_buffer = _gl_function(glfw, "glDrawBuffer", None, ctypes.c_uint)
             viewer.set_draw_buffer = lambda name: draw_buffer(DRAW_BUFFERS[name])
@@ -185,6 +191,9 @@ def run_window(settings: ViewerSettings, fullscreen: bool = False, monitor: int 
         try:
             while not glfw.window_should_close(window):
                 glfw.poll_events()
+                if titles:
+                    glfw.set_window_title(window, titles.pop())
+                    titles.clear()
                 now = time.perf_counter()
                 if timeout_s is not None and now - start > timeout_s:
                     break

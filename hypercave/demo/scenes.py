@@ -13,16 +13,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 #: A virtual screen for the walking head: 4 m x 2.25 m (16:9), 6 m in front of the room origin,
-#: centred at head height. The walk goes 3.6 m along -z and loops 1 m to the side, so the head
-#: always stays in front of it; the object floats 1 m before it.
+#: centred at head height. It stages the scene as any room does (`server.room`): the walk stays
+#: on the floor in front of it, and the object floats between home and the screen, sized to
+#: its share of the view.
 DEMO_WALL = {
     "lower_left": [-2.0, 0.475, -6.0],
     "lower_right": [2.0, 0.475, -6.0],
     "upper_left": [-2.0, 2.725, -6.0],
 }
-OBJECT_CENTER_M = (0.0, 1.6, -5.0)
 DEMO_MAX_CELLS = 120_000
-OBJECT_SIZE_M = 0.3  # room metres per object unit: the tesseract [-1, 1]^4 is 0.6 m across
 
 
 @dataclass(frozen=True)
@@ -38,7 +37,6 @@ class Scene:
     slice_normal: tuple[float, float, float, float] | None = None
     slice_depth: tuple[float, float, float] | None = None  # (at_low, neutral, at_high)
     lit: bool = True  # 4D light (tetrahedral objects); the others are coloured by 4D depth
-    zoom: float = 1.0  # object size relative to OBJECT_SIZE_M (the objects differ in extent)
     tile_at_s: float = 1.0  # the moment of the walk the contact sheet shows
     steps: tuple[dict[str, Any], ...] = ()  # a parameter sweep: one server per step
 
@@ -56,20 +54,19 @@ SCENES: tuple[Scene, ...] = (
           "tesseract", mode="slice", slice_normal=(1.0, 1.0, 1.0, 1.0),
           slice_depth=(-0.95, 0.0, 0.95)),
     Scene("gaussian", "3D Gaussian graph w = exp(-|x|^2), hue by 4D depth", "Murata Fig. 8",
-          "gaussian", slice_normal=(0.0, 0.6, 0.0, 1.0), lit=False, zoom=0.45),
+          "gaussian", slice_normal=(0.0, 0.6, 0.0, 1.0), lit=False),
     Scene("complex", "Complex function 1/z, projection", "Murata Fig. 9", "complex",
-          lit=False, zoom=0.6),
+          lit=False),
     Scene("timeseries", "Time series: a walking figure sliced in time", "Murata Fig. 14",
-          "timeseries", mode="slice", slice_depth=(-0.6, 0.0, 0.6), zoom=2.2,
-          tile_at_s=0.3),
+          "timeseries", mode="slice", slice_depth=(-0.6, 0.0, 0.6), tile_at_s=0.3),
     Scene("superquadric", "Superquadric, 3-sphere (g = 2) to tesseract", "Hanson Fig. 6",
-          "superquadric", steps=({"g": 2.0}, {"g": 3.0}, {"g": 5.0}, {"g": 10.0}), zoom=1.2),
+          "superquadric", steps=({"g": 2.0}, {"g": 3.0}, {"g": 5.0}, {"g": 10.0})),
     Scene("steiner", "Steiner surface, thickened, 4D light", "Hanson Figs. 4, 8", "steiner",
-          zoom=2.0, tile_at_s=1.5),
+          tile_at_s=1.5),
     Scene("flat-torus", "Flat torus, thickened, 4D light", "Hanson Figs. 5, 9", "flat-torus",
-          zoom=1.0, tile_at_s=1.5),
+          tile_at_s=1.5),
     Scene("knotted-sphere", "Knotted sphere (spun trefoil), 4D light", "Hanson Fig. 10",
-          "knotted-sphere", zoom=1.3, tile_at_s=1.5),
+          "knotted-sphere", tile_at_s=1.5, slice_normal=(0.0, 1.0, 0.0, 0.0)),
 )
 
 
@@ -108,8 +105,7 @@ def server_config(scene: Scene, params: dict[str, Any], *, listen: str = "127.0.
     return ServerConfig(
         listen=listen, tracker=f"sim:{script}", rate_hz=rate_hz,
         object_name=scene.object_name, mode=scene.mode, params=dict(params),
-        slice_normal=scene.slice_normal, size_m=OBJECT_SIZE_M * scene.zoom,
-        center_m=OBJECT_CENTER_M,
+        slice_normal=scene.slice_normal,
         walls={"demo": {**DEMO_WALL, "size": [int(size[0]), int(size[1])]}},
         mapping=mapping, status_interval_s=0.5,
         # the tour draws on the CPU in this same process (llvmpipe, no GPU assumed): meshes of

@@ -29,6 +29,10 @@ from hypercave.demo.scenes import DEMO_WALL, Scene, Stop, plan, server_config
 FIRST_FRAME_TIMEOUT_S = 30.0
 
 
+#: How long a scene's title shows on the window as the scene starts (s).
+CAPTION_S = 4.0
+
+
 class DemoError(RuntimeError):
     """The demo could not run (no EGL, a server that does not answer); says what to do."""
 
@@ -358,13 +362,24 @@ def run_window_tour(scenes: list[Scene], duration_s: float | None, *,
     url = first.url
     listen = url.removeprefix("ws://")
     done = threading.Event()
+    started = threading.Event()
+    show: dict[str, Any] = {}  # the viewer's caption and the window's title, once it runs
+
+    def on_viewer(viewer: Any, set_title: Any) -> None:
+        show.update(viewer=viewer, set_title=set_title)
+        started.set()
 
     def tour() -> None:
         server = first
         index = 0
+        while not started.wait(0.05) and not done.is_set():
+            pass  # the scenes' clock starts with the window
         while True:
             stop = stops[index % len(stops)]
             print(f"demo: {stop.label} ({stop.scene.source})", file=out, flush=True)
+            if show:  # the scene's title and its paper figure, as the contact sheet labels it
+                show["viewer"].show_caption([stop.label, stop.scene.source], CAPTION_S)
+                show["set_title"](f"hypercave demo: {stop.label} ({stop.scene.source})")
             if done.wait(stop.seconds):
                 break
             index += 1
@@ -378,7 +393,7 @@ def run_window_tour(scenes: list[Scene], duration_s: float | None, *,
     thread.start()
     settings = ViewerSettings(server=url, wall=demo_wall(), size=size, name="demo-window")
     try:
-        return run_window(settings, timeout_s=duration_s, out=out)
+        return run_window(settings, timeout_s=duration_s, out=out, on_viewer=on_viewer)
     except ClientError as exc:
         raise DemoError(f"{exc}; run `hypercave demo --headless` for pictures instead") from exc
     finally:

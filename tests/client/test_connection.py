@@ -160,3 +160,22 @@ async def test_sync_server_frames_are_presented_on_their_swap(viewer):
         assert v.scene.frame_id <= max(s.frame_id for s in server.stats) + 5
     finally:
         await server.stop()
+
+
+async def test_a_caption_shows_for_its_seconds_then_goes(viewer):
+    server = TinyDisplayServer(rate_hz=100)
+    await server.start()
+    try:
+        v, off = viewer(server.url)
+        await pump(v, off, lambda v: v.presented >= 2)
+        v.show_caption(["Tesseract", "Murata Fig. 7"], seconds=0.4)
+        shown = await pump(v, off, lambda v: v.presented >= 4)
+        # white letters on a panel at the top left, where the picture is black without it
+        assert (shown[:30, :60].min(axis=2) > 200).sum() > 10
+        assert v.caption == ["Tesseract", "Murata Fig. 7"]
+        await asyncio.sleep(0.45)
+        gone = await pump(v, off, lambda v: v.presented >= 7)
+        assert v.caption is None
+        assert (gone[:30].max(axis=2) == 0).all()
+    finally:
+        await server.stop()
