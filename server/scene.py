@@ -74,6 +74,22 @@ class SceneError(GeometryError):
     """The scene cannot show what was asked (unknown object, bad level-of-detail settings)."""
 
 
+def _presentation_turn(yaw_deg: float, pitch_deg: float) -> np.ndarray:
+    """A turn about the room's +y by yaw, after one about +x by pitch."""
+    y, p = math.radians(yaw_deg), math.radians(pitch_deg)
+    turn_y = np.array([[math.cos(y), 0.0, math.sin(y)], [0.0, 1.0, 0.0],
+                       [-math.sin(y), 0.0, math.cos(y)]])
+    turn_x = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(p), -math.sin(p)],
+                       [0.0, math.sin(p), math.cos(p)]])
+    return turn_y @ turn_x
+
+
+#: The 3D image is shown turned a little, as in the papers' figures: seen straight on, the
+#: tesseract's projection is a flat square in a square; turned, a cube within a cube with
+#: depth (Murata Fig. 7). The hands' rotation3 turns it further.
+PRESENTATION_TURN = _presentation_turn(-30.0, 20.0)
+
+
 @dataclass
 class SceneConfig:
     """What the scene shows and how it trades detail for speed."""
@@ -320,9 +336,11 @@ class Scene:
         return cfg.object_radius_m / extent
 
     def room_transform(self, view: View4) -> np.ndarray:
-        """Object-local image coordinates -> room metres: centre + unit * scale * rotation3."""
+        """Object-local image coordinates -> room metres: centre + unit * scale * rotation3
+        * the presentation turn."""
         m = np.eye(4)
-        m[:3, :3] = (self.unit_m(view.mode) * float(view.scale)) * np.asarray(view.rotation3)
+        m[:3, :3] = (self.unit_m(view.mode) * float(view.scale)) * (
+            np.asarray(view.rotation3) @ PRESENTATION_TURN)
         m[:3, 3] = self.config.center_m
         return m
 

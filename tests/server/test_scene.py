@@ -15,7 +15,7 @@ from server.fourd.slicing import slice_mesh
 from server.fourd.transforms import rotation
 from server.fourd.view import View4
 from server.mapping.output import MappingOutput
-from server.scene import QUICK_CELLS, Scene, SceneConfig, SceneError
+from server.scene import PRESENTATION_TURN, QUICK_CELLS, Scene, SceneConfig, SceneError
 
 
 def random_frame(seed: int) -> np.ndarray:
@@ -151,7 +151,7 @@ def test_a_3d_only_change_is_a_transform_and_no_geometry():
     for obj in turned.objects:
         assert obj.positions is None and not obj.scalars
         expected = np.eye(4)
-        expected[:3, :3] = 0.1 * 2.0 * r3
+        expected[:3, :3] = 0.1 * 2.0 * r3 @ PRESENTATION_TURN  # shown turned, as the papers
         expected[:3, 3] = (0.0, 1.2, -0.5)
         np.testing.assert_allclose(obj.transform, expected)
     assert scene.stats.transform_only == 1 and scene.stats.recomputed == 1
