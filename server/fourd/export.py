@@ -11,9 +11,11 @@ gets the common `v x y z r g b` colour extension (clipped).
 Light (`export_object(..., light=LightingParams)`, `hypercave export --light 4d|3d|none`):
 '4d' lights the object in 4D before projecting (its 3-manifold parts, thickened first where the
 object has none) or lights each section vertex with the 4D normal interpolated to the cut
-point; '3d' projects (or slices) first and lights the 3D result with 3D light (the bare surface
-of a tube, the paper's comparison). The camera is the 4D eye (projection) or the 4D eye of the
-default view, (0, 0, 0, 4) in the slice's frame (slices).
+point (the normals are the scene's, `normals.lit_part`: exact where the object has a closed
+form, the tesseract's cubes flat, else averaged); '3d' projects (or slices) first and lights
+the 3D result with 3D light (the bare surface of a tube, the paper's comparison). The camera
+is the 4D eye (projection) or the 4D eye of the default view, (0, 0, 0, 4) in the slice's frame
+(slices).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 
 from server.fourd.lighting import INTENSITY, LightingParams, light_mesh3, light_mesh4, shade
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
-from server.fourd.normals import mesh_normals
+from server.fourd.normals import lit_part, mesh_normals
 from server.fourd.projection import project
 from server.fourd.refine import ImplicitFunction, moved_implicit, refine_section
 from server.fourd.shapes import build, build_for_error
@@ -263,6 +265,9 @@ def export_object(name: str, params: dict, mode: str, *, normal: np.ndarray | No
     meshes = dict(shape.meshes)
     if mode_light == "3d" and shape.surface is not None:
         meshes = {"surface": shape.surface}  # the paper's comparison lights the bare surface
+    elif mode_light == "4d":  # the scene's normals (`lit_part`), carried through the rotation
+        meshes = {k: lit_part(shape, k)[0] if m.kind == "tetrahedra" else m
+                  for k, m in meshes.items()}
     parts = {k: transform_mesh(m, transform) if transform else m for k, m in meshes.items()}
     out: list[Mesh3] = []
     if mode == "project":

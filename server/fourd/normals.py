@@ -7,6 +7,10 @@ oriented consistently (neighbours induce opposite orientations on their shared f
 connected piece is then turned outward (positive enclosed volume), so that averaged normals
 never cancel and point outward where there is an outside.
 
+Which of them lights a shape's part is `lit_part`'s choice, the one place the scene and the
+export ask: the closed form where the shape has one, flat facets for a polytope, the average only
+otherwise.
+
 One convention: `cross4` is the geometry core's `transforms.cross4` (X . y = det[a; b; c; y]),
 and "outward" means cross4(p1-p0, p2-p0, p3-p0) points out of the object, the winding every
 registry mesh already has (so `orient_cells` leaves those meshes as they are). Triangle meshes
@@ -16,11 +20,15 @@ in 3D get the same treatment (the 3D comparison lighting uses it).
 from __future__ import annotations
 
 import weakref
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
 from server.fourd.transforms import cross4
+
+if TYPE_CHECKING:  # annotations only: the shapes package imports this module
+    from server.fourd.shapes.base import Shape
 
 _TINY = 1e-300
 
@@ -289,6 +297,67 @@ def mesh_normals(mesh: Mesh4 | Mesh3, orient: bool = True) -> np.ndarray:
     normals = vertex_normals(mesh.vertices, mesh.cells, orient=orient)
     _CACHE[mesh] = (orient, normals)
     return normals
+
+
+def lit_part(shape: Shape, part_name: str) -> tuple[Mesh4, np.ndarray]:
+    """The part as 4D light shades it, carrying its unit normals, and those normals."""
+    mesh = shape.meshes[part_name]
+    if mesh.cell_size != 4:
+        raise GeometryError(f"part {part_name!r} of {shape.name} has {mesh.kind}: 4D light needs "
+                            "tetrahedra (thicken it first: server.fourd.thicken.thicken)")
+    # Facets and the implicit describe the primary part (the polytope, the smooth 3-manifold).
+    primary = part_name == next(iter(shape.meshes))
+    if primary and shape.facets is not None:
+        # flat facets: an average over a polytope's ridge would lean with the triangulation, so
+        # each facet gets its own exact normal, on vertices split per facet
+        lit = _split_facets(mesh, shape.facets)
+        return lit, lit.normals
+    if mesh.normals is not None:  # built exact (the 3-sphere's, a tube's Eq. 7): kept
+        return mesh, mesh_normals(mesh)
+    normals = None
+    # the gradient of an analytic implicit (superquadric, Gaussian graph) is the closed form; a
+    # finite-difference one (a user's field) is not, and the average stays
+    if primary and shape.implicit is not None and getattr(shape.implicit, "analytic", False):
+        gradient = np.asarray(shape.implicit(mesh.vertices)[1], dtype=float)
+        normals = normalize(gradient)
+        # a critical point (the gradient vanishes) has no closed form: the average there
+        flat = ~np.any(normals != 0.0, axis=1)
+        if flat.any():
+            normals[flat] = mesh_normals(mesh)[flat]
+    if normals is None:
+        normals = mesh_normals(mesh)
+    return Mesh4(mesh.vertices, mesh.cells, mesh.scalars, normals, mesh.name), normals
+
+
+def _split_facets(mesh: Mesh4, facets: np.ndarray) -> Mesh4:
+    """The mesh with every vertex copied once per facet using it, each copy carrying its facet's
+    unit normal (the sum of the facet's cell normals: exact for a flat facet)."""
+    facets = np.asarray(facets)
+    m, nv = len(mesh.cells), len(mesh.vertices)
+    if facets.shape != (m,) or not np.issubdtype(facets.dtype, np.integer) or (
+            m and facets.min() < 0):
+        raise GeometryError(f"{mesh.name!r}: facets must be {m} non-negative integers, one per "
+                            f"tetrahedron, got shape {facets.shape} of {facets.dtype}")
+    facets = facets.astype(np.int64)
+    n_facets = int(facets.max()) + 1 if m else 0
+    key = facets[:, None] * nv + mesh.cells  # one key per (facet, vertex) pair
+    if n_facets * nv <= 16 * key.size:  # few facets (a polytope): a scatter table, no sort
+        used = np.zeros(n_facets * nv, dtype=bool)
+        used[key] = True
+        keys = np.flatnonzero(used)
+        number = np.cumsum(used) - 1
+        cells = number[key]
+    else:
+        keys, inverse = np.unique(key, return_inverse=True)
+        cells = inverse.reshape(key.shape)
+    # copies come facet by facet in the original vertex order, so every copy of an edge runs
+    # the same way and the cut points of neighbouring facets' slices coincide bit for bit
+    source, facet_of = keys % nv, keys // nv
+    n = cell_normals(mesh.vertices, mesh.cells)
+    total = np.stack([np.bincount(facets, n[:, i], minlength=n_facets) for i in range(4)], axis=1)
+    normals = normalize(total)[facet_of]
+    scalars = {k: s[source] for k, s in mesh.scalars.items()}
+    return Mesh4(mesh.vertices[source], cells, scalars, normals, mesh.name)
 
 
 def double_cover(mesh: Mesh4 | Mesh3) -> Mesh4 | Mesh3:

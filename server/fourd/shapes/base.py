@@ -38,6 +38,9 @@ class Shape:
     # that surface's largest turn of the normal plane along an edge (radians): the tubes'
     # estimate counts it (`tube.tube_error`)
     normal_turn: float = 0.0
+    # a polytope's facet (boundary cell) of each tetrahedron of the primary part: 4D light
+    # shades each facet flat with its own normal (`normals.lit_part`); None where it is smooth
+    facets: np.ndarray | None = None
 
     @property
     def primary(self) -> Mesh4:

@@ -92,11 +92,13 @@ def test_export_light_on_tubes_and_the_tesseract(tmp_path):
     assert main(["export", "--object", "tesseract", "--light", "4d", "--light-dir", "0,0,0,1",
                  "--specular", "0", "-o", str(cube)]) == 0
     verts, faces, edges = read_ply_back(cube)
-    # the faces and edges are drawn (16 vertices each), lit by the solid's averaged normals on
-    # the same vertices: the corners at w = -1 face away from L = w, those at w = +1 toward it
-    assert len(edges) == 32 and len(verts) == 32
-    w = np.tile(build("tesseract").primary.vertices[:, 3], 2)
-    assert np.all(verts["intensity"][w < 0] == 0) and verts["intensity"][w > 0].min() > 0.2
+    # the 8 cubes are drawn flat (8 vertices each, its own): only the cube w = +1 faces L = w,
+    # fully (intensity 1 on all its corners); the others are at right angles or face away
+    assert len(verts) == 64 and len(edges) == 0
+    assert np.sort(verts["intensity"]).tolist() == [0.0] * 56 + [1.0] * 8
+    lit = np.stack([verts["x"], verts["y"], verts["z"]], axis=1)[verts["intensity"] == 1]
+    # that cube projects from the default eye (0, 0, 0, 4) to [-4/3, 4/3]^3
+    assert np.allclose(np.abs(lit), 4 / 3)
 
 
 def test_export_light_options_are_checked(tmp_path, capsys):
