@@ -48,6 +48,11 @@ pixel size, `[render]` is the client's and ignored here).
     [mapping]
     radius_m = 0.955
     home_m = [0.0, 1.6, 0.0]
+    projection_hands = "eye_distance"  # or "scale": hands apart, the 3D object bigger (Fig. 16)
+    mode_button_sensor = "right"    # whose buttons switch: right, left, head, any, or an address
+    mode_button_mask = 0x01         # its button 1 toggles projection / slice
+    freeze_button_sensor = "right"
+    freeze_button_mask = 0x02       # button 2 freezes the view
 
     [mapping.slice_depth]           # hand distance -> depth (also eye_distance, scale)
     at_low = -2.0                   # hands together (low_m, default 0.15 m)
@@ -106,6 +111,10 @@ _WALL_KEYS = {"lower_left", "lower_right", "upper_left", "size", "monitor", "ful
 _MAPPING_SCALARS = {"radius_m", "hold_s", "ease_s", "max_speed_mps", "ipd_m", "lead_s",
                     "head", "left", "right"}
 _MAPPING_VECTORS = {"home_m", "transmitter_m", "eye_offset_m"}
+# Named choices: what the hand distance sets in projection, whose buttons switch the mode and
+# freeze (checked here so the error names the file and key, as for every other key).
+_MAPPING_CHOICES = {"projection_hands", "mode_button_sensor", "freeze_button_sensor"}
+_MAPPING_MASKS = {"mode_button_mask", "freeze_button_mask"}
 # Hand distance -> eye distance / 3D scale / slice depth, as [mapping.slice_depth] tables.
 _MAPPING_TABLES = {"eye_distance", "scale", "slice_depth"}
 _DISTANCE_MAP_KEYS = {"at_low", "neutral", "at_high", "low_m", "neutral_m", "high_m",
@@ -320,6 +329,25 @@ def _distance_map(value: Any, where: str) -> Any:
         raise ConfigError(f"{where}: {exc}") from None
 
 
+def _projection_hands(value: Any, where: str) -> str:
+    """[mapping] projection_hands: "eye_distance" (Murata Table 3) or "scale" (Fig. 16)."""
+    # `hypercave map --hands` spells it eye-distance; the file takes either spelling.
+    choice = value.replace("-", "_") if isinstance(value, str) else value
+    if choice not in ("eye_distance", "scale"):
+        raise ConfigError(f"{where} must be \"eye_distance\" (hands apart: the 4D eye nearer) "
+                          f"or \"scale\" (hands apart: the 3D object bigger), got {value!r}")
+    return choice
+
+
+def _button_sensor(value: Any, where: str) -> str | int:
+    """[mapping] mode_button_sensor / freeze_button_sensor: a role, "any", or an address."""
+    if value in ("right", "left", "head", "any") or (
+            type(value) is int and value >= 0):
+        return value
+    raise ConfigError(f"{where} must be \"right\", \"left\", \"head\", \"any\" or a sensor's "
+                      f"FBB address, got {value!r}")
+
+
 def _normal4(value: Any, where: str) -> tuple[float, float, float, float]:
     if not _finite_list(value, 4) or math.hypot(*value) < 1e-9:
         raise ConfigError(f"{where} must be a list of 4 finite numbers, not all 0, got {value!r}")
@@ -529,11 +557,20 @@ def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerCon
             cfg.walls[name] = {**corners, "size": list(size)}
 
     mapping = _table(data, "mapping", src)
-    _check_keys(mapping, _MAPPING_SCALARS | _MAPPING_VECTORS | _MAPPING_TABLES,
-                f"{src} [mapping]")
+    _check_keys(mapping, _MAPPING_SCALARS | _MAPPING_VECTORS | _MAPPING_TABLES
+                | _MAPPING_CHOICES | _MAPPING_MASKS, f"{src} [mapping]")
     for key, value in mapping.items():
         where = f"{src} [mapping] {key}"
-        if key in _MAPPING_TABLES:
+        if key == "projection_hands":
+            cfg.mapping[key] = _projection_hands(value, where)
+        elif key in _MAPPING_CHOICES:
+            cfg.mapping[key] = _button_sensor(value, where)
+        elif key in _MAPPING_MASKS:
+            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 0xFFFF:
+                raise ConfigError(f"{where} must be an integer 0..0xFFFF (the button bits, "
+                                  f"e.g. 0x01 for button 1, 0 for none), got {value!r}")
+            cfg.mapping[key] = value
+        elif key in _MAPPING_TABLES:
             cfg.mapping[key] = _distance_map(value, f"{src} [mapping.{key}]")
         elif key in _MAPPING_VECTORS:
             cfg.mapping[key] = tuple(_vec3(value, where))

@@ -22,6 +22,25 @@ TRANSMITTER_M: tuple[float, float, float] = tuple(
     float(v) for v in TrackerToRoom().translation_m)  # type: ignore[assignment]
 
 
+# Whose buttons a button switch reads: a role sensor, any sensor (a wand too), or an address.
+BUTTON_SENSORS = ("right", "left", "head", "any")
+# How the hand distance may be read in projection (Murata Table 3: the 4D eye distance; Fig. 16:
+# the 3D scale).
+PROJECTION_HANDS = ("eye_distance", "scale")
+
+
+def _button_sensor_ok(value: object) -> bool:
+    """Whether `value` names a button sensor: one of BUTTON_SENSORS or an address >= 0."""
+    if isinstance(value, str):
+        return value in BUTTON_SENSORS
+    return type(value) is int and value >= 0
+
+
+def _mask_ok(value: object) -> bool:
+    """Whether `value` is a button mask: bits of the chassis' 16-bit button word."""
+    return type(value) is int and 0 <= value <= 0xFFFF
+
+
 def _eye_distance_map() -> DistanceMap:
     # hands apart = object bigger = eye closer, as with the scale; View4's default 4 in between
     return DistanceMap(at_low=8.0, neutral=4.0, at_high=2.5)
@@ -44,7 +63,11 @@ class MappingConfig:
       reaches the antipode and 6 m comes back.
     home_m: the room point that maps to (0, 0, 0, R); the floor centre at head height.
     head / left / right: FBB addresses of the three sensors.
-    projection_hands: what the hand distance sets in projection mode.
+    projection_hands: what the hand distance sets in projection mode: "eye_distance" (Murata
+      Table 3) or "scale" (the 3D scale, Murata Fig. 16).
+    mode_button_sensor / freeze_button_sensor: whose buttons the mode and freeze switches read:
+      "right" (the right hand, as the guides document), "left", "head", "any" (every sensor's,
+      a wand's too), or a sensor's FBB address; the masks say which of its bits.
     transmitter_m, full_scale_m: a pose farther than full scale from the transmitter is rejected
       (the transmitter where the tracking client's default TrackerToRoom puts it; configure
       both together).
@@ -71,6 +94,8 @@ class MappingConfig:
     min_hand_separation_m: float = 0.03  # closer than this the hand line has no direction
     mode_button_mask: int = 0x01  # a press (rising edge) of these bits toggles the mode
     freeze_button_mask: int = 0x02  # a press toggles freeze
+    mode_button_sensor: str | int = "right"
+    freeze_button_sensor: str | int = "right"
     transmitter_m: tuple[float, float, float] = TRANSMITTER_M
     full_scale_m: float = FULL_SCALE_M
     max_speed_mps: float | None = 20.0
@@ -98,9 +123,17 @@ class MappingConfig:
             problems.append(f"home_m must be 3 finite numbers, got {self.home_m}")
         if self.mode not in ("projection", "slice"):
             problems.append(f"mode must be projection or slice, got {self.mode!r}")
-        if self.projection_hands not in ("eye_distance", "scale"):
+        if self.projection_hands not in PROJECTION_HANDS:
             problems.append(f"projection_hands must be eye_distance or scale, "
                             f"got {self.projection_hands!r}")
+        for name in ("mode_button_sensor", "freeze_button_sensor"):
+            if not _button_sensor_ok(getattr(self, name)):
+                problems.append(f"{name} must be one of {', '.join(BUTTON_SENSORS)} or a "
+                                f"sensor address >= 0, got {getattr(self, name)!r}")
+        for name in ("mode_button_mask", "freeze_button_mask"):
+            if not _mask_ok(getattr(self, name)):
+                problems.append(f"{name} must be an integer 0..0xFFFF (button bits), "
+                                f"got {getattr(self, name)!r}")
         if len({self.head, self.left, self.right}) != 3:
             problems.append(f"head, left and right need three different addresses, got "
                             f"{self.head}, {self.left}, {self.right}")

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from protocol.display import ROTATION6_PLANES
+from protocol.display import LIGHTING_MODES, ROTATION6_PLANES
 from server.fourd.transforms import rotation
 
 PLANES = ROTATION6_PLANES
@@ -26,6 +26,10 @@ MODES = ("projection", "slice")
 DRAW_MODES = ("polygon", "wireframe")
 # The viewer's keyboard says "solid" for polygon mode.
 DRAW_SYNONYMS = {"solid": "polygon", "polygons": "polygon", "lines": "wireframe"}
+# The lighting names the viewer's L key steps through (off, diffuse, specular, shadows, 3d).
+# Any other non-empty name is passed on too, so a newer scene can add modes without a new
+# mapper; the scene decides what an unknown one draws.
+LIGHTING = LIGHTING_MODES
 # The object names of the geometry core; "next" and "previous" step through them.
 OBJECTS = ("tesseract", "3-sphere", "superquadric", "gaussian", "complex", "timeseries",
            "steiner", "flat-torus", "knotted-sphere")
@@ -49,7 +53,8 @@ class Control:
       mode      `value` projection | slice | toggle
       draw      `value` polygon | wireframe | toggle (solid is read as polygon)
       object    `value` the scene object's name, or next | previous (through OBJECTS)
-      lighting  `value` passed on to the scene as it is (diffuse, specular, shadows, off, ...)
+      lighting  `value` passed on to the scene as it is (LIGHTING: off, diffuse, specular,
+                shadows, 3d; any other non-empty name too)
       freeze    `value` on | off | toggle (the tracked view holds while frozen)
       reset     back to the identity object transform and keyboard scale 1
     """
@@ -123,8 +128,9 @@ def controls_from_display(message: Any) -> list[Control]:
     """The Controls in one display-protocol `control` message (or a map with its fields).
 
     Fields (absent or None = unchanged): rotation6 six increments in radians in the planes
-    xy xz xw yz yw zw, translation a 4D increment, scale the absolute keyboard scale, mode,
-    object, draw_mode, lighting. Raises ControlError naming the field that is wrong.
+    xy xz xw yz yw zw, translation a 4D increment, scale the absolute keyboard scale, mode
+    (projection, slice, or toggle: the mapper flips the mode it holds), object, draw_mode,
+    lighting. Raises ControlError naming the field that is wrong.
     """
     def get(name: str) -> Any:
         if isinstance(message, Mapping):

@@ -22,7 +22,7 @@ import numpy as np
 
 from server.fourd.view import View4
 from server.mapping.config import MappingConfig
-from server.mapping.controls import Control, ObjectTransform
+from server.mapping.controls import LIGHTING, Control, ObjectTransform
 from server.mapping.filters import PositionFilter
 from server.mapping.hands import hand_angles, rotation_from_angles, wrap_angle
 from server.mapping.output import MappingOutput, MappingStats
@@ -140,7 +140,19 @@ class Mapper:
         self._half_ipd = 0.5 * cfg.ipd_m
         offset = tuple(float(v) for v in cfg.eye_offset_m)
         self._eye_offset = offset if any(offset) else None
+        # The address whose buttons each switch reads (None: every sensor's), resolved once so
+        # the per-sample loop compares integers.
+        self._mode_from = self._button_address(cfg.mode_button_sensor)
+        self._freeze_from = self._button_address(cfg.freeze_button_sensor)
         self.reset()
+
+    def _button_address(self, sensor: str | int) -> int | None:
+        """The FBB address a button switch reads (a role's, or as given); None for "any"."""
+        cfg = self.config
+        if sensor == "any":
+            return None
+        roles = {"head": cfg.head, "left": cfg.left, "right": cfg.right}
+        return roles[sensor] if isinstance(sensor, str) else int(sensor)
 
     # ----------------------------------------------------------------- state
     def reset(self) -> None:
@@ -157,7 +169,8 @@ class Mapper:
         self.object_name = cfg.object_name
         self.draw_mode = cfg.draw_mode
         self.lighting = cfg.lighting
-        self._buttons = 0
+        self._mode_buttons = 0  # the bits the mode switch last read, for rising edges
+        self._freeze_buttons = 0
         self._time = 0.0
         self._sequence = -1
         # head channel: effective displacement from home, the target (live or neutral), the ramp
@@ -194,23 +207,33 @@ class Mapper:
         self._time = t
         self._sequence = int(sample.sequence)
         self.stats.samples += 1
-        buttons = 0
+        mode_from, freeze_from = self._mode_from, self._freeze_from
+        mode_bits = freeze_bits = 0
         seen = []
         for pose in sample.sensors:
-            track = self._tracks.get(pose.address)
+            address = pose.address
+            track = self._tracks.get(address)
             if track is None:
                 # not a role sensor (a wand, a spare): only its buttons count
-                if type(pose.buttons) is int:
-                    buttons |= pose.buttons
-                continue
-            if track in seen:
-                continue  # a repeated address: the first record of a sample wins
-            seen.append(track)
-            if self._accept(track, pose, t):
-                buttons |= track.buttons
+                if type(pose.buttons) is not int:
+                    continue
+                buttons = pose.buttons
+            else:
+                if track in seen:
+                    continue  # a repeated address: the first record of a sample wins
+                seen.append(track)
+                if not self._accept(track, pose, t):
+                    continue
+                buttons = track.buttons
+            # Each switch reads only its own sensor (the right hand by default), so a button
+            # on the other hand, the head or a wand does not switch the mode unless configured.
+            if mode_from is None or address == mode_from:
+                mode_bits |= buttons
+            if freeze_from is None or address == freeze_from:
+                freeze_bits |= buttons
         if len(seen) < 3:
             self.stats.missing += 3 - len(seen)
-        self._press(buttons)
+        self._press(mode_bits, freeze_bits)
         if not self.frozen:
             self._update_head(t)
             self._update_hands(t)
@@ -274,13 +297,15 @@ class Mapper:
             track.pos = (px, py, pz)
         return True
 
-    def _press(self, buttons: int) -> None:
+    def _press(self, mode_bits: int, freeze_bits: int) -> None:
+        """Toggle mode / freeze on a press (a rising edge) of their bits on their sensors."""
         cfg = self.config
-        pressed = buttons & ~self._buttons
-        self._buttons = buttons
-        if pressed & cfg.mode_button_mask:
+        mode_pressed = mode_bits & ~self._mode_buttons
+        freeze_pressed = freeze_bits & ~self._freeze_buttons
+        self._mode_buttons, self._freeze_buttons = mode_bits, freeze_bits
+        if mode_pressed & cfg.mode_button_mask:
             self._set_mode("slice" if self.mode == "projection" else "projection")
-        if pressed & cfg.freeze_button_mask:
+        if freeze_pressed & cfg.freeze_button_mask:
             self._set_frozen(not self.frozen)
 
     # ----------------------------------------------------------------- head
@@ -448,7 +473,11 @@ class Mapper:
         elif kind == "object":
             self.object_name = self._object_choice(control.value)
         elif kind == "lighting":
-            self.lighting = control.value
+            value = control.value
+            if value == "next":  # the L key: the next of the light modes, from the one held
+                held = self.lighting if self.lighting in LIGHTING else LIGHTING[0]
+                value = LIGHTING[(LIGHTING.index(held) + 1) % len(LIGHTING)]
+            self.lighting = value
         elif kind == "freeze":
             self._set_frozen({"on": True, "off": False}.get(control.value, not self.frozen))
 

@@ -115,6 +115,58 @@ def test_bad_files_name_the_key(tmp_path, body, needle):
     assert needle in str(exc.value) and str(path) in str(exc.value)
 
 
+def test_hands_and_buttons_of_the_mapping_table_reach_the_mapper(tmp_path):
+    from server.app import mapping_config
+
+    path = tmp_path / "hands.toml"
+    path.write_text('[mapping]\nprojection_hands = "scale"\nmode_button_sensor = "left"\n'
+                    'mode_button_mask = 0x04\nfreeze_button_sensor = 5\n'
+                    'freeze_button_mask = 0\n[mapping.scale]\nat_low = 0.5\nneutral = 1.0\n'
+                    'at_high = 2.0\n')
+    mapping = mapping_config(load_config(path))
+    assert mapping.projection_hands == "scale"
+    assert (mapping.mode_button_sensor, mapping.mode_button_mask) == ("left", 4)
+    assert (mapping.freeze_button_sensor, mapping.freeze_button_mask) == (5, 0)
+    assert mapping.scale.at_high == 2.0
+    # hypercave map --hands spells it eye-distance: the file takes it too
+    path.write_text('[mapping]\nprojection_hands = "eye-distance"\n')
+    assert mapping_config(load_config(path)).projection_hands == "eye_distance"
+    default = mapping_config(ServerConfig())
+    assert (default.projection_hands, default.mode_button_sensor,
+            default.freeze_button_sensor) == ("eye_distance", "right", "right")
+
+
+@pytest.mark.parametrize("body", [
+    "projection_hands = 'bigger'", "projection_hands = 1", "mode_button_sensor = 'wand'",
+    "mode_button_sensor = -1", "freeze_button_sensor = true", "mode_button_mask = -1",
+    "freeze_button_mask = 0x10000", "mode_button_mask = 1.5",
+])
+def test_bad_hands_and_buttons_name_the_key(tmp_path, body):
+    path = tmp_path / "bad.toml"
+    path.write_text(f"[mapping]\n{body}\n")
+    with pytest.raises(ConfigError) as exc:
+        load_config(path)
+    key = body.split(" =")[0]
+    assert f"{path} [mapping] {key}" in str(exc.value)
+
+
+def test_the_server_files_commented_mapping_keys_load_as_they_read(tmp_path):
+    # the deploy files show the hands and buttons keys commented out: uncommented they load
+    for name in ("cave-server.toml", "murata-server.toml"):
+        text = (DEPLOY / name).read_text()
+        keys = ("projection_hands", "mode_button_sensor", "mode_button_mask",
+                "freeze_button_sensor", "freeze_button_mask")
+        for key in keys:
+            assert f"\n# {key} = " in text, (name, key)
+            text = text.replace(f"\n# {key} = ", f"\n{key} = ")
+        path = tmp_path / name
+        path.write_text(text)
+        cfg = load_config(path)
+        assert {k: cfg.mapping[k] for k in keys} == {
+            "projection_hands": "eye_distance", "mode_button_sensor": "right",
+            "mode_button_mask": 1, "freeze_button_sensor": "right", "freeze_button_mask": 2}
+
+
 def test_a_light_table_reaches_the_scene(tmp_path):
     from server.app import scene_config
 

@@ -26,15 +26,20 @@ def pose(address: int, position: Sequence[float], quaternion: Sequence[float] = 
 
 def sample(t: float, head: Sequence[float] | None = HOME, left: Sequence[float] | None = LEFT,
            right: Sequence[float] | None = RIGHT, seq: int = 0, buttons: int = 0,
-           head_q: Sequence[float] = IDENTITY_Q) -> Sample:
-    """A Sample at time t with the head and hands where given (None: that sensor is absent)."""
+           head_q: Sequence[float] = IDENTITY_Q, left_buttons: int = 0,
+           head_buttons: int = 0) -> Sample:
+    """A Sample at time t with the head and hands where given (None: that sensor is absent).
+
+    `buttons` are the right hand's (where the mode and freeze buttons are by default); the
+    left hand's and the head's are given apart.
+    """
     sensors = []
     if head is not None:
-        sensors.append(pose(2, head, head_q))
+        sensors.append(pose(2, head, head_q, buttons=head_buttons))
     if left is not None:
-        sensors.append(pose(3, left, buttons=buttons))
+        sensors.append(pose(3, left, buttons=left_buttons))
     if right is not None:
-        sensors.append(pose(4, right))
+        sensors.append(pose(4, right, buttons=buttons))
     return Sample(receive_time=t, chassis_time=t, sequence=seq, lost=0, sensors=tuple(sensors))
 
 

@@ -5,9 +5,18 @@ import math
 import numpy as np
 import pytest
 
+from client.controls import ControlState
+from protocol.display import LIGHTING_MODES, decode, encode
 from protocol.display import Control as DisplayControl
-from server.mapping import Control, ControlError, Mapper, controls_from_display, plane_rotation
-from server.mapping.controls import AXES, OBJECTS, PLANES
+from server.mapping import (
+    Control,
+    ControlError,
+    Mapper,
+    MappingConfig,
+    controls_from_display,
+    plane_rotation,
+)
+from server.mapping.controls import AXES, LIGHTING, OBJECTS, PLANES
 from tests.server.mapping.paths import Walker, line
 
 
@@ -150,6 +159,49 @@ def test_display_protocol_control_messages():
     assert controls_from_display(DisplayControl()) == []
     with pytest.raises(ControlError, match="rotation6"):
         controls_from_display({"rotation6": [0.1, 0.2]})
+
+
+def _key_through_the_wire(mapper, state, key):
+    """A screen's key press as the server sees it: encoded, decoded, turned into Controls."""
+    msg = decode(encode(state.key(key)))
+    for c in controls_from_display(msg):
+        mapper.apply(c)
+    return mapper.output()
+
+
+def test_m_toggles_the_mode_the_server_holds_from_the_first_press():
+    # serve --mode slice: the screen never saw the mode, its first M still switches
+    mapper = Mapper(MappingConfig(mode="slice"))
+    state = ControlState()
+    assert _key_through_the_wire(mapper, state, "M").view.mode == "projection"
+    assert _key_through_the_wire(mapper, state, "M").view.mode == "slice"
+    # the right hand's button switches behind the screen's back: M goes on from there
+    walker = Walker(mapper)
+    walker.step()
+    assert walker.step(buttons=1).view.mode == "projection"
+    assert _key_through_the_wire(mapper, state, "M").view.mode == "slice"
+    # two screens share one mode: each M flips it
+    other = ControlState()
+    assert _key_through_the_wire(mapper, other, "M").view.mode == "projection"
+    assert _key_through_the_wire(mapper, state, "M").view.mode == "slice"
+
+
+def test_every_lighting_of_the_l_key_reaches_the_output_unchanged():
+    mapper = Mapper()
+    state = ControlState()
+    seen = [_key_through_the_wire(mapper, state, "L").lighting for _ in range(10)]
+    # from the server's default (diffuse) on, round the list twice, in its order
+    assert seen == ["specular", "shadows", "3d", "off", "diffuse"] * 2
+    # a second screen's L goes on from what the server holds, not from a copy of its own
+    assert _key_through_the_wire(mapper, ControlState(), "L").lighting == "specular"
+    other = ControlState()
+    mapper.apply(Control("draw", value="wireframe"))
+    _key_through_the_wire(mapper, other, "P")
+    assert mapper.output().draw_mode == "polygon"
+    for name in (*LIGHTING_MODES, "a-newer-mode"):
+        mapper.apply(Control("lighting", value=name))
+        assert mapper.output().lighting == name
+    assert LIGHTING == LIGHTING_MODES
 
 
 def test_change_flags_separate_4d_changes_from_3d_only_ones():

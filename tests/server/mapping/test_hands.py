@@ -128,6 +128,46 @@ def test_mode_button_toggles_on_each_press_only():
     assert walker.step(buttons=1).view.mode == "projection"
 
 
+def test_only_the_right_hands_buttons_switch_mode_and_freeze_by_default():
+    walker = Walker(Mapper())
+    walker.step()
+    for other in ({"left_buttons": 1}, {"head_buttons": 1}, {"left_buttons": 2},
+                  {"head_buttons": 2}, {"left_buttons": 3, "head_buttons": 3}):
+        out = walker.step(**other)
+        assert out.view.mode == "projection" and not out.frozen, other
+        walker.step()
+    assert walker.step(buttons=1).view.mode == "slice"  # the right hand's button 1
+    walker.step()
+    assert walker.step(buttons=2).frozen  # the right hand's button 2
+    # the left hand's button held while the right one is pressed: still one toggle
+    walker.step(buttons=2)
+    walker.step()
+    assert walker.step(buttons=1, left_buttons=1).view.mode == "projection"
+
+
+def test_the_button_sensors_and_masks_are_configurable():
+    walker = Walker(Mapper(MappingConfig(mode_button_sensor="left", freeze_button_sensor="head",
+                                         mode_button_mask=0x04)))
+    walker.step()
+    assert walker.step(buttons=4).view.mode == "projection"  # the right hand: not configured
+    walker.step()
+    assert walker.step(left_buttons=1).view.mode == "projection"  # not the configured bit
+    walker.step()
+    assert walker.step(left_buttons=4).view.mode == "slice"
+    assert walker.step(head_buttons=2).frozen
+    # "any" is every sensor's buttons (the behaviour before the switches had a sensor)
+    walker = Walker(Mapper(MappingConfig(mode_button_sensor="any")))
+    walker.step()
+    assert walker.step(head_buttons=1).view.mode == "slice"
+    for bad in ({"mode_button_sensor": "wand"}, {"freeze_button_sensor": -1},
+                {"mode_button_sensor": True}, {"mode_button_mask": -1},
+                {"freeze_button_mask": 1.0}):
+        key = next(iter(bad))
+        with pytest.raises(ValueError, match=key):
+            MappingConfig(**bad)
+    assert MappingConfig.from_dict({"mode_button_sensor": 5}).mode_button_sensor == 5
+
+
 def test_freeze_button_holds_the_view_and_release_eases_back():
     cfg = MappingConfig(ease_s=0.5)
     mapper = Mapper(cfg)

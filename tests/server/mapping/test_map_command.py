@@ -95,6 +95,6 @@ def test_sample_lines_round_trip():
     assert back.sequence == 42 and back.receive_time == 1.5 and back.chassis_time == 1.5
     assert [p.address for p in back.sensors] == [2, 3, 4]
     assert np.array_equal(back.sensor(2).position_m, (0.1, 1.6, -0.2))
-    assert back.sensor(3).buttons == 3
+    assert back.sensor(4).buttons == 3 and back.sensor(3).buttons == 0
     with pytest.raises(SampleFormatError, match="seq must be an integer"):
         sample_from_line('{"seq": true, "t": 0, "sensors": []}')

@@ -224,12 +224,15 @@ def test_configuration_from_plain_data_round_trips_and_names_unknown_keys():
         MappingConfig.from_dict({"radius_m": "far"})
 
 
-def test_buttons_of_other_sensors_count_and_repeated_addresses_do_not():
-    mapper = Mapper()
+def test_a_wands_buttons_count_when_configured_and_repeated_addresses_do_not():
     wand = SensorPose(5, np.zeros(3), np.array([1.0, 0, 0, 0]), buttons=1)
     base = sample(0.0)
-    out = mapper.update(Sample(0.0, 0.0, 0, 0, (*base.sensors, wand)))
-    assert out.view.mode == "slice"
+    with_wand = Sample(0.0, 0.0, 0, 0, (*base.sensors, wand))
+    assert Mapper().update(with_wand).view.mode == "projection"  # the right hand's by default
+    for sensor in (5, "any"):
+        assert Mapper(MappingConfig(mode_button_sensor=sensor)).update(
+            with_wand).view.mode == "slice"
+    mapper = Mapper()
     twice = Sample(DT, DT, 1, 0, (pose(2, HOME), pose(2, (0.3, 1.6, 0.0))))
     out = mapper.update(twice)
     assert np.array_equal(out.head_position_m, HOME)  # the first record of the address wins
