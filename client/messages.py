@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from client.colormap import COLOR_MAPS, DEFAULT_MAP
 from client.errors import ClientError
 from client.offaxis import Wall
 from client.scene import ClientScene, Colouring, DrawObject, tetrahedra_boundary
@@ -47,10 +48,16 @@ def mesh_object(msg: Any) -> DrawObject:
                       tris, segs, pts, colors=msg.colors, intensity=intensity, scalars=scalars)
 
 
-def choose_colouring(coloring: str, obj: DrawObject, legend: bool) -> Colouring:
-    """The colouring for a protocol `coloring` name on this object (range from its data)."""
-    if coloring == "flat":
-        return Colouring("flat")
+def choose_colouring(coloring: str, obj: DrawObject, legend: bool,
+                     color_range: np.ndarray | None = None,
+                     color_map: str = DEFAULT_MAP) -> Colouring:
+    """The colouring for a protocol `coloring` name on this object.
+
+    A hue colouring spans `color_range` (lo, hi) when the server sends one, else the scalar's
+    own min and max, and uses the named `color_map` (an unknown name gets the default map).
+    """
+    if coloring in ("flat", "lit3d"):
+        return Colouring(coloring)
     names = SCALAR_PREFERENCE.get(coloring)
     if names is None:
         return Colouring("vertex")
@@ -59,8 +66,22 @@ def choose_colouring(coloring: str, obj: DrawObject, legend: bool) -> Colouring:
         name = next(iter(obj.scalars))
     if name is None:
         return Colouring("vertex")
-    values = obj.scalars[name]
-    return Colouring("scalar", name, float(values.min()), float(values.max()), legend)
+    cmap = color_map if color_map in COLOR_MAPS else DEFAULT_MAP
+    if color_range is not None:
+        lo, hi = _color_range(color_range, obj.object_id)
+    else:
+        values = obj.scalars[name]
+        # An empty section (a slice that misses the object) has no range of its own.
+        lo, hi = (float(values.min()), float(values.max())) if values.size else (0.0, 1.0)
+    return Colouring("scalar", name, lo, hi, legend, cmap)
+
+
+def _color_range(color_range: np.ndarray, oid: str) -> tuple[float, float]:
+    r = np.asarray(color_range, np.float64).reshape(-1)
+    if r.shape != (2,) or not np.all(np.isfinite(r)):
+        raise ClientError(f"object {oid!r}: color_range must be two finite numbers [lo, hi], "
+                          f"got {r.tolist()}")
+    return float(r[0]), float(r[1])
 
 
 def walls_from_room(room: dict) -> dict[str, Wall]:
@@ -175,6 +196,8 @@ class SceneUpdater:
             obj.set_transform(np.asarray(u.transform, np.float64))
         obj.draw_mode = u.draw_mode
         obj.visible = bool(u.visible)
-        want = choose_colouring(u.coloring, obj, self.legend)
-        if (want.mode, want.scalar) != (obj.colouring.mode, obj.colouring.scalar) or u.scalars:
+        want = choose_colouring(u.coloring, obj, self.legend, u.color_range, u.color_map)
+        # Equality covers the range and the map as well as the mode and scalar: a fixed range
+        # that moves (a sweep's bounds changing) with the same scalar must recolour too.
+        if want != obj.colouring:
             obj.colouring = want

@@ -1,5 +1,5 @@
 """The moderngl renderer: objects with Gouraud colour and server-lit intensities, lines, points,
-sorted transparent geometry, colour maps, a floor grid and text overlays.
+sorted transparent geometry, colour maps, a two-sided 3D light, a floor grid and text overlays.
 
 Per frame only changed vertex buffers are written; topology (index) buffers are created once
 per mesh revision. The renderer draws one eye into one viewport of a framebuffer; stereo
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from client.colormap import GLSL_HUE
+from client.colormap import GLSL_HUE, hue_range
 from client.offaxis import Wall, off_axis
 from client.scene import ClientScene, DrawObject
 from client.text import legend_image, text_image
@@ -23,6 +23,7 @@ log = logging.getLogger(__name__)
 
 MESH_VS = """
 #version 330
+#define VARIANT_%(variant)s
 uniform mat4 mvp;
 uniform float point_size;
 uniform int colour_mode;      // 0 lit vertex colour, 1 hue map of the scalar, 2 flat (unlit)
@@ -32,6 +33,10 @@ in float in_intensity;
 in float in_scalar;
 out vec4 v_color;             // lit colour; for the hue map, the light in rgb
 out float v_scalar;
+#if defined(VARIANT_LIT3D)
+uniform mat4 model;
+out vec3 v_room;              // room position: the 3D light's normal and direction
+#endif
 void main() {
     gl_Position = mvp * vec4(in_pos, 1.0);
     gl_PointSize = point_size;
@@ -39,6 +44,9 @@ void main() {
     v_color = colour_mode == 1 ? vec4(vec3(light), in_color.a)
                                : vec4(in_color.rgb * light, in_color.a);
     v_scalar = in_scalar;
+#if defined(VARIANT_LIT3D)
+    v_room = (model * vec4(in_pos, 1.0)).xyz;
+#endif
 }
 """
 
@@ -46,6 +54,13 @@ void main() {
 # several hues shows them all rather than a blend of its corners' colours. Lighting is folded
 # into one interpolated colour, and each colouring gets its own compiled program: on a software
 # rasteriser every varying and every per-fragment branch costs time on each pixel.
+#
+# LIT3D shades on the screen: the facet normal is the cross product of the room position's
+# screen derivatives, which needs no normals from the server, no per-frame normal computation
+# when the 4D projection moves every vertex, and is well defined on one-sided and
+# self-intersecting surfaces (the Steiner surface) where averaged vertex normals are not. Its
+# sign depends on the winding and the view, so the light is two-sided: |N.L|. Lines and points
+# have no facet (the two derivatives are parallel or zero) and keep their vertex colour.
 MESH_FS = """
 #version 330
 #define VARIANT_%(variant)s
@@ -55,25 +70,69 @@ uniform vec4 flat_colour;
 in vec4 v_color;
 in float v_scalar;
 out vec4 f_color;
+#if defined(VARIANT_LIT3D)
+uniform vec3 light_pos;       // room position of the headlight
+uniform float ambient;
+in vec3 v_room;
+#endif
 %(hue)s
 void main() {
 #if defined(VARIANT_GRID)
     f_color = flat_colour;
 #elif defined(VARIANT_HUE)
     float span = scalar_range.y - scalar_range.x;
-    float t = span > 0.0 ? (v_scalar - scalar_range.x) / span : 0.5;
+    float t = span != 0.0 ? (v_scalar - scalar_range.x) / span : 0.5;
     f_color = vec4(v_color.rgb * hue_map(t), v_color.a * opacity);
+#elif defined(VARIANT_LIT3D)
+    vec3 dx = dFdx(v_room);
+    vec3 dy = dFdy(v_room);
+    vec3 n = cross(dx, dy);
+    float nn = dot(n, n);
+    float light = 1.0;
+    // Relative test: |dx x dy|^2 against |dx|^2 |dy|^2 is sin^2 of their angle, so the scale
+    // of the scene (metres per pixel) does not matter.
+    if (nn > 1e-8 * dot(dx, dx) * dot(dy, dy)) {
+        vec3 l = normalize(light_pos - v_room);
+        light = ambient + (1.0 - ambient) * abs(dot(n, l)) * inversesqrt(nn);
+    }
+    f_color = vec4(v_color.rgb * flat_colour.rgb * light, v_color.a * opacity);
 #else
     f_color = vec4(v_color.rgb, v_color.a * opacity);
 #endif
 }
 """
-VARIANTS = ("LIT", "HUE", "GRID")
+VARIANTS = ("LIT", "HUE", "GRID", "LIT3D")
+
+#: Where the "lit3d" light sits relative to the tracked head (metres, head frame: +x right,
+#: +y up): above and to the left like a miner's lamp, so faces turned toward the viewer are
+#: lit but not uniformly, and every wall and both eyes see the same shading.
+HEADLIGHT_OFFSET = (-0.4, 0.5, 0.0)
+#: The "lit3d" light on a face edge-on to it, so shape shows without black regions.
+LIT3D_AMBIENT = 0.25
+#: The base colour of a "lit3d" object that has no vertex colours.
+LIT3D_GREY = (0.8, 0.8, 0.8, 1.0)
+
+
+def mesh_vertex_shader(variant: str) -> str:
+    """The vertex shader of one colouring variant (LIT, HUE, GRID or LIT3D)."""
+    return MESH_VS.replace("%(variant)s", variant)
 
 
 def mesh_fragment_shader(variant: str) -> str:
-    """The fragment shader of one colouring variant (LIT, HUE or GRID)."""
+    """The fragment shader of one colouring variant (LIT, HUE, GRID or LIT3D)."""
     return MESH_FS.replace("%(variant)s", variant).replace("%(hue)s", GLSL_HUE)
+
+
+def headlight(head_position: np.ndarray, head_quaternion_wxyz: np.ndarray) -> np.ndarray:
+    """Room position of the "lit3d" light: `HEADLIGHT_OFFSET` in the tracked head's frame."""
+    q = np.asarray(head_quaternion_wxyz, np.float64).reshape(4)
+    norm = float(np.linalg.norm(q))
+    # A broken tracker's zero quaternion: keep the light, unrotated, rather than lose it.
+    w, x, y, z = q / norm if np.isfinite(norm) and norm > 1e-9 else (1.0, 0.0, 0.0, 0.0)
+    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.asarray(head_position, np.float64).reshape(3) + rot @ np.asarray(HEADLIGHT_OFFSET)
 
 
 OVERLAY_VS = """
@@ -198,7 +257,7 @@ class Renderer:
     def __init__(self, ctx: moderngl.Context, options: RenderOptions | None = None) -> None:
         self.ctx = ctx
         self.options = options or RenderOptions()
-        self.progs = {v: ctx.program(vertex_shader=MESH_VS,
+        self.progs = {v: ctx.program(vertex_shader=mesh_vertex_shader(v),
                                      fragment_shader=mesh_fragment_shader(v)) for v in VARIANTS}
         self.overlay_prog = ctx.program(vertex_shader=OVERLAY_VS, fragment_shader=OVERLAY_FS)
         quad = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], np.float32)
@@ -277,6 +336,10 @@ class Renderer:
         for oid, obj in scene.objects.items():
             if obj.visible and oid in self._gpu:
                 (blended if obj.transparent else opaque).append(obj)
+        lit3d = self.progs["LIT3D"]
+        # The head's light, not this eye's: both eyes and every wall must shade alike.
+        lit3d["light_pos"].value = tuple(headlight(scene.head_position, scene.head_quaternion))
+        lit3d["ambient"].value = LIT3D_AMBIENT
         for obj in opaque:
             self._draw_object(obj, pv, eye)
         if blended:
@@ -297,16 +360,21 @@ class Renderer:
                      sort: bool = False) -> None:
         gpu = self._gpu[obj.object_id]
         model = obj.model()
-        hue = obj.colouring.mode == "scalar" and obj.colouring.scalar in obj.scalars
-        variant = "HUE" if hue else "LIT"
+        c = obj.colouring
+        hue = c.mode == "scalar" and c.scalar in obj.scalars
+        variant = "HUE" if hue else ("LIT3D" if c.mode == "lit3d" else "LIT")
         prog = self.progs[variant]
         prog["mvp"].write((pv @ model).T.astype(np.float32).tobytes())
-        prog["colour_mode"].value = 1 if hue else (2 if obj.colouring.mode == "flat" else 0)
+        prog["colour_mode"].value = 1 if hue else (2 if c.mode in ("flat", "lit3d") else 0)
         prog["opacity"].value = obj.effective_opacity
         if "point_size" in prog:
             prog["point_size"].value = self.options.point_size
         if hue:
-            prog["scalar_range"].value = (obj.colouring.lo, obj.colouring.hi)
+            prog["scalar_range"].value = (c.lo, c.hi)
+            prog["hue_degrees"].value = hue_range(c.color_map)
+        elif variant == "LIT3D":
+            prog["model"].write(model.T.astype(np.float32).tobytes())
+            prog["flat_colour"].value = LIT3D_GREY if obj.colors is None else (1.0, 1.0, 1.0, 1.0)
         mode = obj.draw_mode
 
         def draw(kind: str, primitive: int) -> None:
@@ -390,9 +458,9 @@ class Renderer:
             for obj in scene.objects.values():
                 c = obj.colouring
                 if c.legend and c.mode == "scalar" and c.scalar in obj.scalars:
-                    key = ("legend", c.scalar, f"{c.lo:.3g}", f"{c.hi:.3g}")  # as labelled
-                    self.draw_image(fbo, viewport, key,
-                                    lambda c=c: legend_image(c.scalar, c.lo, c.hi), "top-right")
+                    key = ("legend", c.scalar, c.color_map, f"{c.lo:.3g}", f"{c.hi:.3g}")
+                    self.draw_image(fbo, viewport, key, lambda c=c: legend_image(
+                        c.scalar, c.lo, c.hi, c.color_map), "top-right")
                     break
         if help_lines:
             self.draw_text(fbo, viewport, help_lines, "top-left", 14)

@@ -35,15 +35,22 @@ def tetrahedra_boundary(tets: np.ndarray) -> np.ndarray:
     return faces[counts[inverse.reshape(-1)] == 1]
 
 
+#: Colouring modes: server-lit vertex colours, unlit ones, a hue map of a scalar, and vertex
+#: colours under a two-sided 3D light computed on the screen.
+COLOURING_MODES = ("vertex", "flat", "scalar", "lit3d")
+
+
 @dataclass
 class Colouring:
-    """How an object is coloured: its per-vertex colours, or a hue map of one scalar."""
+    """How an object is coloured: its per-vertex colours (lit, unlit or 3D-lit), or a hue map of
+    one scalar over [lo, hi] with a named colour map (`client.colormap.COLOR_MAPS`)."""
 
-    mode: str = "vertex"  # "vertex" (lit colours), "flat" (unlit) or "scalar" (hue map)
+    mode: str = "vertex"  # one of COLOURING_MODES
     scalar: str = ""  # attribute name for "scalar": e.g. "w", "depth", "field"
-    lo: float = 0.0
+    lo: float = 0.0  # the scalar value at the map's low end (its own minimum, or the server's)
     hi: float = 1.0
     legend: bool = False
+    color_map: str = "hue"
 
 
 @dataclass

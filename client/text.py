@@ -7,7 +7,7 @@ from functools import lru_cache
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from client.colormap import legend_bar
+from client.colormap import DEFAULT_MAP, legend_bar
 
 
 @lru_cache(maxsize=8)
@@ -36,9 +36,9 @@ def text_image(lines: list[str] | str, size: int = 16, colour=(255, 255, 255, 25
     return np.asarray(img, dtype=np.uint8).copy()
 
 
-def legend_image(name: str, lo: float, hi: float, size: int = 14,
+def legend_image(name: str, lo: float, hi: float, color_map: str = DEFAULT_MAP, size: int = 14,
                  bar_height: int = 160, bar_width: int = 18) -> np.ndarray:
-    """A colour-map legend: the hue bar with its name and the values at both ends."""
+    """A colour-map legend: the bar of `color_map` with the scalar's name and the range's ends."""
     font = _font(size)
     labels = [f"{hi:.3g}", f"{lo:.3g}"]
     probe = ImageDraw.Draw(Image.new("RGBA", (1, 1)))
@@ -48,7 +48,8 @@ def legend_image(name: str, lo: float, hi: float, size: int = 14,
     width = pad * 3 + bar_width + text_w
     height = pad * 3 + text_h + bar_height
     img = Image.new("RGBA", (width, height), (0, 0, 0, 160))
-    img.paste(Image.fromarray(legend_bar(bar_height, bar_width), "RGBA"), (pad, 2 * pad + text_h))
+    bar = Image.fromarray(legend_bar(bar_height, bar_width, color_map), "RGBA")
+    img.paste(bar, (pad, 2 * pad + text_h))
     draw = ImageDraw.Draw(img)
     draw.text((pad, pad), name, font=font, fill=(255, 255, 255, 255))
     x = 2 * pad + bar_width

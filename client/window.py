@@ -144,7 +144,7 @@ def run_window(settings: ViewerSettings, fullscreen: bool = False, monitor: int 
             draw_buffer = _gl_function(glfw, "glDrawBuffer", None, ctypes.c_uint)
             viewer.set_draw_buffer = lambda name: draw_buffer(DRAW_BUFFERS[name])
         controls = ControlState(token=settings.control_token)
-        drag = {"button": None, "x": 0.0, "y": 0.0}
+        drag = {"button": None, "x": 0.0, "y": 0.0, "shift": False}
 
         def send(action) -> None:
             if action is None:
@@ -166,17 +166,19 @@ def run_window(settings: ViewerSettings, fullscreen: bool = False, monitor: int 
                         return
                     send(controls.key(name))
 
-        def on_button(_w, button, action, _mods) -> None:
+        def on_button(_w, button, action, mods) -> None:
             if action == glfw.PRESS:
                 x, y = glfw.get_cursor_pos(window)
-                drag.update(button=button, x=x, y=y)
+                # glfw gives the modifiers only here, not with cursor moves: Shift held at the
+                # press makes the whole drag a scale (Murata Table 1's "dragging the mouse")
+                drag.update(button=button, x=x, y=y, shift=bool(mods & glfw.MOD_SHIFT))
             else:
                 drag["button"] = None
 
         def on_cursor(_w, x, y) -> None:
             if drag["button"] is not None:
                 four_d = drag["button"] == glfw.MOUSE_BUTTON_RIGHT
-                send(controls.drag(x - drag["x"], y - drag["y"], four_d))
+                send(controls.drag(x - drag["x"], y - drag["y"], four_d, shift=drag["shift"]))
                 drag.update(x=x, y=y)
 
         def on_scroll(_w, _dx, dy) -> None:

@@ -104,6 +104,7 @@ class StatusFigures:
     mode: str
     resolution: int
     error_px: float
+    light: str = "diffuse"  # the light mode shown (server.scene.LIGHT_MODES)
     building: bool = False  # a finer or coarser mesh is being built
     refused: int = 0  # control messages refused: no token, over the rate, an object refused
     controls_limited: int = 0  # control messages dropped over a client's rate
@@ -119,7 +120,7 @@ class StatusFigures:
                 f"{self.superseded} | clients {self.clients} | latency p50 "
                 f"{ms(self.latency_p50_ms)} p99 {ms(self.latency_p99_ms)} ms | compute p50 "
                 f"{ms(self.compute_p50_ms)} ms | {self.tracking} | {self.object_name} "
-                f"{self.mode} res {self.resolution} ({self.error_px:.2f} px)"
+                f"{self.mode} res {self.resolution} ({self.error_px:.2f} px) light {self.light}"
                 f"{', building' if self.building else ''}"
                 f"{f' | control refused {self.refused}' if self.refused else ''}")
 
@@ -164,12 +165,15 @@ def scene_config(config: ServerConfig) -> SceneConfig:
     LOD from the largest wall)."""
     staging = config.staging()
     _, _, _, px_per_m = config.largest_wall()
-    eye_distance = mapping_config(config).eye_distance.neutral
+    mapping = mapping_config(config)
+    eye_distance = mapping.eye_distance.neutral
     return SceneConfig(
         object_name=config.object_name, params=dict(config.params),
         resolution=config.resolution, max_error_px=config.max_error_px, px_per_m=px_per_m,
         size_m=config.size_m, center_m=staging.object_center_m,
         object_radius_m=staging.object_radius_m, reference_eye_distance=eye_distance,
+        slice_depth_range=(min(mapping.slice_depth.at_low, mapping.slice_depth.at_high),
+                           max(mapping.slice_depth.at_low, mapping.slice_depth.at_high)),
         max_cells=config.max_cells,
         positions_dtype=config.positions_dtype,
         light=LightingParams(**config.light) if config.light else LightingParams(),
@@ -595,6 +599,8 @@ class ServerApp:
             object_name=public_name(self._good_object),
             mode=self._last_out.view.mode if self._last_out is not None else self.config.mode,
             resolution=stats.resolution, error_px=stats.error_px, building=stats.building,
+            light=Scene.light_mode(self._last_out.lighting if self._last_out is not None
+                                   else self.mapper.lighting),
             refused=(self.broadcaster.counters.controls_refused
                      + self.broadcaster.counters.controls_limited
                      + self.counters.objects_refused),

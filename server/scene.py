@@ -52,9 +52,10 @@ import numpy as np
 from protocol.display import Mesh, ObjectUpdate
 from server.fourd.lighting import LightingParams, ShadingPoints, shade, shade_points
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
-from server.fourd.normals import mesh_normals
+from server.fourd.normals import lit_part
 from server.fourd.products import matmul_rows
 from server.fourd.projection import project
+from server.fourd.shadows import ShadowPlane, shadow_mesh
 from server.fourd.shapes import registry
 from server.fourd.shapes.base import Shape
 from server.fourd.slicing import SliceIndex, slice_mesh
@@ -63,6 +64,35 @@ from server.mapping.output import MappingOutput
 
 #: The normal components that ride through slicing as scalars (then lit at the cut points).
 _NORMAL_SCALARS = ("_n0", "_n1", "_n2", "_n3")
+#: The light modes, as Hanson & Heng define them (the `L` key cycles them): none; diffuse 4D
+#: light (Eq. 3); diffuse + specular (Eq. 3 + 6); diffuse with the object's 4D shadow (Eq. 2)
+#: on a shadow hyperplane; and the comparison: two-sided 3D light on the projected surface,
+#: computed by the screens.
+LIGHT_MODES = ("off", "diffuse", "specular", "shadows", "3d")
+_LIT = ("diffuse", "specular", "shadows")
+#: The shadow hyperplane faces the light from this many object radii behind the object.
+SHADOW_DISTANCE = 1.6
+#: The shadow: a grey semi-transparent film (Hanson & Heng Figs. 4-5), RGBA.
+SHADOW_RGBA = (70, 70, 84, 150)
+
+
+@dataclass(frozen=True)
+class Cue:
+    """A colour cue of the papers: the shape's scalar that sets the hue, the name the legend
+    shows, and the colour map."""
+
+    scalar: str
+    label: str
+    color_map: str = "hue"
+    descending: bool = False  # the map's low end at the scalar's highest value
+
+
+#: Shapes their paper colours by one of their own values: the Gaussian graph by w (Murata
+#: Fig. 8), 1/z "blue into yellow as the value x changes" (Fig. 9). Slices are hued by their
+#: depth (Figs. 11-14, 18) whatever the shape.
+SHAPE_CUES = {"gaussian": Cue("value", "w"),
+              "complex": Cue("x", "x", "blue-yellow", descending=True)}
+SLICE_CUE = Cue("", "slice depth")
 #: Cells of the mesh a new object shows at once while its level of detail is built beside it.
 QUICK_CELLS = 30_000
 #: Hidden parts of a previous object keep being told "invisible" this many frames, so that a
@@ -109,6 +139,8 @@ class SceneConfig:
     max_cells: int = 400_000  # holds 80 Hz here: see bench capacity_lod (its first table)
     positions_dtype: str = "float32"  # or "float16" (see bench_frame_bytes for its error)
     light: LightingParams = field(default_factory=LightingParams)
+    # The slice depths the hands sweep (low, high): a slice's hue is where its depth lies here.
+    slice_depth_range: tuple[float, float] = (-1.0, 1.0)
     # "view": the light's direction/position are in the view frame (e1, e2, e3, n), so it rides
     # with the walker round the 4D sphere and the side facing them stays lit; "world": fixed in
     # the object's space, as in Hanson & Heng's figures (walk to the antipode and it is dark).
@@ -218,6 +250,7 @@ class Scene:
         self._shapes: dict[tuple[str, int | None], Shape] = {}
         self._parts: dict[str, _Part] = {}
         self._shape: Shape | None = None
+        self._cue_range: tuple[float, float] | None = None  # the shape cue's values
         self._name: str | None = None
         self._revision: dict[str, int] = {}
         self._cells: dict[str, np.ndarray] = {}  # the cells screens hold, per object id
@@ -251,7 +284,7 @@ class Scene:
         self.stats.updates += 1
         view: View4 = out.view
         name = out.object_name or self.config.object_name
-        light = self._light_for(out.lighting)
+        light = self.light_mode(out.lighting)
         rotation = np.asarray(out.object_rotation, dtype=np.float64)
         translation = np.asarray(out.object_translation, dtype=np.float64)
         self._select(name, view, translation)
@@ -262,7 +295,7 @@ class Scene:
         recomputed = key != self._key
         if recomputed:
             self._geometry = self.compute(view, rotation, translation, light)
-            meshes = self._objects_for(view, out.draw_mode)
+            meshes = self._objects_for(view, out.draw_mode, light)
             self._key = key
             self.stats.recomputed += 1
         else:
@@ -300,7 +333,8 @@ class Scene:
         return self._wants_other_level(shape, name, needed)
 
     def compute(self, view: View4, rotation: np.ndarray | None = None,
-                translation: np.ndarray | None = None, light: str = "4d") -> dict[str, Mesh3]:
+                translation: np.ndarray | None = None, light: str = "diffuse",
+                ) -> dict[str, Mesh3]:
         """The 3D meshes (object-local image coordinates) of every shown part for this view.
 
         Equal, up to rounding, to projecting or slicing the object moved by (rotation,
@@ -316,6 +350,9 @@ class Scene:
                 out[part.name] = self._slice_part(part, view, rotation, translation, light)
             else:
                 out[part.name] = self._project_part(part, view, rotation, translation, light)
+                if light == "shadows" and part.base.cell_size >= 2:
+                    shadow = self._shadow_part(part, view, rotation, translation)
+                    out[shadow.name] = shadow
         return out
 
     def unit_m(self, mode: str) -> float:
@@ -610,7 +647,7 @@ class Scene:
             base = mesh
             if mesh.cell_size == 4:
                 try:
-                    normals = mesh_normals(mesh)
+                    mesh, normals = lit_part(shape, part_name)
                 except GeometryError:
                     normals = None
                 if normals is not None:
@@ -627,6 +664,12 @@ class Scene:
         self._name = name
         self.stats.cells = sum(len(m.cells) for m in shape.meshes.values())
         self._key = None
+        cue = SHAPE_CUES.get(shape.name)
+        values = [m.scalars[cue.scalar] for m in shape.meshes.values()
+                  if cue is not None and cue.scalar in m.scalars]
+        # the cue's hue spans the whole object's values, so it stays put as the view turns
+        self._cue_range = (float(min(v.min() for v in values)),
+                           float(max(v.max() for v in values))) if values else None
 
     def _shown_parts(self, mode: str) -> list[_Part]:
         parts = list(self._parts.values())
@@ -636,18 +679,22 @@ class Scene:
 
     # ------------------------------------------------------------------ geometry
 
-    def _light_for(self, lighting: str) -> str:
+    @staticmethod
+    def light_mode(lighting: str) -> str:
+        """One of LIGHT_MODES for the mapping's lighting value (older names too)."""
         value = (lighting or "").lower()
         if value in ("off", "none", "flat"):
-            return "none"
-        if value == "3d":
-            return "3d"
-        return "4d"
+            return "off"
+        if value in LIGHT_MODES:
+            return value
+        return "diffuse"  # "4d", "on", ...
 
     def _params(self, light: str, view: View4) -> LightingParams:
         p = self.config.light
-        if light == "4d" and p.mode != "4d":
+        if p.mode != "4d":
             p = LightingParams(mode="4d")
+        if light != "specular":
+            p = replace(p, specular=0.0)  # Eq. 3 alone
         if self.config.light_frame == "view":
             frame = np.asarray(view.frame, dtype=np.float64)  # rows e1, e2, e3, n: view -> world
             if p.light_pos is not None:
@@ -659,10 +706,13 @@ class Scene:
     def _project_part(self, part: _Part, view: View4, rotation: np.ndarray,
                       translation: np.ndarray, light: str) -> Mesh3:
         base = part.base
-        mesh4 = Mesh4.trusted(base.vertices, base.cells, {}, None, base.name)
+        cue = SHAPE_CUES.get(self._shape.name) if self._shape is not None else None
+        carried = {cue.scalar: base.scalars[cue.scalar]} if cue and cue.scalar in base.scalars \
+            else {}  # only the cue rides through the projection
+        mesh4 = Mesh4.trusted(base.vertices, base.cells, carried, None, base.name)
         projected = project(mesh4, view, rotation=rotation, translation=translation)
         mesh3 = projected.mesh
-        scalars = {"depth": mesh3.scalars["depth4"]}
+        scalars = {"depth": mesh3.scalars["depth4"], **self._cue_scalars(mesh3)}
         cells = mesh3.cells
         if base.cell_size == 4:
             if projected.topology_preserved:
@@ -671,7 +721,7 @@ class Scene:
                 cells = part.faces
             else:
                 cells = _unique_faces(mesh3.cells)
-            if part.normals is not None and light == "4d" and projected.topology_preserved:
+            if part.normals is not None and light in _LIT and projected.topology_preserved:
                 scalars["intensity"] = self._shade_base(part, view, rotation, translation, light)
         return Mesh3.trusted(mesh3.vertices, cells, scalars, None, mesh3.name)
 
@@ -708,8 +758,8 @@ class Scene:
             part.index = SliceIndex(part.base)
         mesh3 = slice_mesh(part.base, local, index=part.index)
         vertices = mesh3.vertices + frame[:3] @ translation
-        scalars = {}
-        if all(k in mesh3.scalars for k in _NORMAL_SCALARS) and light == "4d" and len(vertices):
+        scalars = self._cue_scalars(mesh3)
+        if all(k in mesh3.scalars for k in _NORMAL_SCALARS) and light in _LIT and len(vertices):
             n_local = np.stack([mesh3.scalars[k] for k in _NORMAL_SCALARS], axis=1)
             n_world = matmul_rows(n_local, rotation.T)
             n_world /= np.maximum(np.linalg.norm(n_world, axis=1, keepdims=True), 1e-300)
@@ -717,6 +767,36 @@ class Scene:
             p4 = matmul_rows(vertices, frame[:3]) + float(view.slice_depth) * frame[3]
             scalars["intensity"] = shade(p4, n_world, view.eye_4d, self._params(light, view))
         return Mesh3.trusted(vertices, mesh3.cells, scalars, None, mesh3.name)
+
+    def _cue_scalars(self, mesh3: Mesh3) -> dict[str, np.ndarray]:
+        """The shape's own cue scalar, when its paper colours it by one."""
+        cue = SHAPE_CUES.get(self._shape.name) if self._shape is not None else None
+        if cue is None or cue.scalar not in mesh3.scalars:
+            return {}
+        return {cue.label: mesh3.scalars[cue.scalar]}
+
+    def _shadow_part(self, part: _Part, view: View4, rotation: np.ndarray,
+                     translation: np.ndarray) -> Mesh3:
+        """The part's 4D shadow (Eq. 2) on the hyperplane that faces the light from
+        SHADOW_DISTANCE radii behind the object, projected like the object."""
+        params = self._params("shadows", view)
+        world = matmul_rows(part.base.vertices, rotation.T) + translation
+        if params.light_pos is not None:
+            towards = np.asarray(params.light_pos, dtype=np.float64)
+            light = {"light_pos": towards}
+        else:
+            towards = np.asarray(params.light_dir, dtype=np.float64)
+            light = {"light_dir": towards}
+        radius = self._radius(self._shape) if self._shape is not None else 1.0
+        plane = ShadowPlane(tuple(towards), -SHADOW_DISTANCE * radius * float(
+            np.linalg.norm(towards)))
+        name = f"{part.name}-shadow"
+        shadow = shadow_mesh(Mesh4.trusted(world, part.base.cells, {}, None, name), plane,
+                             name=name, **light)
+        mesh3 = project(shadow, view).mesh
+        cells = _unique_faces(mesh3.cells) if mesh3.cell_size == 4 else mesh3.cells
+        return Mesh3.trusted(mesh3.vertices, cells, {"shadow": mesh3.scalars["shadow"]}, None,
+                             name)
 
     # ------------------------------------------------------------------ protocol objects
 
@@ -729,15 +809,45 @@ class Scene:
             return "points"
         return "transparent" if view.mode == "projection" else "solid"
 
-    def _objects_for(self, view: View4, draw_mode: str) -> dict[str, Mesh]:
+    def _colouring(self, mesh3: Mesh3, view: View4, light: str,
+                   ) -> tuple[dict[str, np.ndarray], str, tuple[float, float] | None, str]:
+        """(scalars to send, coloring, hue range, colour map) of one part: the papers' cues.
+        Lit parts carry their intensity; a slice is hued by its depth, a shape with a cue by
+        its value (times the light where it is on); the rest by 4D depth."""
+        n = len(mesh3.vertices)
+        scalars = {}
+        if "intensity" in mesh3.scalars:
+            scalars["intensity"] = mesh3.scalars["intensity"]
+        cue = SHAPE_CUES.get(self._shape.name) if self._shape is not None else None
+        if light == "3d":
+            return {}, "lit3d", None, "hue"
+        if view.mode == "slice":
+            scalars[SLICE_CUE.label] = np.full(n, float(view.slice_depth))
+            return scalars, "scalar", self.config.slice_depth_range, SLICE_CUE.color_map
+        if cue is not None and cue.label in mesh3.scalars:
+            scalars[cue.label] = mesh3.scalars[cue.label]
+            lo_hi = self._cue_range
+            if lo_hi is not None and cue.descending:
+                lo_hi = (lo_hi[1], lo_hi[0])  # blue at positive x, yellow at negative
+            return scalars, "scalar", lo_hi, cue.color_map
+        if "intensity" in scalars:
+            return scalars, "lighting", None, "hue"
+        return {"depth": mesh3.scalars["depth"]}, "w_depth", None, "hue"
+
+    def _objects_for(self, view: View4, draw_mode: str, light: str) -> dict[str, Mesh]:
         dtype = np.float16 if self.config.positions_dtype == "float16" else np.float32
         meshes: dict[str, Mesh] = {}
         objects: list[ObjectUpdate] = []
         for oid, mesh3 in self._geometry.items():
             positions = mesh3.vertices.astype(dtype)
-            # Lit parts carry their intensity; the others their 4D depth, for the colour cue.
-            wanted = "intensity" if "intensity" in mesh3.scalars else "depth"
-            scalars = {k: v.astype(np.float32) for k, v in mesh3.scalars.items() if k == wanted}
+            shadow = "shadow" in mesh3.scalars
+            if shadow:
+                scalars, coloring, color_range, color_map = {}, "flat", None, "hue"
+                colors = np.tile(np.asarray(SHADOW_RGBA, np.uint8), (len(positions), 1))
+            else:
+                scalars, coloring, color_range, color_map = self._colouring(mesh3, view, light)
+                colors = None
+            scalars = {k: np.asarray(v, np.float32) for k, v in scalars.items()}
             held = self._cells.get(oid)
             same = held is not None and (held is mesh3.cells or (
                 held.shape == mesh3.cells.shape and np.array_equal(held, mesh3.cells)))
@@ -749,14 +859,16 @@ class Scene:
                 index_dtype = np.uint16 if len(positions) < 65536 else np.uint32
                 meshes[oid] = Mesh(object_id=oid, revision=revision,
                                    cells=mesh3.cells.astype(index_dtype), positions=positions,
-                                   scalars=scalars, name=mesh3.name)
+                                   colors=colors, scalars=scalars, name=mesh3.name)
                 self.stats.topology_sent += 1
-            coloring = "lighting" if "intensity" in scalars else "w_depth"
             objects.append(ObjectUpdate(
                 object_id=oid, revision=revision,
                 positions=None if not same else positions,
+                colors=None if not same else colors,
                 scalars={} if not same else scalars,
-                draw_mode=self._draw_mode(mesh3, view, draw_mode), coloring=coloring,
+                draw_mode="transparent" if shadow else self._draw_mode(mesh3, view, draw_mode),
+                coloring=coloring, color_map=color_map,
+                color_range=None if color_range is None else np.asarray(color_range, float),
             ))
             self._hidden.pop(oid, None)
         for oid in list(self._cells):
@@ -769,10 +881,10 @@ class Scene:
     def _with_transform(self, obj: ObjectUpdate, transform: np.ndarray,
                         recomputed: bool) -> ObjectUpdate:
         if recomputed:
-            return ObjectUpdate(obj.object_id, obj.revision, obj.positions, None, None,
-                                obj.scalars, transform, obj.draw_mode, obj.coloring, True)
+            return replace(obj, transform=transform)
         return ObjectUpdate(obj.object_id, obj.revision, transform=transform,
-                            draw_mode=obj.draw_mode, coloring=obj.coloring)
+                            draw_mode=obj.draw_mode, coloring=obj.coloring,
+                            color_range=obj.color_range, color_map=obj.color_map)
 
     def _hide_updates(self) -> list[ObjectUpdate]:
         out = []

@@ -51,6 +51,7 @@ from protocol.display.fields import (
 )
 from protocol.display.messages import (
     CLIENT_TYPES,
+    COLOR_MAPS,
     COLORINGS,
     DRAW_MODES,
     EYES,
@@ -81,6 +82,7 @@ SUBPROTOCOL = PROTOCOL_VERSION
 
 __all__ = [
     "CLIENT_TYPES",
+    "COLOR_MAPS",
     "COLORINGS",
     "DRAW_MODES",
     "DTYPES",

@@ -34,13 +34,21 @@ PROTOCOL_VERSION = "hypercave.v1"
 ROLES = ("display", "control", "monitor")
 EYES = ("mono", "left", "right", "stereo")
 MODES = ("projection", "slice")
+# A control may also ask for "toggle": the server flips the mode it holds, so a screen
+# that never saw the current mode (serve --mode slice, the hand button) needs no copy of it.
+CONTROL_MODES = (*MODES, "toggle")
 # The order of a control's rotation6 angles: the screens and the server must agree on it.
 ROTATION6_PLANES = ("xy", "xz", "xw", "yz", "yw", "zw")
 TRACKING_STATES = ("ok", "lost")
 #: Suggested names; the protocol carries any short string so newer servers can add some.
 DRAW_MODES = ("solid", "wireframe", "points", "transparent")
-COLORINGS = ("lighting", "scalar", "w_depth", "flat")
-LIGHTING_MODES = ("off", "diffuse", "specular", "shadows")
+COLORINGS = ("lighting", "scalar", "w_depth", "flat", "lit3d")
+#: Colour maps of the hue cue: the hue wheel blue to red ("hue": slice depth, w, 4D depth), and
+#: blue into yellow (Murata Fig. 9's 1/z, coloured by x).
+COLOR_MAPS = ("hue", "blue-yellow")
+#: What the viewer's L key steps through, in this order (the server passes the name on to
+#: the scene; "3d" is the 3D comparison light).
+LIGHTING_MODES = ("off", "diffuse", "specular", "shadows", "3d")
 
 _NAME = Str(256)
 _ID = Int(0, 2**63 - 1)
@@ -169,7 +177,7 @@ class Control(Record):
 
     TYPE: ClassVar[str] = "control"
     token: str | None = None
-    mode: str | None = None
+    mode: str | None = None  # projection | slice | toggle (of the mode the server holds)
     object: str | None = None
     rotation6: np.ndarray | None = None  # angles (rad) in the xy, xz, xw, yz, yw, zw planes
     translation: np.ndarray | None = None  # (4,) 4D translation of the object
@@ -179,7 +187,7 @@ class Control(Record):
 
     FIELDS: ClassVar[dict[str, Kind]] = {
         "token": Optional(Str(256)),
-        "mode": Optional(Str(16, MODES)),
+        "mode": Optional(Str(16, CONTROL_MODES)),
         "object": Optional(Str(64)),
         "rotation6": Optional(Matrix(6)),
         "translation": Optional(Matrix(4)),
@@ -321,6 +329,9 @@ class ObjectUpdate(Record):
     draw_mode: str = "solid"
     coloring: str = "lighting"
     visible: bool = True
+    # coloring "scalar": the hue map's range (lo, hi) and map; None: the scalar's own range
+    color_range: np.ndarray | None = None
+    color_map: str = "hue"
 
     FIELDS: ClassVar[dict[str, Kind]] = {
         "object_id": Str(64),
@@ -333,6 +344,8 @@ class ObjectUpdate(Record):
         "draw_mode": _SHORT,
         "coloring": _SHORT,
         "visible": Bool(),
+        "color_range": Optional(Matrix(2)),
+        "color_map": Str(16, COLOR_MAPS),
     }
 
     def validate(self, path: str = "object") -> None:

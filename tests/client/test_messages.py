@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
-import numpy as np
+import dataclasses
 
+import numpy as np
+import pytest
+
+from client.errors import ClientError
 from client.messages import SceneUpdater, choose_colouring, merge_frames, mesh_object
 from client.scene import ClientScene, tetrahedra_boundary, triangle_edges
-from protocol.display import Mesh, decode, encode
+from protocol.display import Frame, Mesh, decode, encode
 from tests.client.displayserver import square_frame, square_mesh
 
 
@@ -80,3 +84,69 @@ def test_edges_and_boundary_helpers():
     edges = triangle_edges(np.array([[0, 1, 2], [0, 2, 3]]))
     assert edges.tolist() == [[0, 1], [0, 2], [0, 3], [1, 2], [2, 3]]
     assert len(tetrahedra_boundary(np.array([[0, 1, 2, 3]]))) == 4
+
+
+def slice_mesh(depth: float = 0.5) -> Mesh:
+    """The square as a slice whose only scalar, its depth, is constant over the object."""
+    m = square_mesh()
+    return dataclasses.replace(m, scalars={"slice_depth": np.full(4, depth, np.float32)})
+
+
+def frame_with(frame_id: int, **update) -> Frame:
+    """square_frame with the square's update given these ObjectUpdate fields."""
+    f = square_frame(frame_id)
+    (u,) = f.objects
+    return dataclasses.replace(f, objects=[dataclasses.replace(u, **update)])
+
+
+def test_choose_colouring_takes_range_and_map_from_an_object_update():
+    obj = mesh_object(roundtrip(slice_mesh(0.5)))
+    u = roundtrip(frame_with(1, coloring="scalar", color_range=np.array([0.0, 2.0]),
+                             color_map="blue-yellow")).objects[0]
+    c = choose_colouring(u.coloring, obj, True, u.color_range, u.color_map)
+    assert (c.mode, c.scalar, c.lo, c.hi, c.legend, c.color_map) == (
+        "scalar", "slice_depth", 0.0, 2.0, True, "blue-yellow")
+    # Absent: the scalar's own range and the default map, as before.
+    plain = roundtrip(frame_with(2, coloring="scalar")).objects[0]
+    assert plain.color_range is None and plain.color_map == "hue"
+    c = choose_colouring(plain.coloring, obj, False, plain.color_range, plain.color_map)
+    assert (c.scalar, c.lo, c.hi, c.color_map) == ("slice_depth", 0.5, 0.5, "hue")
+    # w_depth hues too, so it honours a range and map as well.
+    c = choose_colouring("w_depth", obj, False, np.array([-1.0, 1.0]), "blue-yellow")
+    assert (c.mode, c.lo, c.hi, c.color_map) == ("scalar", -1.0, 1.0, "blue-yellow")
+    assert choose_colouring("scalar", obj, False, None, "no-such-map").color_map == "hue"
+    # Colourings that hue nothing carry no range; lit3d is its own mode.
+    assert choose_colouring("lit3d", obj, True, np.array([0.0, 2.0])).mode == "lit3d"
+    assert choose_colouring("lighting", obj, True, np.array([0.0, 2.0])).mode == "vertex"
+    with pytest.raises(ClientError, match="color_range"):
+        choose_colouring("scalar", obj, True, np.array([0.0, np.inf]))
+
+
+def test_a_change_of_range_alone_recolours_and_a_bad_range_is_counted():
+    scene = ClientScene()
+    up = SceneUpdater(scene)
+    up.mesh(roundtrip(slice_mesh(0.5)))
+    obj = scene.objects["square"]
+    up.frame(roundtrip(frame_with(1, coloring="scalar", color_range=np.array([0.0, 2.0]))))
+    assert (obj.colouring.scalar, obj.colouring.lo, obj.colouring.hi) == ("slice_depth", 0, 2)
+    # Transform-only frames, same scalar, no new values: only the range (then the map) moves.
+    up.frame(roundtrip(frame_with(2, coloring="scalar", color_range=np.array([0.0, 4.0]))))
+    assert (obj.colouring.lo, obj.colouring.hi, obj.colouring.color_map) == (0, 4, "hue")
+    up.frame(roundtrip(frame_with(3, coloring="scalar", color_range=np.array([0.0, 4.0]),
+                                  color_map="blue-yellow")))
+    assert obj.colouring.color_map == "blue-yellow"
+    up.frame(roundtrip(frame_with(4, coloring="scalar")))  # back to the scalar's own range
+    assert (obj.colouring.lo, obj.colouring.hi, obj.colouring.color_map) == (0.5, 0.5, "hue")
+    up.frame(roundtrip(frame_with(5, coloring="lit3d")))
+    assert obj.colouring.mode == "lit3d"
+    # Not through the wire (whose decoder would refuse it): a client-side check all the same.
+    up.frame(frame_with(6, coloring="scalar", color_range=np.array([np.nan, 1.0])))
+    assert up.bad_updates == 1 and obj.colouring.mode == "lit3d"
+
+
+def test_an_empty_section_with_scalars_gets_a_colouring():
+    empty = mesh_object(Mesh(object_id="s", revision=1, cells=np.zeros((0, 3), np.uint32),
+                             positions=np.zeros((0, 3), np.float32),
+                             scalars={"slice_depth": np.zeros(0, np.float32)}))
+    c = choose_colouring("scalar", empty, True)
+    assert (c.mode, c.scalar, c.lo, c.hi) == ("scalar", "slice_depth", 0.0, 1.0)

@@ -244,3 +244,175 @@ def test_an_empty_mesh_draws_nothing_and_its_neighbours_still_draw(gl):
     img = render(gl, scene_of(empty, quad("q", -0.5, 0.3, 0.8, 1.9, -0.6)))
     assert (img.sum(axis=2) > 600).any(), "the quad beside the empty section must be drawn"
     assert not render(gl, scene_of(empty)).any(), "an empty section leaves the background"
+
+
+# -- colour cues: fixed ranges, named maps, the two-sided 3D light ----------------------------
+
+def updated_square(**update) -> ClientScene:
+    """The display test server's square, fed through SceneUpdater as a slice of constant depth
+    0.5, with one frame whose square update has these ObjectUpdate fields."""
+    import dataclasses
+
+    from client.messages import SceneUpdater
+    from tests.client.displayserver import square_frame, square_mesh
+
+    scene = ClientScene(connected=True)
+    up = SceneUpdater(scene, legend=True)
+    up.mesh(dataclasses.replace(square_mesh(), scalars={"slice_depth": np.full(4, 0.5)}))
+    f = square_frame(1)
+    up.frame(dataclasses.replace(f, objects=[dataclasses.replace(f.objects[0], **update)]))
+    assert up.bad_updates == 0 and up.stale_updates == 0
+    return scene
+
+
+@pytest.mark.parametrize("cmap", ["hue", "blue-yellow"])
+def test_a_fixed_range_hues_a_constant_scalar_by_its_place_in_the_range(gl, cmap):
+    # A slice at depth 0.5 of a sweep over [0, 2]: a quarter of the way along the map, where
+    # its own (empty) range would have put it mid-map.
+    scene = updated_square(coloring="scalar", color_range=np.array([0.0, 2.0]), color_map=cmap)
+    img = render(gl, scene, size=(64, 64))
+    np.testing.assert_allclose(img[32, 32], 255 * hue_map(0.25, cmap), atol=2)
+    own = render(gl, updated_square(coloring="scalar", color_map=cmap), size=(64, 64))
+    np.testing.assert_allclose(own[32, 32], 255 * hue_map(0.5, cmap), atol=2)
+    assert np.abs(img[32, 32] - own[32, 32]).max() > 100
+
+
+def gradient_row(gl, cmap: str) -> tuple[np.ndarray, np.ndarray]:
+    """A quad on the front wall hued by a scalar 0 (left) to 1 (right); its middle row of
+    pixels inside the quad and the map's t at each pixel centre."""
+    obj = quad("g", -1, 1, 0.5, 2.5, -1.5, scalars={"x": np.array([0, 1, 1, 0], np.float32)},
+               colouring=Colouring("scalar", "x", 0.0, 1.0, color_map=cmap))
+    size = (120, 120)
+    img = render(gl, scene_of(obj, eye=(0, 1.5, 1.0)), size=size)
+    c0, c1, _, _ = rect_pixels(FRONT, (0, 1.5, 1.0), obj.positions, size)
+    cols = np.arange(int(np.ceil(c0)) + 1, int(c1) - 1)
+    return img[60, cols], (cols + 0.5 - c0) / (c1 - c0)
+
+
+def test_blue_yellow_runs_from_blue_to_yellow_and_never_shows_red(gl):
+    row, t = gradient_row(gl, "blue-yellow")
+    np.testing.assert_allclose(row, 255 * hue_map(t, "blue-yellow"), atol=4)
+    assert t[0] < 0.03 and t[-1] > 0.97
+    np.testing.assert_allclose(row[0], [0, 0, 255], atol=20)
+    np.testing.assert_allclose(row[-1], [255, 255, 0], atol=20)
+    assert (row[:, 1] >= row[:, 0] - 2).all(), "red never outweighs green: no orange, no red"
+    hue_row, _ = gradient_row(gl, "hue")
+    np.testing.assert_allclose(hue_row[-1], [255, 0, 0], atol=20)  # the hue wheel does reach red
+
+
+def test_hue_maps_in_numpy():
+    np.testing.assert_allclose(hue_map(0.0, "blue-yellow"), [0, 0, 1])
+    np.testing.assert_allclose(hue_map(0.5, "blue-yellow"), [0, 1, 0.5])
+    np.testing.assert_allclose(hue_map(1.0, "blue-yellow"), [1, 1, 0])
+    t = np.linspace(0, 1, 101)
+    rgb = hue_map(t, "blue-yellow")
+    assert (rgb[:, 1] >= rgb[:, 0]).all() and np.all(np.diff(rgb[:, 2]) <= 0)
+    np.testing.assert_allclose(hue_map(t, "no-such-map"), hue_map(t))
+
+
+def test_the_legend_differs_per_map(gl):
+    from client.colormap import legend_bar
+    from client.text import legend_image
+
+    hue, by = legend_image("slice_depth", 0, 2, "hue"), legend_image("slice_depth", 0, 2,
+                                                                     "blue-yellow")
+    assert hue.shape == by.shape and (hue != by).any()
+    np.testing.assert_array_equal(legend_bar(10, 2, "blue-yellow")[0, 0], [255, 255, 0, 255])
+    np.testing.assert_array_equal(legend_bar(10, 2, "hue")[0, 0], [255, 0, 0, 255])
+    img = render(gl, updated_square(coloring="scalar", color_range=np.array([0.0, 2.0]),
+                                    color_map="blue-yellow"), legend=True)
+    corner = img[:, 110:].reshape(-1, 3)  # the top-right legend, as wide as its long name
+    assert ((corner[:, 0] > 200) & (corner[:, 1] > 200) & (corner[:, 2] < 60)).any(), "yellow"
+    assert ((corner[:, 2] > 200) & (corner[:, 0] < 60) & (corner[:, 1] < 60)).any(), "blue"
+    assert not ((corner[:, 0] > 200) & (corner[:, 1] < 60) & (corner[:, 2] < 60)).any(), "red"
+
+
+LIT_EYE = np.array([0.0, 1.5, 1.0])
+
+
+def facing(oid: str, centre, normal, half: float = 0.25, **kw) -> DrawObject:
+    """A square of side 2 * half about `centre` whose winding's normal is `normal`."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    u = np.cross([0.0, 1.0, 0.0], n)
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    c = np.asarray(centre, float)
+    pos = np.array([c - half * (u + v), c + half * (u - v), c + half * (u + v),
+                    c - half * (u - v)], np.float32)
+    return DrawObject(oid, 1, pos, np.array([[0, 1, 2], [0, 2, 3]]), np.zeros((0, 2)),
+                      np.zeros(0), colouring=Colouring("lit3d"), **kw)
+
+
+def centre_pixel(img: np.ndarray, point, size) -> np.ndarray:
+    col, row = to_pixel(FRONT, size, project_to_wall(FRONT, LIT_EYE, point))
+    return img[int(row), int(col)]
+
+
+def test_lit3d_is_two_sided(gl):
+    from client.renderer import LIT3D_GREY
+
+    size = (128, 128)
+    centre = np.array([0.0, 1.5, -1.0])
+    front = facing("q", centre, LIT_EYE - centre)
+    img_front = render(gl, scene_of(front, eye=LIT_EYE), size=size)
+    # The same square turned about its vertical axis by half a turn: the viewer sees its back.
+    back = facing("q", (0, 0, 0), LIT_EYE - centre)
+    m = np.diag([-1.0, 1.0, -1.0, 1.0])
+    m[:3, 3] = centre
+    back.set_transform(m)
+    img_back = render(gl, scene_of(back, eye=LIT_EYE), size=size)
+    lit = img_front.sum(axis=2) > 0
+    assert lit.sum() > 200
+    np.testing.assert_array_equal(lit, img_back.sum(axis=2) > 0)
+    assert np.abs(img_front - img_back).max() <= 1, "as bright from behind as from the front"
+    # Grey (no vertex colours), nearly facing the light: close to the full grey.
+    px = centre_pixel(img_back, centre, size)
+    assert (px > 0.9 * 255 * LIT3D_GREY[0]).all() and np.ptp(px) <= 1
+
+
+def test_lit3d_darkens_a_face_turned_away_from_the_light(gl):
+    from client.renderer import LIT3D_AMBIENT, headlight
+
+    size = (128, 128)
+    centre = np.array([0.0, 1.5, -1.0])
+    light = headlight(LIT_EYE, np.array([1.0, 0, 0, 0]))
+    to_light = (light - centre) / np.linalg.norm(light - centre)
+    a = np.radians(60)  # turn the face about the vertical, away from the light on the left
+    rot = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    away = rot @ to_light
+    assert away @ (LIT_EYE - centre) > 0.3, "still seen from the eye"
+    red = dict(colors=np.tile(np.float32([1, 0, 0, 1]), (4, 1)))
+    toward = render(gl, scene_of(facing("q", centre, to_light, **red), eye=LIT_EYE), size=size)
+    turned = render(gl, scene_of(facing("q", centre, away, **red), eye=LIT_EYE), size=size)
+    p_toward, p_turned = centre_pixel(toward, centre, size), centre_pixel(turned, centre, size)
+
+    def expected(normal: np.ndarray) -> float:
+        return 255 * (LIT3D_AMBIENT + (1 - LIT3D_AMBIENT) * abs(normal @ to_light))
+
+    np.testing.assert_allclose(p_toward, [expected(to_light), 0, 0], atol=3)
+    np.testing.assert_allclose(p_turned, [expected(away), 0, 0], atol=4)
+    assert p_toward[0] - p_turned[0] > 60
+    # Wound to face away from the light (and the eye): a two-sided face is lit all the same.
+    behind = render(gl, scene_of(facing("q", centre, -to_light, **red), eye=LIT_EYE), size=size)
+    np.testing.assert_allclose(centre_pixel(behind, centre, size), p_toward, atol=1)
+    # Edge-on to the light, the ambient term still shows the face.
+    view = (LIT_EYE - centre) / np.linalg.norm(LIT_EYE - centre)
+    edge = view - (view @ to_light) * to_light  # as much toward the eye as edge-on allows
+    grazing = render(gl, scene_of(facing("q", centre, edge, half=0.4, **red), eye=LIT_EYE),
+                     size=size)
+    np.testing.assert_allclose(centre_pixel(grazing, centre, size), [255 * LIT3D_AMBIENT, 0, 0],
+                               atol=6)
+
+
+def test_lit3d_lines_and_points_keep_their_vertex_colour(gl):
+    obj = quad("q", -1, 1, 0.5, 2.5, -1.5, colour=(0, 1, 0, 1), colouring=Colouring("lit3d"),
+               draw_mode="wireframe")
+    img = render(gl, scene_of(obj, eye=(0, 1.5, 1.0)), size=(120, 120))
+    lit = img[img.sum(axis=2) > 0]
+    assert len(lit) > 200
+    np.testing.assert_allclose(lit.mean(axis=0), [0, 255, 0], atol=3)
+    obj.draw_mode = "points"
+    img = render(gl, scene_of(obj, eye=(0, 1.5, 1.0)), size=(120, 120), point_size=5.0)
+    lit = img[img.sum(axis=2) > 0]
+    assert len(lit) >= 4 * 16
+    np.testing.assert_allclose(lit.mean(axis=0), [0, 255, 0], atol=3)

@@ -13,6 +13,7 @@ from protocol.display import Control, ErrorCode
 from server.app import ServerApp
 from server.broadcast_client import DisplayProbe
 from server.config import ServerConfig
+from server.fourd.normals import lit_part
 from server.fourd.projection import project
 from server.fourd.shapes import registry
 from server.fourd.slicing import slice_mesh
@@ -29,7 +30,9 @@ def direct_geometry(frame, part: str) -> np.ndarray:
     v = frame.view
     view = View4(frame=v.frame4, mode=v.mode, eye_distance=float(np.linalg.norm(v.eye_4d)),
                  slice_depth=v.slice_depth)
-    mesh = registry.build("tesseract").meshes[part]
+    shape = registry.build("tesseract")
+    # the solid is sliced as 4D light sees it: each cube with its own (flat-lit) vertices
+    mesh = lit_part(shape, part)[0] if part == "solid" else shape.meshes[part]
     if v.mode == "slice":
         return slice_mesh(mesh, view).vertices
     return project(mesh, view).mesh.vertices

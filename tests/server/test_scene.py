@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 
 import numpy as np
@@ -65,7 +66,7 @@ def test_lit_projection_equals_the_core_with_an_object_transform():
     rot = rotation("xw", 0.7).matrix5()[:4, :4] @ rotation("yz", -0.3).matrix5()[:4, :4]
     trans = np.array([0.1, -0.2, 0.05, 0.3])
     view = View4(frame=random_frame(7), eye_distance=4.0)
-    scene.update(output(view, name="3-sphere", rot=rot, trans=trans))
+    scene.update(output(view, name="3-sphere", rot=rot, trans=trans, lighting="specular"))
     mine = scene.geometry["solid"]
     normals = shape.primary.normals  # the 3-sphere carries its exact normals: they turn along
     moved = Mesh4(shape.primary.vertices @ rot.T + trans, shape.primary.cells,
@@ -405,7 +406,7 @@ def test_lit_projection_with_a_light_position_equals_the_core():
     rot = rotation("xz", 0.9).matrix5()[:4, :4] @ rotation("yw", 0.4).matrix5()[:4, :4]
     trans = np.array([0.3, 0.0, -0.2, 0.1])
     view = View4(frame=random_frame(6), eye_distance=4.5)
-    scene.update(output(view, name="3-sphere", rot=rot, trans=trans))
+    scene.update(output(view, name="3-sphere", rot=rot, trans=trans, lighting="specular"))
     mine = scene.geometry["solid"]
     moved = Mesh4(shape.primary.vertices @ rot.T + trans, shape.primary.cells,
                   normals=shape.primary.normals @ rot.T)
@@ -415,3 +416,101 @@ def test_lit_projection_with_a_light_position_equals_the_core():
                                atol=1e-9)
     assert np.ptp(mine.scalars["intensity"]) > 0.1  # the light does vary over the sphere
 
+
+
+def _lit(scene, view, mode, name="3-sphere"):
+    """The update, and each object as a screen holds it: the update with the mesh's
+    attributes where the mesh brought them (a new topology)."""
+    update = scene.update(output(view, name=name, lighting=mode))
+    objects = {}
+    for o in update.objects:
+        mesh = update.meshes.get(o.object_id)
+        if mesh is not None:
+            o = dataclasses.replace(o, scalars=mesh.scalars, colors=mesh.colors)
+        objects[o.object_id] = o
+    return update, objects
+
+
+def test_the_light_modes_differ_as_hanson_defines_them():
+    shape = registry.build("3-sphere", 3)
+    scene = Scene(SceneConfig(object_name="3-sphere", resolution=3, light_frame="world"))
+    view = View4(frame=random_frame(4), eye_distance=4.0)
+    got = {}
+    for mode in ("off", "diffuse", "specular", "shadows", "3d"):
+        _, objects = _lit(scene, view, mode)
+        got[mode] = (scene.geometry, objects)
+    lit = {m: project(light_mesh4(shape.primary, view, p), view).mesh.scalars["intensity"]
+           for m, p in (("diffuse", LightingParams(specular=0.0)),
+                        ("specular", LightingParams()))}
+    for mode in ("diffuse", "specular"):  # Eq. 3; Eq. 3 + Eq. 6
+        np.testing.assert_allclose(got[mode][0]["solid"].scalars["intensity"], lit[mode],
+                                   atol=1e-9)
+    assert np.abs(lit["specular"] - lit["diffuse"]).max() > 0.05
+    assert "intensity" not in got["off"][0]["solid"].scalars
+    assert got["off"][1]["solid"].coloring == "w_depth"
+    assert got["3d"][1]["solid"].coloring == "lit3d"
+    # shadows: diffuse light, and the shadow as its own grey, semi-transparent object
+    shadows = got["shadows"][1]
+    assert set(shadows) == {"solid", "solid-shadow"}
+    np.testing.assert_allclose(got["shadows"][0]["solid"].scalars["intensity"], lit["diffuse"],
+                               atol=1e-9)
+    film = shadows["solid-shadow"]
+    assert film.coloring == "flat" and film.draw_mode == "transparent"
+    assert film.colors is not None and film.colors[:, 3].max() < 255
+
+
+def test_the_shadow_lies_on_its_hyperplane_along_the_lights_rays():
+    from server.fourd.shadows import ShadowPlane, cast_points
+    from server.scene import SHADOW_DISTANCE
+
+    light = LightingParams(light_dir=(1.0, 0.5, -0.5, 2.0))
+    scene = Scene(SceneConfig(object_name="tesseract", light=light, light_frame="world"))
+    view = View4(frame=random_frame(9), eye_distance=5.0)
+    scene.update(output(view, lighting="shadows"))
+    shape = registry.build("tesseract")
+    d = np.asarray(light.light_dir) / np.linalg.norm(light.light_dir)
+    plane = ShadowPlane(tuple(d), -SHADOW_DISTANCE * 2.0)  # the tesseract's radius is 2
+    images, cast = cast_points(shape.meshes["faces"].vertices, plane, light_dir=d)
+    assert cast.all()
+    assert np.allclose(images @ d, -SHADOW_DISTANCE * 2.0)  # on the hyperplane
+    along = images - shape.meshes["faces"].vertices  # each image moved along the light's ray
+    assert np.allclose(np.cross(along[:, :3], d[:3]), 0, atol=1e-9) or np.allclose(
+        along / np.linalg.norm(along, axis=1, keepdims=True), -d, atol=1e-9)
+    expected = project(Mesh4(images, shape.meshes["faces"].cells), view).mesh.vertices
+    got = scene.geometry["faces-shadow"].vertices
+    # the same set of projected points (the scene keeps only the vertices its cells use)
+    assert len(got) == len(expected)
+    np.testing.assert_allclose(np.sort(got, axis=0), np.sort(expected, axis=0), atol=1e-9)
+
+
+def test_a_slice_is_hued_by_its_depth_over_the_sweep_and_lit():
+    scene = Scene(SceneConfig(object_name="3-sphere", resolution=3,
+                              slice_depth_range=(-0.8, 0.8)))
+    for depth in (-0.5, 0.0, 0.4):
+        view = View4(frame=random_frame(2), mode="slice", slice_depth=depth)
+        _, objects = _lit(scene, view, "diffuse")
+        solid = objects["solid"]
+        assert solid.coloring == "scalar" and solid.color_map == "hue"
+        np.testing.assert_allclose(solid.color_range, (-0.8, 0.8))
+        assert np.all(solid.scalars["slice depth"] == np.float32(depth))
+        assert "intensity" in solid.scalars  # hue from depth, brightness from light
+
+
+def test_the_gaussian_is_hued_by_w_and_one_over_z_blue_to_yellow_by_x():
+    scene = Scene(SceneConfig(object_name="gaussian", resolution=6))
+    view = View4(frame=np.eye(4), eye_distance=5.0)
+    _, objects = _lit(scene, view, "off", name="gaussian")
+    solid = objects["solid"]
+    assert solid.coloring == "scalar" and "w" in solid.scalars
+    base = registry.build("gaussian", 6).meshes["solid"].scalars["value"]
+    np.testing.assert_allclose(solid.color_range, (base.min(), base.max()))
+    scene = Scene(SceneConfig(object_name="complex"))
+    _, objects = _lit(scene, view, "off", name="complex")
+    surface = objects["surface"]
+    assert (surface.coloring, surface.color_map) == ("scalar", "blue-yellow")
+    # "from blue into yellow as the value x changes from positive to negative"
+    assert surface.color_range[0] > 0 > surface.color_range[1]
+    # hue order follows x: the scalar sent is the shape's x at each vertex
+    x = registry.build("complex").meshes["surface"].scalars["x"]
+    assert surface.scalars["x"].min() == pytest.approx(x.min(), abs=1e-6)
+    assert surface.scalars["x"].max() == pytest.approx(x.max(), abs=1e-6)
