@@ -6,19 +6,21 @@ through cyan, green and yellow; "blue-yellow" runs blue to yellow (60 deg) throu
 green, never reaching red (Murata's Fig. 9: "blue into yellow as the value x changes").
 
 The same map is evaluated on the GPU (`GLSL_HUE`, the range a uniform so that one compiled
-program serves every map) and here in numpy, which the legend and the tests use.
+program serves every map) and in numpy (`protocol.display.colormaps`, what a map name means),
+which the legend, the tests and `hypercave export --color` use.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-#: Hue in degrees at t = 0 (low) and t = 1 (high) of each map, by its protocol name.
-COLOR_MAPS: dict[str, tuple[float, float]] = {
-    "hue": (240.0, 0.0),
-    "blue-yellow": (240.0, 60.0),
-}
-DEFAULT_MAP = "hue"
+from protocol.display.colormaps import DEFAULT_MAP, HUE_DEGREES, hue_map, hue_range, scalar_t
+
+__all__ = ["COLOR_MAPS", "DEFAULT_MAP", "GLSL_HUE", "HUE_HIGH", "HUE_LOW", "hue_map", "hue_range",
+           "legend_bar", "scalar_t"]
+
+#: The maps by protocol name (hue in degrees at the low and high ends): the protocol's own.
+COLOR_MAPS = HUE_DEGREES
 # The default map's ends, for callers that predate named maps.
 HUE_LOW, HUE_HIGH = COLOR_MAPS[DEFAULT_MAP]
 
@@ -29,29 +31,6 @@ vec3 hue_map(float t) {
     return clamp(abs(mod(h + vec3(0.0, 4.0, 2.0), 6.0) - 3.0) - 1.0, 0.0, 1.0);
 }
 """
-
-
-def hue_range(color_map: str) -> tuple[float, float]:
-    """The (low, high) hues in degrees of a map; an unknown name gets the default map."""
-    # A newer server may name a map this client lacks: a hue cue of the wrong palette still
-    # shows the ordering, which is better than refusing the object.
-    return COLOR_MAPS.get(color_map, COLOR_MAPS[DEFAULT_MAP])
-
-
-def scalar_t(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """Scalars normalised to the map's t (0 at lo, 1 at hi; 0.5 everywhere when lo == hi)."""
-    v = np.asarray(values, np.float64)
-    span = hi - lo
-    # A degenerate range (one constant value, no sweep) sits mid-map rather than at an end.
-    return (v - lo) / span if span != 0 else np.full_like(v, 0.5)
-
-
-def hue_map(t: np.ndarray, color_map: str = DEFAULT_MAP) -> np.ndarray:
-    """RGB in [0, 1] (shape (..., 3)) of a map for normalised scalars t (clamped to [0, 1])."""
-    low, high = hue_range(color_map)
-    t = np.clip(np.asarray(t, np.float64), 0.0, 1.0)
-    h = (low + (high - low) * t)[..., None] / 60.0
-    return np.clip(np.abs(np.mod(h + np.array([0.0, 4.0, 2.0]), 6.0) - 3.0) - 1.0, 0.0, 1.0)
 
 
 def legend_bar(height: int, width: int, color_map: str = DEFAULT_MAP) -> np.ndarray:

@@ -44,7 +44,7 @@ HELP_LINES = [
     "Q/A xy  W/S xz  E/D xw  R/F yz  T/G yw  Y/H zw   rotate (both senses)",
     "arrows x/y  PgUp/PgDn z  Home/End w                translate in 4D",
     "M projection/slice   P polygon/wireframe   N next object",
-    "L lighting: off, diffuse, specular, shadows, 3d (in turn)",
+    "L lighting: off, diffuse, specular, shadows, 3d (in turn)   O 4D occlusion on/off",
     "+/- or wheel or Shift+drag up/down   scale",
     "drag: rotate xz/yz (right button: xw/yw)",
     "C legend   F1 or ? this help   Esc quit",
@@ -56,8 +56,8 @@ class ControlState:
     """What the client remembers: the scale its wheel and drags step.
 
     Not the mode, the drawing mode or the light: the server holds them (another screen, the
-    hand button or `--mode` change them), so a copy here would go stale; `M`, `P` and `L` send
-    "toggle" / "next" and the server steps what it holds.
+    hand button or `--mode` change them), so a copy here would go stale; `M`, `P`, `L` and `O`
+    send "toggle" / "next" and the server steps what it holds.
     """
 
     token: str | None = None
@@ -90,6 +90,8 @@ class ControlState:
             return self._msg(object="next")
         if name == "L":
             return self._msg(lighting="next")
+        if name == "O":
+            return self._msg(occlusion="toggle")
         if name in ("EQUAL", "KP_ADD"):
             return self.wheel(1.0)
         if name in ("MINUS", "KP_SUBTRACT"):

@@ -62,8 +62,9 @@ def choose_colouring(coloring: str, obj: DrawObject, legend: bool,
     if names is None:
         return Colouring("vertex")
     name = next((n for n in names if n in obj.scalars), None)
-    if name is None and coloring == "scalar" and obj.scalars:
-        name = next(iter(obj.scalars))
+    if name is None and coloring == "scalar":
+        # the one scalar that is not the cut (the clip scalar shapes, it does not colour)
+        name = next((n for n in obj.scalars if n != obj.clip), None)
     if name is None:
         return Colouring("vertex")
     cmap = color_map if color_map in COLOR_MAPS else DEFAULT_MAP
@@ -159,6 +160,7 @@ class SceneUpdater:
         prev = self.scene.objects.get(obj.object_id)
         if prev is not None:  # a new revision keeps the object's placement and look
             obj.transform, obj.draw_mode, obj.visible = prev.transform, prev.draw_mode, prev.visible
+            obj.clip = prev.clip
         self.scene.add(obj)
         self.meshes += 1
 
@@ -196,6 +198,7 @@ class SceneUpdater:
             obj.set_transform(np.asarray(u.transform, np.float64))
         obj.draw_mode = u.draw_mode
         obj.visible = bool(u.visible)
+        obj.clip = u.clip_scalar or ""
         want = choose_colouring(u.coloring, obj, self.legend, u.color_range, u.color_map)
         # Equality covers the range and the map as well as the mode and scalar: a fixed range
         # that moves (a sweep's bounds changing) with the same scalar must recolour too.

@@ -31,8 +31,10 @@ in vec3 in_pos;
 in vec4 in_color;
 in float in_intensity;
 in float in_scalar;
+in float in_clip;
 out vec4 v_color;             // lit colour; for the hue map, the light in rgb
 out float v_scalar;
+out float v_clip;             // the server's cut: nothing is drawn where it is below 0
 #if defined(VARIANT_LIT3D)
 uniform mat4 model;
 out vec3 v_room;              // room position: the 3D light's normal and direction
@@ -44,6 +46,7 @@ void main() {
     v_color = colour_mode == 1 ? vec4(vec3(light), in_color.a)
                                : vec4(in_color.rgb * light, in_color.a);
     v_scalar = in_scalar;
+    v_clip = in_clip;
 #if defined(VARIANT_LIT3D)
     v_room = (model * vec4(in_pos, 1.0)).xyz;
 #endif
@@ -67,8 +70,10 @@ MESH_FS = """
 uniform vec2 scalar_range;
 uniform float opacity;
 uniform vec4 flat_colour;
+uniform bool clipping;
 in vec4 v_color;
 in float v_scalar;
+in float v_clip;
 out vec4 f_color;
 #if defined(VARIANT_LIT3D)
 uniform vec3 light_pos;       // room position of the headlight
@@ -99,6 +104,8 @@ void main() {
 #else
     f_color = vec4(v_color.rgb, v_color.a * opacity);
 #endif
+    // last, so the derivatives above are taken with every fragment of the quad alive
+    if (clipping && v_clip < 0.0) discard;
 }
 """
 VARIANTS = ("LIT", "HUE", "GRID", "LIT3D")
@@ -188,6 +195,8 @@ class _GpuObject:
         self.inten = ctx.buffer(inten.tobytes(), dynamic=True)
         self.scal = ctx.buffer(np.zeros(n, np.float32).tobytes(), dynamic=True)
         self.scalar_name = ""
+        self.clipv = ctx.buffer(np.ones(n, np.float32).tobytes(), dynamic=True)
+        self.clip_name = ""
         self.positions_version = obj.positions_version
         self.attributes_version = obj.attributes_version
         self.index: dict[str, tuple[moderngl.Buffer | None, int]] = {}
@@ -213,7 +222,8 @@ class _GpuObject:
             # The compiler drops attributes a variant does not read; bind only what it keeps.
             content = [(buf, fmt, name) for buf, fmt, name in (
                 (self.pos, "3f", "in_pos"), (self.col, "4f", "in_color"),
-                (self.inten, "1f", "in_intensity"), (self.scal, "1f", "in_scalar"))
+                (self.inten, "1f", "in_intensity"), (self.scal, "1f", "in_scalar"),
+                (self.clipv, "1f", "in_clip"))
                 if name in prog]
             ibo, _ = self.index[kind]
             vao = (self.ctx.vertex_array(prog, content, index_buffer=ibo, index_element_size=4)
@@ -229,7 +239,9 @@ class _GpuObject:
             self.positions_version = obj.positions_version
             written += obj.positions.nbytes
         want = obj.colouring.scalar if obj.colouring.mode == "scalar" else ""
-        if obj.attributes_version != self.attributes_version or want != self.scalar_name:
+        clip = obj.clip if obj.clip in obj.scalars else ""
+        if (obj.attributes_version != self.attributes_version or want != self.scalar_name
+                or clip != self.clip_name):
             n = len(obj.positions)
             if obj.colors is not None:
                 self.col.write(obj.colors.tobytes())
@@ -238,6 +250,10 @@ class _GpuObject:
             if want and want in obj.scalars:
                 self.scal.write(obj.scalars[want].tobytes())
             self.scalar_name = want
+            if clip:
+                self.clipv.write(obj.scalars[clip].tobytes())
+                written += n * 4
+            self.clip_name = clip
             self.attributes_version = obj.attributes_version
             written += n * 24
         return written
@@ -247,7 +263,7 @@ class _GpuObject:
         for vao in self.vaos.values():
             vao.release()
         ibos = [ibo for ibo, _ in self.index.values() if ibo is not None]
-        for b in (self.pos, self.col, self.inten, self.scal, *ibos):
+        for b in (self.pos, self.col, self.inten, self.scal, self.clipv, *ibos):
             b.release()
 
 
@@ -367,6 +383,8 @@ class Renderer:
         prog["mvp"].write((pv @ model).T.astype(np.float32).tobytes())
         prog["colour_mode"].value = 1 if hue else (2 if c.mode in ("flat", "lit3d") else 0)
         prog["opacity"].value = obj.effective_opacity
+        if "clipping" in prog:
+            prog["clipping"].value = gpu.clip_name != ""
         if "point_size" in prog:
             prog["point_size"].value = self.options.point_size
         if hue:

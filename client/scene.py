@@ -71,6 +71,7 @@ class DrawObject:
     colouring: Colouring = field(default_factory=Colouring)
     opacity: float = 1.0
     visible: bool = True
+    clip: str = ""  # a scalar: nothing is drawn where it (interpolated) is below 0
     positions_version: int = 0
     attributes_version: int = 0
     _edges: np.ndarray | None = None

@@ -56,9 +56,8 @@ from protocol.display import Control, ErrorCode, Frame, Head, Status, ViewState,
 from server.broadcast import BroadcastConfig, Broadcaster, p50_p99
 from server.config import ServerConfig
 from server.datafiles import FILE_PREFIX, DataFolder, ObjectRefused, public_name
-from server.fourd.lighting import LightingParams
 from server.fourd.mesh import GeometryError
-from server.scene import Scene, SceneConfig, SceneError
+from server.scene import SCREEN_LIGHT, Scene, SceneConfig, SceneError
 
 log = logging.getLogger("hypercave.server")
 
@@ -176,7 +175,7 @@ def scene_config(config: ServerConfig) -> SceneConfig:
                            max(mapping.slice_depth.at_low, mapping.slice_depth.at_high)),
         max_cells=config.max_cells,
         positions_dtype=config.positions_dtype,
-        light=LightingParams(**config.light) if config.light else LightingParams(),
+        light=replace(SCREEN_LIGHT, **config.light) if config.light else SCREEN_LIGHT,
         light_frame=config.light_frame,
     )
 

@@ -50,12 +50,13 @@ from typing import Any
 import numpy as np
 
 from protocol.display import Mesh, ObjectUpdate
+from server.fourd.cues import SLICE_CUE, cue_range, shape_cue
 from server.fourd.lighting import LightingParams, ShadingPoints, shade, shade_points
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
 from server.fourd.normals import lit_part
 from server.fourd.products import matmul_rows
 from server.fourd.projection import project
-from server.fourd.shadows import ShadowPlane, shadow_mesh
+from server.fourd.shadows import shadow_behind
 from server.fourd.shapes import registry
 from server.fourd.shapes.base import Shape
 from server.fourd.slicing import SliceIndex, slice_mesh
@@ -70,34 +71,28 @@ _NORMAL_SCALARS = ("_n0", "_n1", "_n2", "_n3")
 #: computed by the screens.
 LIGHT_MODES = ("off", "diffuse", "specular", "shadows", "3d")
 _LIT = ("diffuse", "specular", "shadows")
-#: The shadow hyperplane faces the light from this many object radii behind the object.
-SHADOW_DISTANCE = 1.6
-#: The shadow: a grey semi-transparent film (Hanson & Heng Figs. 4-5), RGBA.
-SHADOW_RGBA = (70, 70, 84, 150)
+#: The walls' light when the server file sets none: Eq. 3 + 6 with I_0 = I_1 = 1 as the
+#: papers', from above right, in front and toward the 4D eye (the sheet a visitor sees), with
+#: a little ambient so the side turned away still shows its shape and hue.
+SCREEN_LIGHT = LightingParams(light_dir=(1.0, 1.0, 0.0, 1.0), diffuse=0.8, ambient=0.1)
+#: The scalar of 4D occlusion (`Scene._facing`): a screen draws a projected solid only where
+#: it is positive, the sheet nearer the 4D eye.
+FACING = "4D facing"
+#: The shadow: a grey semi-transparent film (Hanson & Heng Figs. 4-5), RGBA; faint per face,
+#: so its stacked layers build the "darkened, smokelike cloud" the paper describes.
+SHADOW_RGBA = (120, 120, 136, 14)
 
 
-@dataclass(frozen=True)
-class Cue:
-    """A colour cue of the papers: the shape's scalar that sets the hue, the name the legend
-    shows, and the colour map."""
-
-    scalar: str
-    label: str
-    color_map: str = "hue"
-    descending: bool = False  # the map's low end at the scalar's highest value
-
-
-#: Shapes their paper colours by one of their own values: the Gaussian graph by w (Murata
-#: Fig. 8), 1/z "blue into yellow as the value x changes" (Fig. 9). Slices are hued by their
-#: depth (Figs. 11-14, 18) whatever the shape.
-SHAPE_CUES = {"gaussian": Cue("value", "w"),
-              "complex": Cue("x", "x", "blue-yellow", descending=True)}
-SLICE_CUE = Cue("", "slice depth")
 #: Cells of the mesh a new object shows at once while its level of detail is built beside it.
 QUICK_CELLS = 30_000
 #: Hidden parts of a previous object keep being told "invisible" this many frames, so that a
 #: screen which skipped frames still hides them.
 _HIDE_FRAMES = 160
+
+
+def _image_turn(view: View4) -> np.ndarray:
+    """The 3D turn the screens give the image: the hands' rotation3 after the presentation."""
+    return np.asarray(view.rotation3, dtype=np.float64) @ PRESENTATION_TURN
 
 
 class SceneError(GeometryError):
@@ -138,12 +133,14 @@ class SceneConfig:
     center_m: tuple[float, float, float] = (0.0, 1.17, -0.6)  # where the object's origin sits
     max_cells: int = 400_000  # holds 80 Hz here: see bench capacity_lod (its first table)
     positions_dtype: str = "float32"  # or "float16" (see bench_frame_bytes for its error)
-    light: LightingParams = field(default_factory=LightingParams)
+    light: LightingParams = SCREEN_LIGHT
     # The slice depths the hands sweep (low, high): a slice's hue is where its depth lies here.
     slice_depth_range: tuple[float, float] = (-1.0, 1.0)
-    # "view": the light's direction/position are in the view frame (e1, e2, e3, n), so it rides
-    # with the walker round the 4D sphere and the side facing them stays lit; "world": fixed in
-    # the object's space, as in Hanson & Heng's figures (walk to the antipode and it is dark).
+    # "view": the light's direction/position are in the viewer's frame (x right, y up, z toward
+    # the visitor at home, w toward the 4D eye), so it rides with the walker round the 4D sphere
+    # and stays put as the hands turn the 3D image: the side the visitor sees stays lit;
+    # "world": fixed in the object's space, as in Hanson & Heng's figures (walk to the
+    # antipode and it is dark).
     light_frame: str = "view"
     hysteresis: float = 4.0
     # the level of detail aims this many times under the bound, and starts a finer mesh once
@@ -290,11 +287,13 @@ class Scene:
         self._select(name, view, translation)
         key = (name, self.stats.resolution, view.mode, view.frame.tobytes(),
                float(view.eye_distance), float(view.slice_depth), rotation.tobytes(),
-               translation.tobytes(), light, out.draw_mode)
+               translation.tobytes(), light, out.draw_mode, out.occlusion,
+               # a viewer-fixed light shades anew as the hands turn the 3D image
+               view.rotation3.tobytes() if self._viewer_lit(view, light) else None)
         meshes: dict[str, Mesh] = {}
         recomputed = key != self._key
         if recomputed:
-            self._geometry = self.compute(view, rotation, translation, light)
+            self._geometry = self.compute(view, rotation, translation, light, out.occlusion)
             meshes = self._objects_for(view, out.draw_mode, light)
             self._key = key
             self.stats.recomputed += 1
@@ -334,11 +333,12 @@ class Scene:
 
     def compute(self, view: View4, rotation: np.ndarray | None = None,
                 translation: np.ndarray | None = None, light: str = "diffuse",
-                ) -> dict[str, Mesh3]:
+                occlusion: bool = False) -> dict[str, Mesh3]:
         """The 3D meshes (object-local image coordinates) of every shown part for this view.
 
         Equal, up to rounding, to projecting or slicing the object moved by (rotation,
-        translation) with the geometry core directly.
+        translation) with the geometry core directly. `occlusion`: a projected solid also
+        carries FACING, where the screens cut away its farther sheet.
         """
         rotation = np.eye(4) if rotation is None else rotation
         translation = np.zeros(4) if translation is None else translation
@@ -349,7 +349,8 @@ class Scene:
             if view.mode == "slice":
                 out[part.name] = self._slice_part(part, view, rotation, translation, light)
             else:
-                out[part.name] = self._project_part(part, view, rotation, translation, light)
+                out[part.name] = self._project_part(part, view, rotation, translation, light,
+                                                    occlusion)
                 if light == "shadows" and part.base.cell_size >= 2:
                     shadow = self._shadow_part(part, view, rotation, translation)
                     out[shadow.name] = shadow
@@ -376,8 +377,7 @@ class Scene:
         """Object-local image coordinates -> room metres: centre + unit * scale * rotation3
         * the presentation turn."""
         m = np.eye(4)
-        m[:3, :3] = (self.unit_m(view.mode) * float(view.scale)) * (
-            np.asarray(view.rotation3) @ PRESENTATION_TURN)
+        m[:3, :3] = (self.unit_m(view.mode) * float(view.scale)) * _image_turn(view)
         m[:3, 3] = self.config.center_m
         return m
 
@@ -664,12 +664,8 @@ class Scene:
         self._name = name
         self.stats.cells = sum(len(m.cells) for m in shape.meshes.values())
         self._key = None
-        cue = SHAPE_CUES.get(shape.name)
-        values = [m.scalars[cue.scalar] for m in shape.meshes.values()
-                  if cue is not None and cue.scalar in m.scalars]
-        # the cue's hue spans the whole object's values, so it stays put as the view turns
-        self._cue_range = (float(min(v.min() for v in values)),
-                           float(max(v.max() for v in values))) if values else None
+        cue = shape_cue(shape)
+        self._cue_range = cue_range(shape, cue) if cue is not None else None
 
     def _shown_parts(self, mode: str) -> list[_Part]:
         parts = list(self._parts.values())
@@ -678,6 +674,11 @@ class Scene:
         return parts
 
     # ------------------------------------------------------------------ geometry
+
+    def _viewer_lit(self, view: View4, light: str) -> bool:
+        """Whether a part shown is lit by a light fixed to the viewer (it turns with rotation3)."""
+        return light in _LIT and self.config.light_frame == "view" and any(
+            p.normals is not None for p in self._shown_parts(view.mode))
 
     @staticmethod
     def light_mode(lighting: str) -> str:
@@ -696,7 +697,11 @@ class Scene:
         if light != "specular":
             p = replace(p, specular=0.0)  # Eq. 3 alone
         if self.config.light_frame == "view":
-            frame = np.asarray(view.frame, dtype=np.float64)  # rows e1, e2, e3, n: view -> world
+            # viewer -> image: undo the 3D turn the screens give the image (hands, presentation);
+            # image -> world: the view frame's rows e1, e2, e3, n
+            to_image = np.eye(4)
+            to_image[:3, :3] = _image_turn(view)  # rows: l @ turn = turn^T l
+            frame = to_image @ np.asarray(view.frame, dtype=np.float64)
             if p.light_pos is not None:
                 p = replace(p, light_pos=tuple(np.asarray(p.light_pos) @ frame))
             else:
@@ -704,9 +709,9 @@ class Scene:
         return p
 
     def _project_part(self, part: _Part, view: View4, rotation: np.ndarray,
-                      translation: np.ndarray, light: str) -> Mesh3:
+                      translation: np.ndarray, light: str, occlusion: bool = False) -> Mesh3:
         base = part.base
-        cue = SHAPE_CUES.get(self._shape.name) if self._shape is not None else None
+        cue = shape_cue(self._shape)
         carried = {cue.scalar: base.scalars[cue.scalar]} if cue and cue.scalar in base.scalars \
             else {}  # only the cue rides through the projection
         mesh4 = Mesh4.trusted(base.vertices, base.cells, carried, None, base.name)
@@ -723,7 +728,33 @@ class Scene:
                 cells = _unique_faces(mesh3.cells)
             if part.normals is not None and light in _LIT and projected.topology_preserved:
                 scalars["intensity"] = self._shade_base(part, view, rotation, translation, light)
+            if part.normals is not None and occlusion and projected.topology_preserved:
+                scalars[FACING] = self._facing(part, view, rotation, translation)
         return Mesh3.trusted(mesh3.vertices, cells, scalars, None, mesh3.name)
+
+    @staticmethod
+    def _facing(part: _Part, view: View4, rotation: np.ndarray,
+                translation: np.ndarray) -> np.ndarray:
+        """Per base vertex, the cosine between its outward 4D normal and the line to the 4D eye.
+
+        Hanson & Heng's w-buffer keeps, on each line of sight, the point nearest the eye. On a
+        closed solid a line of sight enters through the sheet that faces the eye (FACING > 0)
+        and leaves through one that faces away, so cutting the image where FACING < 0 leaves
+        exactly the w-buffer's sheet of a convex solid, and of every tube the half of its
+        circles toward the eye. A screen interpolates it across each face, so the cut follows
+        the fold contour inside the triangles rather than along their edges.
+        """
+        eye = np.asarray(view.eye_4d, dtype=np.float64)
+        points, normals = part.base.vertices, part.normals
+        if _rigid(rotation):
+            eye = (eye - translation) @ rotation  # the eye moved back into the object's frame
+        else:
+            points = matmul_rows(points, rotation.T) + translation
+            normals = matmul_rows(normals, np.linalg.inv(rotation))  # inverse transpose
+        to_eye = eye - points
+        dots = np.einsum("ij,ij->i", normals, to_eye)
+        lengths = np.linalg.norm(to_eye, axis=1) * np.linalg.norm(normals, axis=1)
+        return dots / np.maximum(lengths, 1e-300)
 
     def _shade_base(self, part: _Part, view: View4, rotation: np.ndarray,
                     translation: np.ndarray, light: str) -> np.ndarray:
@@ -770,29 +801,20 @@ class Scene:
 
     def _cue_scalars(self, mesh3: Mesh3) -> dict[str, np.ndarray]:
         """The shape's own cue scalar, when its paper colours it by one."""
-        cue = SHAPE_CUES.get(self._shape.name) if self._shape is not None else None
+        cue = shape_cue(self._shape)
         if cue is None or cue.scalar not in mesh3.scalars:
             return {}
         return {cue.label: mesh3.scalars[cue.scalar]}
 
     def _shadow_part(self, part: _Part, view: View4, rotation: np.ndarray,
                      translation: np.ndarray) -> Mesh3:
-        """The part's 4D shadow (Eq. 2) on the hyperplane that faces the light from
-        SHADOW_DISTANCE radii behind the object, projected like the object."""
+        """The part's 4D shadow (Eq. 2, `shadows.shadow_behind`), projected like the object."""
         params = self._params("shadows", view)
         world = matmul_rows(part.base.vertices, rotation.T) + translation
-        if params.light_pos is not None:
-            towards = np.asarray(params.light_pos, dtype=np.float64)
-            light = {"light_pos": towards}
-        else:
-            towards = np.asarray(params.light_dir, dtype=np.float64)
-            light = {"light_dir": towards}
         radius = self._radius(self._shape) if self._shape is not None else 1.0
-        plane = ShadowPlane(tuple(towards), -SHADOW_DISTANCE * radius * float(
-            np.linalg.norm(towards)))
         name = f"{part.name}-shadow"
-        shadow = shadow_mesh(Mesh4.trusted(world, part.base.cells, {}, None, name), plane,
-                             name=name, **light)
+        shadow = shadow_behind(Mesh4.trusted(world, part.base.cells, {}, None, name), radius,
+                               params.light_pos, params.light_dir, name=name)
         mesh3 = project(shadow, view).mesh
         cells = _unique_faces(mesh3.cells) if mesh3.cell_size == 4 else mesh3.cells
         return Mesh3.trusted(mesh3.vertices, cells, {"shadow": mesh3.scalars["shadow"]}, None,
@@ -818,7 +840,7 @@ class Scene:
         scalars = {}
         if "intensity" in mesh3.scalars:
             scalars["intensity"] = mesh3.scalars["intensity"]
-        cue = SHAPE_CUES.get(self._shape.name) if self._shape is not None else None
+        cue = shape_cue(self._shape)
         if light == "3d":
             return {}, "lit3d", None, "hue"
         if view.mode == "slice":
@@ -826,10 +848,7 @@ class Scene:
             return scalars, "scalar", self.config.slice_depth_range, SLICE_CUE.color_map
         if cue is not None and cue.label in mesh3.scalars:
             scalars[cue.label] = mesh3.scalars[cue.label]
-            lo_hi = self._cue_range
-            if lo_hi is not None and cue.descending:
-                lo_hi = (lo_hi[1], lo_hi[0])  # blue at positive x, yellow at negative
-            return scalars, "scalar", lo_hi, cue.color_map
+            return scalars, "scalar", self._cue_range, cue.color_map
         if "intensity" in scalars:
             return scalars, "lighting", None, "hue"
         return {"depth": mesh3.scalars["depth"]}, "w_depth", None, "hue"
@@ -847,6 +866,9 @@ class Scene:
             else:
                 scalars, coloring, color_range, color_map = self._colouring(mesh3, view, light)
                 colors = None
+            clip = FACING if FACING in mesh3.scalars else None
+            if clip:
+                scalars[clip] = mesh3.scalars[clip]
             scalars = {k: np.asarray(v, np.float32) for k, v in scalars.items()}
             held = self._cells.get(oid)
             same = held is not None and (held is mesh3.cells or (
@@ -869,6 +891,7 @@ class Scene:
                 draw_mode="transparent" if shadow else self._draw_mode(mesh3, view, draw_mode),
                 coloring=coloring, color_map=color_map,
                 color_range=None if color_range is None else np.asarray(color_range, float),
+                clip_scalar=clip,
             ))
             self._hidden.pop(oid, None)
         for oid in list(self._cells):
@@ -884,7 +907,8 @@ class Scene:
             return replace(obj, transform=transform)
         return ObjectUpdate(obj.object_id, obj.revision, transform=transform,
                             draw_mode=obj.draw_mode, coloring=obj.coloring,
-                            color_range=obj.color_range, color_map=obj.color_map)
+                            color_range=obj.color_range, color_map=obj.color_map,
+                            clip_scalar=obj.clip_scalar)
 
     def _hide_updates(self) -> list[ObjectUpdate]:
         out = []

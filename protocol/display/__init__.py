@@ -21,12 +21,14 @@ frame      S -> C      frame_id (increasing), sensor_time, sent_time, tracking (
                        head {position_m vec3, quaternion_wxyz vec4}, eyes {left|right: vec3},
                        view {mode, frame4 (rows e1 e2 e3 n), eye_4d, slice_depth, rotation3, scale},
                        objects [{object_id, revision, positions? (N,3), normals?, colors?,
-                       scalars?, transform? mat4, draw_mode, coloring, visible}]
+                       scalars?, transform? mat4, draw_mode, coloring, visible,
+                       color_range?, color_map, clip_scalar?}]
 stats      C -> S      frame_id (presented), presented, latency_ms?, decode_ms?, render_ms?, dropped
 swap       S -> C      frame_id (present it now), members
 control    C -> S      token?, mode?, object? (a name, next or previous), rotation6? (increments,
                        rad, in the xy xz xw yz yw zw planes), translation? vec4 increment,
-                       scale? (absolute), draw_mode?, lighting?   (absent = unchanged)
+                       scale? (absolute), draw_mode?, lighting?, occlusion? (on|off|toggle)
+                       (absent = unchanged)
 status     S -> C      (to monitors, ~1 Hz) time, frame_id, tracking, tracker_rate_hz,
                        lost_packets, frames_per_s, clients, latency_p50_ms?, latency_p99_ms?, extra
 error      both        code, message, ref_type?
@@ -62,6 +64,7 @@ from protocol.display.messages import (
     ROLES,
     ROTATION6_PLANES,
     SERVER_TYPES,
+    SWITCHES,
     TRACKING_STATES,
     Control,
     Error,
@@ -98,6 +101,7 @@ __all__ = [
     "ROTATION6_PLANES",
     "SERVER_TYPES",
     "SUBPROTOCOL",
+    "SWITCHES",
     "TRACKING_STATES",
     "Control",
     "DecodeStats",

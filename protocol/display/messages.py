@@ -12,6 +12,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from protocol.display.colormaps import HUE_DEGREES
 from protocol.display.errors import DisplayProtocolError, ErrorCode
 from protocol.display.fields import (
     FLOATS,
@@ -45,10 +46,12 @@ DRAW_MODES = ("solid", "wireframe", "points", "transparent")
 COLORINGS = ("lighting", "scalar", "w_depth", "flat", "lit3d")
 #: Colour maps of the hue cue: the hue wheel blue to red ("hue": slice depth, w, 4D depth), and
 #: blue into yellow (Murata Fig. 9's 1/z, coloured by x).
-COLOR_MAPS = ("hue", "blue-yellow")
+COLOR_MAPS = tuple(HUE_DEGREES)
 #: What the viewer's L key steps through, in this order (the server passes the name on to
 #: the scene; "3d" is the 3D comparison light).
 LIGHTING_MODES = ("off", "diffuse", "specular", "shadows", "3d")
+#: A control's on/off switches (4D occlusion): "toggle" flips what the server holds.
+SWITCHES = ("on", "off", "toggle")
 
 _NAME = Str(256)
 _ID = Int(0, 2**63 - 1)
@@ -184,6 +187,7 @@ class Control(Record):
     scale: float | None = None
     draw_mode: str | None = None
     lighting: str | None = None
+    occlusion: str | None = None  # on | off | toggle: the nearer sheet in 4D hides the farther
 
     FIELDS: ClassVar[dict[str, Kind]] = {
         "token": Optional(Str(256)),
@@ -194,6 +198,7 @@ class Control(Record):
         "scale": Optional(Float(1e-6, 1e6)),
         "draw_mode": Optional(_SHORT),
         "lighting": Optional(_SHORT),
+        "occlusion": Optional(Str(8, SWITCHES)),
     }
 
 
@@ -332,6 +337,9 @@ class ObjectUpdate(Record):
     # coloring "scalar": the hue map's range (lo, hi) and map; None: the scalar's own range
     color_range: np.ndarray | None = None
     color_map: str = "hue"
+    # a cut the server chooses (4D occlusion: the farther sheet): where this scalar,
+    # interpolated across a cell, is below 0, nothing is drawn; None draws everything
+    clip_scalar: str | None = None
 
     FIELDS: ClassVar[dict[str, Kind]] = {
         "object_id": Str(64),
@@ -346,6 +354,7 @@ class ObjectUpdate(Record):
         "visible": Bool(),
         "color_range": Optional(Matrix(2)),
         "color_map": Str(16, COLOR_MAPS),
+        "clip_scalar": Optional(Str(64)),
     }
 
     def validate(self, path: str = "object") -> None:

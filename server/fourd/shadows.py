@@ -134,3 +134,18 @@ def shadows(
         shadow_mesh(mesh, plane, light_pos, light_dir, name=f"{mesh.name} shadow {i}")
         for i, plane in enumerate(planes)
     ]
+
+
+#: The shadow wall of `shadow_behind` faces the light from this many object radii behind the
+#: origin: near enough that object and shadow share the view, far enough not to overlap much.
+SHADOW_DISTANCE = 1.0
+
+
+def shadow_behind(mesh: Mesh4, radius: float, light_pos=None, light_dir=None,
+                  name: str | None = None) -> Mesh4:
+    """The object's shadow (Eq. 2) on the hyperplane facing the light SHADOW_DISTANCE radii
+    behind the origin, where an object of `radius` around it casts it whole (Figs. 4-5)."""
+    towards = np.asarray(light_pos if light_pos is not None else light_dir, dtype=np.float64)
+    plane = ShadowPlane(tuple(towards), -SHADOW_DISTANCE * float(radius)
+                        * float(np.linalg.norm(towards)))
+    return shadow_mesh(mesh, plane, light_pos, light_dir, name=name)

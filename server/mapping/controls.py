@@ -21,7 +21,7 @@ from server.fourd.transforms import rotation
 PLANES = ROTATION6_PLANES
 AXES = "xyzw"
 KINDS = ("rotate", "translate", "scale", "set_scale", "mode", "draw", "object", "lighting",
-         "freeze", "reset")
+         "occlusion", "freeze", "reset")
 MODES = ("projection", "slice")
 DRAW_MODES = ("polygon", "wireframe")
 # The viewer's keyboard says "solid" for polygon mode.
@@ -55,6 +55,7 @@ class Control:
       object    `value` the scene object's name, or next | previous (through OBJECTS)
       lighting  `value` passed on to the scene as it is (LIGHTING: off, diffuse, specular,
                 shadows, 3d; any other non-empty name too)
+      occlusion `value` on | off | toggle (4D occlusion: the nearer sheet hides the farther)
       freeze    `value` on | off | toggle (the tracked view holds while frozen)
       reset     back to the identity object transform and keyboard scale 1
     """
@@ -79,7 +80,8 @@ class Control:
         if self.kind in ("scale", "set_scale") and not self.amount > 0.0:
             raise ControlError(f"scale: factor must be > 0, got {self.amount}")
         allowed = {"mode": (*MODES, "toggle"), "draw": (*DRAW_MODES, "toggle"),
-                   "freeze": ("on", "off", "toggle")}.get(self.kind)
+                   "freeze": ("on", "off", "toggle"),
+                   "occlusion": ("on", "off", "toggle")}.get(self.kind)
         if allowed is not None and self.value not in allowed:
             raise ControlError(f"{self.kind}: value {self.value!r} unknown; expected {allowed}")
         if self.kind in ("object", "lighting") and not self.value:
@@ -130,7 +132,7 @@ def controls_from_display(message: Any) -> list[Control]:
     Fields (absent or None = unchanged): rotation6 six increments in radians in the planes
     xy xz xw yz yw zw, translation a 4D increment, scale the absolute keyboard scale, mode
     (projection, slice, or toggle: the mapper flips the mode it holds), object, draw_mode,
-    lighting. Raises ControlError naming the field that is wrong.
+    lighting, occlusion (on, off, toggle). Raises ControlError naming the field that is wrong.
     """
     def get(name: str) -> Any:
         if isinstance(message, Mapping):
@@ -156,7 +158,7 @@ def controls_from_display(message: Any) -> list[Control]:
     if scale is not None:
         out.append(Control("set_scale", amount=float(scale)))
     for field_name, kind in (("mode", "mode"), ("object", "object"), ("draw_mode", "draw"),
-                             ("lighting", "lighting")):
+                             ("lighting", "lighting"), ("occlusion", "occlusion")):
         value = get(field_name)
         if value is not None:
             if not isinstance(value, str):

@@ -169,6 +169,7 @@ class Mapper:
         self.object_name = cfg.object_name
         self.draw_mode = cfg.draw_mode
         self.lighting = cfg.lighting
+        self.occlusion = True  # Hanson's w-buffer rule, on until a visitor asks for every sheet
         self._mode_buttons = 0  # the bits the mode switch last read, for rising edges
         self._freeze_buttons = 0
         self._time = 0.0
@@ -478,6 +479,8 @@ class Mapper:
                 held = self.lighting if self.lighting in LIGHTING else LIGHTING[0]
                 value = LIGHTING[(LIGHTING.index(held) + 1) % len(LIGHTING)]
             self.lighting = value
+        elif kind == "occlusion":
+            self.occlusion = {"on": True, "off": False}.get(control.value, not self.occlusion)
         elif kind == "freeze":
             self._set_frozen({"on": True, "off": False}.get(control.value, not self.frozen))
 
@@ -553,7 +556,7 @@ class Mapper:
             self._obj_cache = cache
         scale = hand_scale * obj.scale
         key4 = (e1, e2, e3, n, self.mode, eye_distance, depth, obj.revision, self.object_name,
-                self.draw_mode, self.lighting)
+                self.draw_mode, self.lighting, self.occlusion)
         key3 = (rot, scale)
         last = self._last_out
         if last is None:
@@ -591,6 +594,7 @@ class Mapper:
         out = MappingOutput(
             view, self._sequence, now, cache[2], cache[3], self.object_name, self.draw_mode,
             self.lighting, "lost" if lost else "ok", self.frozen, buf[25:28], buf[28:32],
-            buf[32:35], buf[35:38], self.stats.rejected, geometry_changed, view3_changed)
+            buf[32:35], buf[35:38], self.stats.rejected, geometry_changed, view3_changed,
+            self.occlusion)
         self._last_out = out
         return out

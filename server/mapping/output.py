@@ -32,6 +32,7 @@ class MappingOutput:
     head_position_m, head_quaternion_wxyz, eye_left_m, eye_right_m: the head pose and the eyes
       in the room frame (filtered and predicted like the rest), for off-axis stereo.
     rejected: poses rejected so far (NaN, inf, out of range, bad quaternion, impossible jump).
+    occlusion: 4D occlusion asked for (the nearer sheet of a solid hides the farther one).
     """
 
     view: View4
@@ -51,6 +52,7 @@ class MappingOutput:
     rejected: int
     geometry_changed: bool
     view3_changed: bool
+    occlusion: bool = True
 
     @property
     def object_affine(self) -> np.ndarray:

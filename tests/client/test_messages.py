@@ -150,3 +150,19 @@ def test_an_empty_section_with_scalars_gets_a_colouring():
                              scalars={"slice_depth": np.zeros(0, np.float32)}))
     c = choose_colouring("scalar", empty, True)
     assert (c.mode, c.scalar, c.lo, c.hi) == ("scalar", "slice_depth", 0.0, 1.0)
+
+
+def test_a_clip_scalar_travels_is_kept_by_a_new_revision_and_never_colours():
+    scene = ClientScene()
+    up = SceneUpdater(scene)
+    m = square_mesh()
+    up.mesh(roundtrip(dataclasses.replace(m, scalars={
+        "4D facing": np.array([-1, 1, 1, -1], np.float32), "w": np.arange(4, dtype=np.float32)})))
+    obj = scene.objects["square"]
+    up.frame(roundtrip(frame_with(1, coloring="scalar", clip_scalar="4D facing")))
+    assert obj.clip == "4D facing" and obj.colouring.scalar == "w"
+    up.mesh(roundtrip(dataclasses.replace(m, revision=m.revision + 1)))
+    assert scene.objects["square"].clip == "4D facing"  # until a frame says otherwise
+    up.frame(roundtrip(dataclasses.replace(frame_with(2), objects=[dataclasses.replace(
+        frame_with(2).objects[0], revision=m.revision + 1)])))
+    assert scene.objects["square"].clip == ""

@@ -416,3 +416,23 @@ def test_lit3d_lines_and_points_keep_their_vertex_colour(gl):
     lit = img[img.sum(axis=2) > 0]
     assert len(lit) >= 4 * 16
     np.testing.assert_allclose(lit.mean(axis=0), [0, 255, 0], atol=3)
+
+
+def test_a_clip_scalar_cuts_where_it_is_negative_inside_a_triangle(gl):
+    # The cut runs through the middle of the quad, not along its edges: per fragment.
+    clip = np.array([-1.0, 1.0, 1.0, -1.0], np.float32)  # left edge -1, right edge +1
+    obj = quad("q", -1, 1, 0.5, 2.5, -1.5, scalars={"4D facing": clip})
+    size = (120, 120)
+    eye = (0, 1.5, 1.0)
+    whole = render(gl, scene_of(obj, eye=eye), size=size)
+    obj.clip = "4D facing"
+    cut = render(gl, scene_of(obj, eye=eye), size=size)
+    c0, c1, r0, r1 = rect_pixels(FRONT, eye, obj.positions, size)
+    row, mid = int((r0 + r1) / 2), (c0 + c1) / 2
+    left, right = int(c0) + 3, int(c1) - 3
+    assert whole[row, left].min() > 200 and whole[row, right].min() > 200
+    assert cut[row, left].max() == 0 and cut[row, right].min() > 200
+    lit = np.nonzero(cut[row].max(axis=1) > 0)[0]
+    assert abs(lit.min() - mid) <= 2  # the cut is where the scalar crosses 0
+    obj.clip = "no such scalar"  # a name the object does not carry draws everything
+    np.testing.assert_array_equal(render(gl, scene_of(obj, eye=eye), size=size), whole)

@@ -62,7 +62,8 @@ def test_tesseract_projection_equals_the_core(seed):
 
 def test_lit_projection_equals_the_core_with_an_object_transform():
     shape = registry.build("3-sphere", 3)
-    scene = Scene(SceneConfig(object_name="3-sphere", resolution=3, light_frame="world"))
+    scene = Scene(SceneConfig(object_name="3-sphere", resolution=3, light_frame="world",
+                              light=LightingParams()))
     rot = rotation("xw", 0.7).matrix5()[:4, :4] @ rotation("yz", -0.3).matrix5()[:4, :4]
     trans = np.array([0.1, -0.2, 0.05, 0.3])
     view = View4(frame=random_frame(7), eye_distance=4.0)
@@ -433,7 +434,8 @@ def _lit(scene, view, mode, name="3-sphere"):
 
 def test_the_light_modes_differ_as_hanson_defines_them():
     shape = registry.build("3-sphere", 3)
-    scene = Scene(SceneConfig(object_name="3-sphere", resolution=3, light_frame="world"))
+    scene = Scene(SceneConfig(object_name="3-sphere", resolution=3, light_frame="world",
+                              light=LightingParams()))
     view = View4(frame=random_frame(4), eye_distance=4.0)
     got = {}
     for mode in ("off", "diffuse", "specular", "shadows", "3d"):
@@ -460,8 +462,7 @@ def test_the_light_modes_differ_as_hanson_defines_them():
 
 
 def test_the_shadow_lies_on_its_hyperplane_along_the_lights_rays():
-    from server.fourd.shadows import ShadowPlane, cast_points
-    from server.scene import SHADOW_DISTANCE
+    from server.fourd.shadows import SHADOW_DISTANCE, ShadowPlane, cast_points
 
     light = LightingParams(light_dir=(1.0, 0.5, -0.5, 2.0))
     scene = Scene(SceneConfig(object_name="tesseract", light=light, light_frame="world"))

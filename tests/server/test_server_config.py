@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from server.config import ConfigError, ServerConfig, load_config, parse_listen
+from server.scene import SCREEN_LIGHT
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 
@@ -180,7 +181,7 @@ def test_a_light_table_reaches_the_scene(tmp_path):
     plain = tmp_path / "plain.toml"
     plain.write_text("[scene]\nobject = '3-sphere'\n")
     default = scene_config(load_config(plain))
-    assert default.light_frame == "view" and default.light.light_dir == (1.0, 1.0, 1.0, 1.0)
+    assert default.light_frame == "view" and default.light == SCREEN_LIGHT
 
 
 def test_missing_file():

@@ -27,3 +27,10 @@ def test_the_lighting_modes_are_the_five_of_the_l_key_in_order():
     assert LIGHTING_MODES == ("off", "diffuse", "specular", "shadows", "3d")
     for name in LIGHTING_MODES:
         assert decode(encode(Control(lighting=name))).lighting == name
+
+
+def test_occlusion_switches_travel_and_anything_else_is_refused():
+    for value in ("on", "off", "toggle"):
+        assert decode(encode(Control(occlusion=value))).occlusion == value
+    with pytest.raises(DisplayProtocolError, match=r"control\.occlusion"):
+        decode(_wire({"occlusion": "sometimes"}))

@@ -216,3 +216,19 @@ def test_change_flags_separate_4d_changes_from_3d_only_ones():
     assert mapper.output().geometry_changed
     moved = walker.step((0.01, 0, 0), left=(-0.25, 1.2, -0.2), right=(0.25, 1.2, -0.4))
     assert moved.geometry_changed and not moved.view3_changed
+
+
+def test_o_toggles_the_4d_occlusion_the_server_holds():
+    mapper = Mapper()
+    assert mapper.output().occlusion  # Hanson's w-buffer rule from the start
+    state = ControlState()
+    assert not _key_through_the_wire(mapper, state, "O").occlusion
+    assert _key_through_the_wire(mapper, ControlState(), "O").occlusion  # a second screen
+    first = mapper.output()
+    mapper.apply(Control("occlusion", value="off"))
+    off = mapper.output()
+    assert not off.occlusion and off.geometry_changed and first.occlusion
+    mapper.apply(Control("occlusion", value="off"))
+    assert not mapper.output().geometry_changed  # already off: nothing to recompute
+    with pytest.raises(ControlError, match="occlusion"):
+        Control("occlusion", value="maybe")
