@@ -6,6 +6,8 @@ import argparse
 
 HELP = "write one projection or section of a 4D object as OBJ or PLY"
 ORDER = 70
+#: --light: the walls' five light modes, "none" (= off) and "4d" (= specular, its older name).
+LIGHTS = ("none", "off", "diffuse", "specular", "shadows", "3d", "4d")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,9 +36,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="slices: move the section's vertices onto the exact object, with "
                              "its exact normals (3-sphere, superquadric, gaussian, flat-torus "
                              "with radius > 0)")
-    parser.add_argument("--light", choices=("4d", "3d", "none"), default="none",
-                        help="write a per-vertex intensity: 4D light (Hanson & Heng Eq. 3 + 6) "
-                             "before projecting / slicing, or 3D light on the 3D result")
+    parser.add_argument("--light", choices=LIGHTS, default="none",
+                        help="write a per-vertex intensity, as the walls' light modes: "
+                             "diffuse (Hanson & Heng Eq. 3) or specular (Eq. 3 + 6; also '4d') "
+                             "4D light before projecting / slicing; shadows: diffuse and the "
+                             "object's 4D shadow (Eq. 2) as one more part; 3d: two-sided 3D "
+                             "light on the 3D result; off or none: no light")
+    parser.add_argument("--color", choices=("none", "cue", "depth"), default="none",
+                        help="vertex colours: cue = the papers' (a slice by its depth, the "
+                             "Gaussian graph by w, 1/z blue to yellow by x, else 4D depth), "
+                             "depth = 4D depth (slice depth for a slice); brightness from "
+                             "--light where it is on")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--light-dir", metavar="A,B,C,D",
                        help="direction toward a light at infinity (default 1,1,1,1; 3 numbers "
@@ -45,7 +55,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--diffuse", type=float, default=1.0, metavar="I0",
                         help="diffuse coefficient I_0 of Eq. 3 (default 1)")
     parser.add_argument("--specular", type=float, default=1.0, metavar="I1",
-                        help="specular coefficient I_1 of Eq. 6 (default 1)")
+                        help="specular coefficient I_1 of Eq. 6 (default 1; --light specular, "
+                             "4d and 3d)")
     parser.add_argument("--shininess", type=float, default=32.0, metavar="K",
                         help="specular exponent k of Eq. 6 (default 32)")
     parser.add_argument("--ambient", type=float, default=0.0, metavar="A",
@@ -71,13 +82,17 @@ def run(args: argparse.Namespace) -> int:
                 raise GeometryError(f"--param {item!r} must look like K=V")
             params[key.strip()] = value.strip()
         light = None
-        if args.light != "none":
+        if args.light not in ("none", "off"):
+            # diffuse and shadows: Eq. 3 alone; 3d: two-sided (a one-sided surface has no
+            # outside, and the Steiner surface would show a black seam)
             light = LightingParams.from_cli(
-                args.light, light_dir=args.light_dir, light_pos=args.light_pos,
-                specular=args.specular, shininess=args.shininess, diffuse=args.diffuse,
-                ambient=args.ambient)
+                "3d" if args.light == "3d" else "4d", light_dir=args.light_dir,
+                light_pos=args.light_pos,
+                specular=0.0 if args.light in ("diffuse", "shadows") else args.specular,
+                shininess=args.shininess, diffuse=args.diffuse, ambient=args.ambient,
+                two_sided=args.light == "3d")
         elif args.light_dir or args.light_pos:
-            raise GeometryError("--light-dir / --light-pos need --light 4d or --light 3d")
+            raise GeometryError("--light-dir / --light-pos need a --light mode that lights")
         parts = export_object(
             args.object, params, args.mode,
             normal=parse_vector(args.normal, "--normal") if args.normal else None,
@@ -85,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
             eye=parse_vector(args.eye, "--eye") if args.eye else None,
             orthographic=args.orthographic, rotate=args.rotate,
             resolution=args.resolution, max_error=args.max_error, light=light,
-            exact=args.exact)
+            exact=args.exact, shadows=args.light == "shadows", color=args.color)
         written = write_mesh_file(args.output, parts)
     except (GeometryError, OSError) as exc:
         print(f"hypercave export: {exc}", file=sys.stderr)

@@ -6,14 +6,25 @@ points become bare vertices (OBJ `p`); tetrahedra (a projected solid) are writte
 faces, each shared face once. A per-vertex intensity (from the lighting) is written when given
 or when a mesh carries the scalar "intensity": PLY gets a float `intensity` (as computed, not
 clipped: Eq. 3 + Eq. 6 can reach I_0 + I_1) plus a grey vertex colour (clipped to [0, 1]), OBJ
-gets the common `v x y z r g b` colour extension (clipped).
+gets the common `v x y z r g b` colour extension (clipped). Parts that carry the scalars
+`COLOR_SCALARS` (red, green, blue in [0, 1]: `export_object(..., color=...)`) are written in
+those colours instead of grey, the intensity still beside them in PLY.
 
-Light (`export_object(..., light=LightingParams)`, `hypercave export --light 4d|3d|none`):
-'4d' lights the object in 4D before projecting (its 3-manifold parts, thickened first where the
-object has none) or lights each section vertex with the 4D normal interpolated to the cut
+Colour (`color`, `hypercave export --color cue|depth|none`): 'cue' is the papers' cue
+(`cues`): a slice hued by its depth over the object's extent along the normal, the Gaussian
+graph by w, 1/z blue to yellow by x, any other projection by 4D depth; 'depth' is 4D depth for
+a projection and slice depth for a slice. Where the object is lit the hue's brightness is the
+intensity (clipped to [0, 1]): hue from the cue, brightness from the light, as on the walls.
+
+Light (`export_object(..., light=LightingParams, shadows=...)`, `hypercave export --light
+off|diffuse|specular|shadows|3d`, the walls' five modes; '4d' is 'specular'): 4D light lights
+the object in 4D before projecting (its 3-manifold parts, thickened first where the object has
+none) or lights each section vertex with the 4D normal interpolated to the cut
 point (the normals are the scene's, `normals.lit_part`: exact where the object has a closed
 form, the tesseract's cubes flat, else averaged); '3d' projects (or slices) first and lights
-the 3D result with 3D light (the bare surface of a tube, the paper's comparison). The camera
+the 3D result with 3D light (the bare surface of a tube, the paper's comparison; two-sided
+from the command, as a one-sided surface has no outside). `shadows` adds the object's 4D
+shadow (Eq. 2, `shadows.shadow_behind`) as one more part, projected, in SHADOW_RGB. The camera
 is the 4D eye (projection) or the 4D eye of the default view, (0, 0, 0, 4) in the slice's frame
 (slices).
 """
@@ -26,11 +37,14 @@ from pathlib import Path
 
 import numpy as np
 
+from protocol.display.colormaps import hue_map, scalar_t
+from server.fourd.cues import DEPTH_CUE, SLICE_CUE, cue_range, shape_cue
 from server.fourd.lighting import INTENSITY, LightingParams, light_mesh3, light_mesh4, shade
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
 from server.fourd.normals import lit_part, mesh_normals
 from server.fourd.projection import project
 from server.fourd.refine import ImplicitFunction, moved_implicit, refine_section
+from server.fourd.shadows import shadow_behind
 from server.fourd.shapes import build, build_for_error
 from server.fourd.slicing import slice_hyperplane
 from server.fourd.thicken import thicken
@@ -38,6 +52,11 @@ from server.fourd.transforms import frame_from_normal, parse_rotations, transfor
 from server.fourd.view import View4
 
 _NORMAL_SCALARS = ("_n0", "_n1", "_n2", "_n3")
+#: Per-vertex colour of a written part, each in [0, 1].
+COLOR_SCALARS = ("red", "green", "blue")
+COLORS = ("none", "cue", "depth")
+#: The shadow part's colour: the grey of the walls' shadow film.
+SHADOW_RGB = (120 / 255, 120 / 255, 136 / 255)
 
 
 @dataclass(frozen=True)
@@ -49,6 +68,7 @@ class Combined:
     lines: np.ndarray
     points: np.ndarray
     intensity: np.ndarray | None
+    colors: np.ndarray | None = None  # (N, 3) in [0, 1]
 
 
 def tetra_faces(cells: np.ndarray) -> np.ndarray:
@@ -62,9 +82,11 @@ def tetra_faces(cells: np.ndarray) -> np.ndarray:
 def combine(meshes: Sequence[Mesh3], intensity: Sequence[np.ndarray | None] | None = None
             ) -> Combined:
     """Merge parts, offsetting indices; intensity per part (or its "intensity" scalar)."""
-    verts, tris, lines, points, light = [], [], [], [], []
+    verts, tris, lines, points, light, colors = [], [], [], [], [], []
     offset = 0
     want_light = intensity is not None or any("intensity" in m.scalars for m in meshes)
+    want_colors = bool(meshes) and all(all(k in m.scalars for k in COLOR_SCALARS)
+                                       for m in meshes)
     for i, m in enumerate(meshes):
         cells = m.cells + offset
         k = m.cell_size
@@ -86,6 +108,8 @@ def combine(meshes: Sequence[Mesh3], intensity: Sequence[np.ndarray | None] | No
             if not np.all(np.isfinite(value)):
                 raise GeometryError(f"intensity for part {i} has non-finite values")
             light.append(value)
+        if want_colors:
+            colors.append(np.clip(np.stack([m.scalars[k] for k in COLOR_SCALARS], 1), 0, 1))
         offset += len(m.vertices)
 
     def cat(parts: list, width: int) -> np.ndarray:
@@ -96,7 +120,8 @@ def combine(meshes: Sequence[Mesh3], intensity: Sequence[np.ndarray | None] | No
         raise GeometryError("refusing to write non-finite vertex coordinates")
     return Combined(vertices, cat(tris, 3), cat(lines, 2),
                     np.concatenate(points) if points else np.zeros(0, dtype=np.int64),
-                    np.concatenate(light) if want_light else None)
+                    np.concatenate(light) if want_light else None,
+                    np.concatenate(colors) if want_colors else None)
 
 
 def write_obj(path: str | Path, meshes: Sequence[Mesh3],
@@ -105,11 +130,11 @@ def write_obj(path: str | Path, meshes: Sequence[Mesh3],
     c = combine(meshes, intensity)
     with open(path, "w", encoding="ascii") as out:
         out.write("# hypercave export\n")
-        if c.intensity is None:
+        rgb = _rgb(c)
+        if rgb is None:
             np.savetxt(out, c.vertices, fmt="v %.9g %.9g %.9g")
         else:
-            grey = np.repeat(np.clip(c.intensity, 0.0, 1.0)[:, None], 3, axis=1)
-            np.savetxt(out, np.hstack([c.vertices, grey]), fmt="v %.9g %.9g %.9g %.6g %.6g %.6g")
+            np.savetxt(out, np.hstack([c.vertices, rgb]), fmt="v %.9g %.9g %.9g %.6g %.6g %.6g")
         if len(c.triangles):
             np.savetxt(out, c.triangles + 1, fmt="f %d %d %d")
         if len(c.lines):
@@ -117,6 +142,15 @@ def write_obj(path: str | Path, meshes: Sequence[Mesh3],
         if len(c.points):
             np.savetxt(out, c.points[:, None] + 1, fmt="p %d")
     return c
+
+
+def _rgb(c: Combined) -> np.ndarray | None:
+    """The colour written per vertex: the parts' colours, else grey by the intensity."""
+    if c.colors is not None:
+        return c.colors
+    if c.intensity is not None:
+        return np.repeat(np.clip(c.intensity, 0.0, 1.0)[:, None], 3, axis=1)
+    return None
 
 
 def write_ply(path: str | Path, meshes: Sequence[Mesh3],
@@ -127,10 +161,13 @@ def write_ply(path: str | Path, meshes: Sequence[Mesh3],
     header = ["ply", "format binary_little_endian 1.0", "comment hypercave export",
               f"element vertex {len(c.vertices)}", "property float x", "property float y",
               "property float z"]
+    rgb = _rgb(c)
     if c.intensity is not None:
-        fields += [("intensity", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")]
-        header += ["property float intensity", "property uchar red", "property uchar green",
-                   "property uchar blue"]
+        fields.append(("intensity", "<f4"))
+        header.append("property float intensity")
+    if rgb is not None:
+        fields += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+        header += ["property uchar red", "property uchar green", "property uchar blue"]
     header += [f"element face {len(c.triangles)}", "property list uchar int vertex_indices"]
     if len(c.lines):
         header += [f"element edge {len(c.lines)}", "property int vertex1", "property int vertex2"]
@@ -139,8 +176,8 @@ def write_ply(path: str | Path, meshes: Sequence[Mesh3],
     vert["x"], vert["y"], vert["z"] = c.vertices.T
     if c.intensity is not None:
         vert["intensity"] = c.intensity
-        grey = np.round(np.clip(c.intensity, 0.0, 1.0) * 255).astype(np.uint8)
-        vert["red"] = vert["green"] = vert["blue"] = grey
+    if rgb is not None:
+        vert["red"], vert["green"], vert["blue"] = np.round(rgb * 255).astype(np.uint8).T
     face = np.zeros(len(c.triangles), dtype=[("n", "u1"), ("i", "<i4", (3,))])
     face["n"] = 3
     face["i"] = c.triangles
@@ -236,19 +273,26 @@ def export_object(name: str, params: dict, mode: str, *, normal: np.ndarray | No
                   depth: float = 0.0, eye: np.ndarray | None = None, orthographic: bool = False,
                   rotate: str = "", resolution: int | None = None,
                   max_error: float | None = None, light: LightingParams | None = None,
-                  exact: bool = False) -> list[Mesh3]:
+                  exact: bool = False, shadows: bool = False, color: str = "none"
+                  ) -> list[Mesh3]:
     """Build an object, rotate it in 4D, then project it (eye, default (0, 0, 0, 4)) or slice it
     (unit normal, default (0, 0, 0, 1), at `depth` along it): the 3D parts to write.
 
     Projection draws an object's faces and edges where it has them (the tesseract), else its
     main part; slicing cuts every part (cells -> faces, faces -> lines, lines -> points).
-    `light` (mode '4d' or '3d') adds the scalar "intensity" (see the module docstring).
+    `light` (mode '4d' or '3d') adds the scalar "intensity", `shadows` the 4D shadow's part,
+    `color` ('cue', 'depth') the COLOR_SCALARS (see the module docstring).
     `exact` (slices of objects with an exact form): the section's vertices are moved onto the
     object and get its exact normals (`refine.refine_section`); the flat triangles' chord error
     between them remains.
     """
     if exact and mode != "slice":
         raise GeometryError("--exact moves a section's vertices: it needs --mode slice")
+    if color not in COLORS:
+        raise GeometryError(f"color must be one of {', '.join(COLORS)}, got {color!r}")
+    if shadows and (mode != "project" or light is None or light.mode != "4d"):
+        raise GeometryError("4D shadows are cast in a projection under 4D light: use "
+                            "--mode project with --light shadows")
     if max_error is not None:
         shape = build_for_error(name, max_error, **params)
     else:
@@ -277,38 +321,87 @@ def export_object(name: str, params: dict, mode: str, *, normal: np.ndarray | No
             raise GeometryError("the eye cannot be at the origin")
         view = View4(frame=frame_from_normal(e / distance), eye_distance=distance)
         if mode_light == "4d":
-            return _project_4d_lit(parts, view, light, orthographic)
-        chosen = [parts[k] for k in ("faces", "edges") if k in parts]
-        chosen = chosen or [next(iter(parts.values()))]
-        for m in chosen:
-            out.append(project(m, view, orthographic=orthographic).mesh)
+            out = _project_4d_lit(parts, view, light, orthographic)
+        else:
+            chosen = [parts[k] for k in ("faces", "edges") if k in parts]
+            chosen = chosen or [next(iter(parts.values()))]
+            out = [project(m, view, orthographic=orthographic).mesh for m in chosen]
+        if shadows:
+            out += _shadow_parts(parts, view, light, orthographic)
     elif mode == "slice":
         n = np.array([0.0, 0, 0, 1]) if normal is None else np.asarray(normal, dtype=np.float64)
         length = float(np.linalg.norm(n))
         if length < 1e-12:
             raise GeometryError("the slicing normal cannot be zero")
+        n = n / length
+        view = View4(frame=frame_from_normal(n), mode="slice", slice_depth=depth)
         if mode_light == "4d":
-            out = _slice_4d_lit(parts, n / length, depth, light, implicit)
+            out = _slice_4d_lit(parts, n, depth, light, implicit)
             if all(m.kind == "tetrahedra" for m in _lit_solids(parts).values()):
                 # the other parts' sections (the tesseract's wireframe) come unlit: intensity 1
                 for m in parts.values():
                     if m.kind != "tetrahedra":
-                        section = slice_hyperplane(m, n / length, depth)
+                        section = slice_hyperplane(m, n, depth)
                         if len(section.cells):
                             out.append(section)
-            return out
-        view = View4(frame=frame_from_normal(n / length), mode="slice", slice_depth=depth)
-        for m in parts.values():
-            section = slice_hyperplane(m, n / length, depth)
-            if implicit is not None and m.kind == "tetrahedra":  # the object's 3-manifold
-                section = refine_section(section, implicit, view.frame, depth)
-            if len(section.cells):
-                out.append(section)
+        else:
+            for m in parts.values():
+                section = slice_hyperplane(m, n, depth)
+                if implicit is not None and m.kind == "tetrahedra":  # the object's 3-manifold
+                    section = refine_section(section, implicit, view.frame, depth)
+                if len(section.cells):
+                    out.append(section)
     else:
         raise GeometryError(f"mode must be 'project' or 'slice', got {mode!r}")
     if mode_light == "3d":
         out = [_light3(m, view, light) for m in out]
+    if color != "none":
+        out = _coloured(out, shape, parts, view, color)
     return out
+
+
+def _shadow_parts(parts: dict[str, Mesh4], view: View4, light: LightingParams,
+                  orthographic: bool) -> list[Mesh3]:
+    """The lit solids' 4D shadows, projected, marked by the scalar "shadow"."""
+    out = []
+    for key, m in _lit_solids(parts).items():
+        radius = float(np.linalg.norm(m.vertices, axis=1).max(initial=0.0))
+        shadow = shadow_behind(Mesh4(m.vertices, m.cells, name=f"{key}-shadow"), radius,
+                               light.light_pos, light.light_dir, name=f"{key}-shadow")
+        if len(shadow.cells):
+            out.append(project(shadow, view, orthographic=orthographic).mesh)
+    return out
+
+
+def _coloured(out: list[Mesh3], shape, parts: dict[str, Mesh4], view: View4,
+              color: str) -> list[Mesh3]:
+    """The parts with COLOR_SCALARS: the cue's hue over its range, times the light."""
+    cue = shape_cue(shape) if color == "cue" else None
+    if view.mode == "slice":
+        along = np.concatenate([m.vertices @ view.frame[3] for m in parts.values()])
+        lo_hi, color_map = (float(along.min()), float(along.max())), SLICE_CUE.color_map
+        values = [np.full(len(m.vertices), float(view.slice_depth)) for m in out]
+    elif cue is not None and all(cue.scalar in m.scalars for m in out
+                                 if "shadow" not in m.scalars):
+        lo_hi, color_map = cue_range(shape, cue), cue.color_map
+        values = [m.scalars.get(cue.scalar) for m in out]
+    else:
+        depth = [m.scalars["depth4"] for m in out if "shadow" not in m.scalars]
+        lo_hi = (float(min(d.min(initial=np.inf) for d in depth)),
+                 float(max(d.max(initial=-np.inf) for d in depth)))
+        color_map = DEPTH_CUE.color_map
+        values = [m.scalars.get("depth4") for m in out]
+    coloured = []
+    for m, v in zip(out, values, strict=True):
+        if "shadow" in m.scalars:
+            rgb = np.tile(SHADOW_RGB, (len(m.vertices), 1))
+        else:
+            rgb = hue_map(scalar_t(v, *lo_hi), color_map)
+            if INTENSITY in m.scalars:  # hue from the cue, brightness from the light
+                rgb = rgb * np.clip(m.scalars[INTENSITY], 0.0, 1.0)[:, None]
+        scalars = dict(m.scalars, **{k: rgb[:, i] for i, k in enumerate(COLOR_SCALARS)})
+        coloured.append(Mesh3(m.vertices, m.cells, scalars, None, m.name))
+    return coloured
 
 
 def _light3(mesh3: Mesh3, view: View4, light: LightingParams) -> Mesh3:

@@ -26,11 +26,11 @@ def read_ply_back(path):
     end = data.index(b"end_header\n") + len(b"end_header\n")
     header = data[:end].decode().splitlines()
     counts = {ln.split()[1]: int(ln.split()[2]) for ln in header if ln.startswith("element")}
-    props = [ln.split()[-1] for ln in header if ln.startswith("property") and "list" not in ln]
-    has_light = "intensity" in props
-    vdt = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
-    if has_light:
-        vdt += [("intensity", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    # the vertex element's properties, in the header's order (an edge's are ints)
+    vertex = header[next(i for i, ln in enumerate(header) if ln.startswith("element vertex")) + 1:]
+    vertex = vertex[:next(i for i, ln in enumerate(vertex) if not ln.startswith("property"))]
+    types = {"float": "<f4", "uchar": "u1"}
+    vdt = [(ln.split()[2], types[ln.split()[1]]) for ln in vertex]
     off = end
     verts = np.frombuffer(data, dtype=vdt, count=counts["vertex"], offset=off)
     off += verts.nbytes

@@ -70,9 +70,16 @@ def test_export_3d_light_on_a_section_is_lambert_on_the_2_sphere(tmp_path):
                  str(out)]) == 0
     verts, _, _ = read_ply_back(out)
     p = np.stack([verts["x"], verts["y"], verts["z"]], axis=1).astype(float)
-    expected = np.maximum(0.0, p[:, 2] / np.linalg.norm(p, axis=1))
-    # 3D normals averaged over the section's triangles: close to the sphere's, not exact
-    assert np.abs(verts["intensity"] - expected).max() < 0.05
+    # two-sided: a normal turned from the camera (0, 0, 4) is turned toward it first, so the
+    # inside of the far hemisphere is lit too
+    n = p / np.linalg.norm(p, axis=1, keepdims=True)
+    toward = np.einsum("ij,ij->i", n, np.array([0.0, 0.0, 4.0]) - p)
+    expected = np.maximum(0.0, np.sign(toward) * n[:, 2])
+    # 3D normals averaged over the section's triangles: close to the sphere's, not exact (and
+    # where a normal is nearly edge-on to the camera its side may differ)
+    clear = np.abs(toward) > 0.1
+    assert clear.mean() > 0.9 and (~clear | (n[:, 2] < 0)).any()
+    assert np.abs(verts["intensity"] - expected)[clear].max() < 0.05
 
 
 def test_export_light_on_tubes_and_the_tesseract(tmp_path):
@@ -104,7 +111,7 @@ def test_export_light_on_tubes_and_the_tesseract(tmp_path):
 def test_export_light_options_are_checked(tmp_path, capsys):
     out = str(tmp_path / "x.ply")
     assert main(["export", "--object", "3-sphere", "--light-dir", "0,0,0,1", "-o", out]) == 2
-    assert "--light 4d" in capsys.readouterr().err
+    assert "--light mode that lights" in capsys.readouterr().err
     assert main(["export", "--object", "3-sphere", "--light", "4d", "--light-dir", "0,0,0,0",
                  "-o", out]) == 2
     assert "zero vector" in capsys.readouterr().err
