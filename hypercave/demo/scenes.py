@@ -36,9 +36,15 @@ class Scene:
     params: dict[str, Any] = field(default_factory=dict)
     slice_normal: tuple[float, float, float, float] | None = None
     slice_depth: tuple[float, float, float] | None = None  # (at_low, neutral, at_high)
-    lit: bool = True  # 4D light (tetrahedral objects); the others are coloured by 4D depth
+    lighting: str = "specular"  # a light mode of server.scene.LIGHT_MODES
+    cue: str = "4D light, diffuse + specular"  # what the picture shows, after its figure
     tile_at_s: float = 1.0  # the moment of the walk the contact sheet shows
     steps: tuple[dict[str, Any], ...] = ()  # a parameter sweep: one server per step
+
+    @property
+    def caption(self) -> str:
+        """Which figure, and which cue it shows."""
+        return f"{self.source}: {self.cue}"
 
     def step_params(self) -> list[dict[str, Any]]:
         """The parameters of each server of this scene (one unless it sweeps)."""
@@ -49,24 +55,28 @@ class Scene:
 
 SCENES: tuple[Scene, ...] = (
     Scene("tesseract-projection", "Tesseract, 4D perspective projection",
-          "Murata Fig. 7, Hanson Eq. 1-2", "tesseract"),
+          "Murata Fig. 7, Hanson Eq. 1-2", "tesseract", lighting="off", cue="hue: 4D depth"),
     Scene("tesseract-slice", "Tesseract sliced along (1, 1, 1, 1)", "Murata Fig. 11",
           "tesseract", mode="slice", slice_normal=(1.0, 1.0, 1.0, 1.0),
-          slice_depth=(-0.95, 0.0, 0.95)),
-    Scene("gaussian", "3D Gaussian graph w = exp(-|x|^2), hue by 4D depth", "Murata Fig. 8",
-          "gaussian", slice_normal=(0.0, 0.6, 0.0, 1.0), lit=False),
+          slice_depth=(-0.95, 0.0, 0.95), lighting="diffuse",
+          cue="hue: slice depth, brightness: 4D light"),
+    # seen along y, the graph stands up as a hill of height w over (x, z), each y a layer
+    Scene("gaussian", "3D Gaussian graph w = exp(-|x|^2)", "Murata Fig. 8",
+          "gaussian", params={"extent": 1.5}, slice_normal=(0.0, -1.0, 0.0, 0.0),
+          lighting="off", cue="hue: w"),
     Scene("complex", "Complex function 1/z, projection", "Murata Fig. 9", "complex",
-          lit=False),
+          lighting="off", cue="blue into yellow: x"),
     Scene("timeseries", "Time series: a walking figure sliced in time", "Murata Fig. 14",
-          "timeseries", mode="slice", slice_depth=(-0.6, 0.0, 0.6), tile_at_s=0.3),
+          "timeseries", mode="slice", slice_depth=(-0.6, 0.0, 0.6), tile_at_s=0.3,
+          lighting="diffuse", cue="hue: slice depth (time)"),
     Scene("superquadric", "Superquadric, 3-sphere (g = 2) to tesseract", "Hanson Fig. 6",
           "superquadric", steps=({"g": 2.0}, {"g": 3.0}, {"g": 5.0}, {"g": 10.0})),
-    Scene("steiner", "Steiner surface, thickened, 4D light", "Hanson Figs. 4, 8", "steiner",
-          tile_at_s=1.5),
+    Scene("steiner", "Steiner surface, thickened, and its 4D shadow", "Hanson Figs. 4, 8",
+          "steiner", tile_at_s=1.5, lighting="shadows", cue="4D light and 4D shadow (Eq. 2)"),
     Scene("flat-torus", "Flat torus, thickened, 4D light", "Hanson Figs. 5, 9", "flat-torus",
           tile_at_s=1.5),
     Scene("knotted-sphere", "Knotted sphere (spun trefoil), 4D light", "Hanson Fig. 10",
-          "knotted-sphere", tile_at_s=1.5, slice_normal=(0.0, 1.0, 0.0, 0.0)),
+          "knotted-sphere", tile_at_s=1.5, slice_normal=(0.0, -1.0, 0.0, 0.0)),
 )
 
 
@@ -97,7 +107,7 @@ def server_config(scene: Scene, params: dict[str, Any], *, listen: str = "127.0.
     mapping: dict[str, Any] = {
         # The walk presses the mode button every 8 s: the tour chooses the mode per scene.
         "mode_button_mask": 0,
-        "lighting": "diffuse" if scene.lit else "off",
+        "lighting": scene.lighting,
     }
     if scene.slice_depth is not None:
         low, neutral, high = scene.slice_depth

@@ -276,7 +276,7 @@ def _tile_for_scene(results: list[StopResult], size: tuple[int, int]) -> tuple[A
         return label(Image.new("RGB", size, (40, 0, 0)), scene.label, "no picture"), 0.0
     if len(results) == 1:
         r = results[0]
-        return label(r.tile.resize(size), scene.label, scene.source), r.tile_coverage
+        return label(r.tile.resize(size), scene.label, scene.caption), r.tile_coverage
     w, h = size[0] // 2, size[1] // 2
     tile = Image.new("RGB", size)
     for i, r in enumerate(results[:4]):
@@ -285,7 +285,7 @@ def _tile_for_scene(results: list[StopResult], size: tuple[int, int]) -> tuple[A
         step = ", ".join(f"{k} = {v:g}" for k, v in scene.steps[r.stop.step].items())
         mini = label(r.tile.resize((w, h)), "", step)
         tile.paste(mini, ((i % 2) * w, (i // 2) * h))
-    return (label(tile, scene.label, scene.source),
+    return (label(tile, scene.label, scene.caption),
             float(np.mean([r.tile_coverage for r in results])))
 
 
@@ -376,9 +376,9 @@ def run_window_tour(scenes: list[Scene], duration_s: float | None, *,
             pass  # the scenes' clock starts with the window
         while True:
             stop = stops[index % len(stops)]
-            print(f"demo: {stop.label} ({stop.scene.source})", file=out, flush=True)
+            print(f"demo: {stop.label} ({stop.scene.caption})", file=out, flush=True)
             if show:  # the scene's title and its paper figure, as the contact sheet labels it
-                show["viewer"].show_caption([stop.label, stop.scene.source], CAPTION_S)
+                show["viewer"].show_caption([stop.label, stop.scene.caption], CAPTION_S)
                 show["set_title"](f"hypercave demo: {stop.label} ({stop.scene.source})")
             if done.wait(stop.seconds):
                 break
