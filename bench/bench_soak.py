@@ -54,7 +54,7 @@ def _server_process(tracker: str, port_out, stop, counters_out) -> None:  # noqa
 
 def _clients_process(url: str, displays: int, monitors: int, start, stop, out) -> None:  # noqa: ANN001
     """`displays` reporting displays and `monitors` monitors; sends back what each received."""
-    from server.broadcast_client import DisplayProbe
+    from tests.display_probe import DisplayProbe
 
     async def main() -> None:
         probes = [DisplayProbe(url, f"soak-d{i}", report=True, keep_frames=1_000_000)

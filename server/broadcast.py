@@ -381,17 +381,6 @@ class Broadcaster:
         """End-to-end latency p50 and p99 over the last 2048 presented frames, or None."""
         return p50_p99(self._latency)
 
-    def reset_latency(self) -> None:
-        """Forget the latency samples (a benchmark's warm-up)."""
-        self._latency.clear()
-
-    def update_welcome(self, **fields: Any) -> None:
-        """Change what later `welcome`s say (scene, mode, room, tracker_rate_hz)."""
-        for key, value in fields.items():
-            if not hasattr(self.config, key):
-                raise BroadcastError(f"no welcome field {key!r}")
-            setattr(self.config, key, value)
-
     # ------------------------------------------------------------------ delivery
 
     def _deliver(self, frame_id: int, data: bytes, meshes: Mapping[str, bytes]) -> None:

@@ -568,8 +568,8 @@ class Scene:
         ~ n^3, error ~ n^-order), then the guess is checked against the registry's stated error
         and moved a step at a time, so a change costs one or two builds. For a surface (cells ~
         n^2) the cube root under-uses the cap, on purpose: a surface projected with the eye
-        close is clipped, and a clipped frame resends its topology (measured: the complex graph
-        at 405k triangles, p95 24 ms).
+        close is clipped, and a clipped frame resends its topology (the complex graph's clipped
+        frames were the slowest of the capacity bench).
         """
         params = self.config.params if name == self.config.object_name else {}
         reference = self._references.get(name)

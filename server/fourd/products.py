@@ -2,7 +2,8 @@
 
 Above about 32k rows OpenBLAS splits such a product across threads; on a machine whose other
 cores are busy (the server beside its screens and tracker) the split waits for a core, and a
-0.3 ms product took 10-100 ms (measured: the capacity cliff between ~170k and ~400k cells).
+sub-millisecond product can take tens of ms (seen as a cliff in `hypercave bench capacity`'s
+frame rate between ~170k and ~400k cells).
 Blocks of `BLOCK_ROWS` rows stay under that size and in cache, so the blocked product is as
 fast as the threaded one on an idle machine and never waits.
 """

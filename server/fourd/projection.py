@@ -37,7 +37,7 @@ from server.fourd.view import View4
 LOCAL_EDGES = {k: list(itertools.combinations(range(k), 2)) for k in (2, 3, 4)}
 # from this many points on, one threaded product: far beyond what a frame at 80 Hz can hold
 # (the scene's cap, 400k cells, is ~70k vertices), where BLAS threads pay for their hand-off
-# (10^6 points: 1.7 ms threaded, 3.8 ms in blocks on one core, measured)
+# (there, threaded, the product is faster than in blocks on one core)
 _THREADED_ROWS = 1 << 18
 
 

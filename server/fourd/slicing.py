@@ -65,10 +65,9 @@ _CHUNK = 1 << 20
 _SMALL = 4096
 _SNAP = 64 * np.finfo(np.float64).eps
 # a widened window (see `SliceIndex.interval_rows`) is used while it spans at most this many
-# times the cells of the unwidened one (plus a few): beyond that the band costs less. Measured
-# on the 3-sphere's 1 % cut at 10^6 cells, a slice's mean along a normal turning 0.05 degrees
-# a slice: 3.3-3.7 ms at 1.1, 2.3-2.9 ms at 2, 2.2-2.7 ms at 3; turning 0.5 degrees a slice, 3
-# already costs more than 2, whose loosest slices cost what the band's do
+# times the cells of the unwidened one (plus a few): beyond that the band costs less (chosen
+# on a 1 % cut of a 10^6-cell 3-sphere under a turning normal: a tighter bound rebuilt the
+# window too often, a looser one scanned more than the band once the normal turned faster)
 _LOOSE = 2.0
 
 
@@ -954,7 +953,7 @@ def _slice_tets(mesh: Mesh4, index: SliceIndex, frame: np.ndarray, depth: float,
     try:
         verts, normal = index.verts, frame[3]
         n_edges = len(index.edge_a)
-        # every vertex by one contiguous product (about 1 ns each)
+        # every vertex by one contiguous product
         s_all, close = _signed_distance_all(index, normal, depth, snap, dots)
         if close and not s_all.all():
             return None

@@ -206,7 +206,7 @@ def wbuffer_render(
 
     # Per pair, the perspective weights bary_i / w_i are affine in the voxel's (x, y) on the
     # scan plane: persp_i = c0_i + a cx_i + b cy_i with (a, b) the offset from the polygon box
-    # corner. Kept as separate 1D arrays: numpy repeats and compresses those ~10x faster.
+    # corner. Kept as separate 1D arrays: numpy repeats and compresses those much faster.
     tinv = inv[tet_of_pair]  # (P, 3, 3)
     full = np.concatenate([-tinv.sum(axis=1, keepdims=True), tinv], axis=1)  # (P, 4, 3)
     corner_q = np.stack([lo_xy[:, 0], lo_xy[:, 1], kz], axis=1).astype(float)

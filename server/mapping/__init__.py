@@ -10,7 +10,7 @@ A pure state machine (Murata & Hashimoto §5, Tables 1-3), no sockets, no clock:
 
 `MappingOutput.view` is the `View4`; beside it: the object's 4D transform (object_rotation,
 object_translation, object_affine), object_name, draw_mode, lighting, tracking ("ok"/"lost"),
-frozen, head pose and eye positions, the rejected count and geometry_changed / view3_changed.
+frozen, head pose and eye positions, the rejected count and whether 4D occlusion is on.
 """
 
 from server.mapping.config import FULL_SCALE_M, MappingConfig

@@ -189,9 +189,6 @@ class Mapper:
         self._yaw_live = 0.0
         self._ever_head_live = False
         self._ever_hands_live = False
-        self._last_out: MappingOutput | None = None
-        self._last_key4: tuple = ()
-        self._last_key3: tuple = ()
         self._obj_cache: tuple[np.ndarray, ...] | None = None
 
     def _distance_neutral(self) -> float:
@@ -555,16 +552,6 @@ class Mapper:
                      _readonly(obj.translation.copy()))
             self._obj_cache = cache
         scale = hand_scale * obj.scale
-        key4 = (e1, e2, e3, n, self.mode, eye_distance, depth, obj.revision, self.object_name,
-                self.draw_mode, self.lighting, self.occlusion)
-        key3 = (rot, scale)
-        last = self._last_out
-        if last is None:
-            geometry_changed = view3_changed = True
-        else:
-            geometry_changed = key4 != self._last_key4
-            view3_changed = key3 != self._last_key3
-        self._last_key4, self._last_key3 = key4, key3
         head = self._head
         if head.good_t is None:
             hp = cfg.home_m
@@ -594,7 +581,5 @@ class Mapper:
         out = MappingOutput(
             view, self._sequence, now, cache[2], cache[3], self.object_name, self.draw_mode,
             self.lighting, "lost" if lost else "ok", self.frozen, buf[25:28], buf[28:32],
-            buf[32:35], buf[35:38], self.stats.rejected, geometry_changed, view3_changed,
-            self.occlusion)
-        self._last_out = out
+            buf[32:35], buf[35:38], self.stats.rejected, self.occlusion)
         return out

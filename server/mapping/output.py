@@ -24,9 +24,6 @@ class MappingOutput:
     object_rotation, object_translation: the keyboard's 4D transform of the object, applied as
       x -> object_rotation @ x + object_translation (rows: points @ R.T + t); object_affine is
       the same as one (5, 5) homogeneous matrix.
-    geometry_changed: the 4D result (view frame, mode, eye distance, slice depth, object, its
-      transform, drawing mode or lighting) differs from the previous output: recompute;
-      view3_changed: only rotation3 / scale differ, a transform for the screens suffices.
     tracking: "lost" once any of head, left or right has had no valid pose for longer than the
       hold time (the view then eases to neutral), else "ok".
     head_position_m, head_quaternion_wxyz, eye_left_m, eye_right_m: the head pose and the eyes
@@ -50,8 +47,6 @@ class MappingOutput:
     eye_left_m: np.ndarray
     eye_right_m: np.ndarray
     rejected: int
-    geometry_changed: bool
-    view3_changed: bool
     occlusion: bool = True
 
     @property

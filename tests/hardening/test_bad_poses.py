@@ -11,11 +11,11 @@ import numpy as np
 
 from protocol.motionstar import Format, decode_records, encode_records
 from server.app import ServerApp
-from server.broadcast_client import DisplayProbe
 from server.config import ServerConfig
 from server.tracking.sample import Sample, SensorPose
 from server.tracking.simulated import SimulatedSource
 from simulators.chassis import SimulatedChassis
+from tests.display_probe import DisplayProbe
 from tests.tracked_server import tracked_server
 
 BAD_POSES = {

@@ -25,8 +25,8 @@ from protocol.display import (
 )
 from server.app import ServerApp
 from server.broadcast import HARD_INCOMING_LIMIT
-from server.broadcast_client import DisplayProbe
 from server.config import ServerConfig
+from tests.display_probe import DisplayProbe
 
 WRONG = [None, True, -1, 2**64 - 1, 1.5, float("nan"), float("inf"), "x", "x" * 5000, b"\x00",
          [], [1, 2], {}, {"a": 1}]

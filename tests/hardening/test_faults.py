@@ -13,9 +13,9 @@ from websockets.asyncio.client import connect
 from client.connection import Connection
 from protocol.display import SUBPROTOCOL, Hello, encode
 from server.app import ServerApp
-from server.broadcast_client import DisplayProbe
 from server.config import ServerConfig
 from simulators.chassis import SimulatedChassis
+from tests.display_probe import DisplayProbe
 from tests.process_memory import rss_bytes
 from tests.tracked_server import tracked_server
 

@@ -14,8 +14,8 @@ from websockets.exceptions import ConnectionClosed, InvalidStatus
 from protocol.display import SUBPROTOCOL, Control, ErrorCode, Hello, decode, encode
 from server import tokens
 from server.broadcast import BroadcastConfig, Broadcaster
-from server.broadcast_client import DisplayProbe
 from server.config import ServerConfig, load_config
+from tests.display_probe import DisplayProbe
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -22,10 +22,10 @@ from protocol.display import Control, ErrorCode
 from server import datafiles
 from server.app import ServerApp
 from server.broadcast import BroadcastConfig, Broadcaster, ClientState
-from server.broadcast_client import DisplayProbe
 from server.config import TOKEN_ENV, ConfigError, ServerConfig, load_config
 from server.fourd.readers import MeshFileError, read_file_bytes
 from server.tokens import MIN_TOKEN_LENGTH, new_token, token_problem
+from tests.display_probe import DisplayProbe
 from tests.server.fourd.test_readers import stella_simplex
 
 SECRET = "TOP-SECRET-FILE-CONTENT"

@@ -16,9 +16,9 @@ from PIL import Image
 from hypercave.cli import main as cli_main
 from protocol.display import Control
 from server.app import ServerApp
-from server.broadcast_client import DisplayProbe
 from server.config import ConfigError, ServerConfig
 from server.tokens import new_token
+from tests.display_probe import DisplayProbe
 
 
 @pytest.fixture(scope="module")

@@ -12,10 +12,10 @@ import pytest
 from hypercave.demo.rooms import ROOMS, render_walk, room_server_config
 from protocol.display import Frame
 from server.app import ServerApp
-from server.broadcast_client import DisplayProbe
 from server.room import wall_distance
 from server.tracking.simulated import SimulatedSource
 from simulators.motion import WALK_PERIOD_S
+from tests.display_probe import DisplayProbe
 
 TIME_SCALE = 4.0  # script seconds per real second: a whole period in 4 s
 

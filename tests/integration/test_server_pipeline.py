@@ -11,7 +11,6 @@ import pytest
 
 from protocol.display import Control, ErrorCode
 from server.app import ServerApp
-from server.broadcast_client import DisplayProbe
 from server.config import ServerConfig
 from server.fourd.normals import lit_part
 from server.fourd.projection import project
@@ -19,6 +18,7 @@ from server.fourd.shapes import registry
 from server.fourd.slicing import slice_mesh
 from server.fourd.view import View4
 from simulators.chassis import SimulatedChassis
+from tests.display_probe import DisplayProbe
 from tests.process_memory import rss_bytes
 from tests.tracked_server import tracked_server
 

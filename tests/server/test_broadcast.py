@@ -26,7 +26,7 @@ from protocol.display import (
     encode,
 )
 from server.broadcast import BroadcastConfig, Broadcaster, _is_loopback
-from server.broadcast_client import DisplayProbe
+from tests.display_probe import DisplayProbe
 from tests.process_memory import rss_bytes
 
 RATE = 80.0

@@ -37,7 +37,7 @@ def output(view: View4, *, name: str = "tesseract", rot: np.ndarray | None = Non
         object_name=name, draw_mode=draw_mode, lighting=lighting, tracking="ok", frozen=False,
         head_position_m=np.array([0.0, 1.6, 0.0]), head_quaternion_wxyz=np.array([1.0, 0, 0, 0]),
         eye_left_m=np.array([-0.032, 1.6, 0.0]), eye_right_m=np.array([0.032, 1.6, 0.0]),
-        rejected=0, geometry_changed=True, view3_changed=True,
+        rejected=0,
     )
 
 

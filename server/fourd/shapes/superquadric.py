@@ -21,12 +21,6 @@ def _to_surface(p: np.ndarray, g: float, r: float) -> np.ndarray:
     return p * (r / f) ** (1.0 / g)
 
 
-def radial_error(points: np.ndarray, g: float, r: float) -> np.ndarray:
-    """Distance along the ray from each point to the superquadric."""
-    on = _to_surface(points, g, r)
-    return np.linalg.norm(on - points, axis=-1)
-
-
 def dual_norm(v: np.ndarray, g: float) -> np.ndarray:
     """The norm dual to the l^g norm, row-wise: l^q with 1/g + 1/q = 1 (l^inf for g = 1)."""
     a = np.abs(v)

@@ -204,31 +204,17 @@ def test_every_lighting_of_the_l_key_reaches_the_output_unchanged():
     assert LIGHTING == LIGHTING_MODES
 
 
-def test_change_flags_separate_4d_changes_from_3d_only_ones():
-    mapper = Mapper()
-    walker = Walker(mapper)
-    walker.step()
-    same = walker.step()
-    assert not same.geometry_changed and not same.view3_changed
-    turned = walker.step(left=(-0.25, 1.2, -0.2), right=(0.25, 1.2, -0.4))  # hand line turns
-    assert turned.view3_changed and not turned.geometry_changed
-    mapper.apply(Control("rotate", plane="xw", amount=0.1))
-    assert mapper.output().geometry_changed
-    moved = walker.step((0.01, 0, 0), left=(-0.25, 1.2, -0.2), right=(0.25, 1.2, -0.4))
-    assert moved.geometry_changed and not moved.view3_changed
-
-
 def test_o_toggles_the_4d_occlusion_the_server_holds():
     mapper = Mapper()
     assert mapper.output().occlusion  # Hanson's w-buffer rule from the start
     state = ControlState()
     assert not _key_through_the_wire(mapper, state, "O").occlusion
     assert _key_through_the_wire(mapper, ControlState(), "O").occlusion  # a second screen
-    first = mapper.output()
     mapper.apply(Control("occlusion", value="off"))
-    off = mapper.output()
-    assert not off.occlusion and off.geometry_changed and first.occlusion
+    assert not mapper.output().occlusion
     mapper.apply(Control("occlusion", value="off"))
-    assert not mapper.output().geometry_changed  # already off: nothing to recompute
+    assert not mapper.output().occlusion  # off stays off
+    mapper.apply(Control("occlusion", value="on"))
+    assert mapper.output().occlusion
     with pytest.raises(ControlError, match="occlusion"):
         Control("occlusion", value="maybe")

@@ -264,4 +264,5 @@ def test_feeding_the_same_sample_again_changes_nothing():
     again = [mapper.update(last) for _ in range(3)]
     assert all(np.array_equal(o.view.frame, walker.out.view.frame) for o in again)
     assert all(np.array_equal(o.head_position_m, walker.out.head_position_m) for o in again)
-    assert not again[-1].geometry_changed and mapper.stats.rejected == 0
+    assert all(o.view.slice_depth == walker.out.view.slice_depth for o in again)
+    assert mapper.stats.rejected == 0
