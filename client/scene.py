@@ -13,7 +13,6 @@ import numpy as np
 
 from client.errors import ClientError
 
-DRAW_MODES = ("solid", "wireframe", "points", "transparent")
 #: Opacity of an object drawn in "transparent" mode whose colours carry no alpha of their own.
 TRANSPARENT_OPACITY = 0.45
 

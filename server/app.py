@@ -142,7 +142,7 @@ def mapping_config(config: ServerConfig) -> Any:
 def orientation_controls(normal: Any) -> list:
     """Rotations in the xw, yw, zw planes (in that order) that turn the unit `normal` onto
     (0, 0, 0, 1): applied to the object, the home view meets it along `normal`."""
-    from server.mapping import Control
+    from server.mapping import Command
 
     u = np.asarray(normal, dtype=np.float64).reshape(4)
     length = float(np.linalg.norm(u))
@@ -154,7 +154,7 @@ def orientation_controls(normal: Any) -> list:
         # In the (a, w) plane a rotation by atan2(a, w) sends a to 0 and w to hypot(a, w).
         angle = math.atan2(a, w)
         if angle != 0.0:
-            controls.append(Control("rotate", plane=plane, amount=angle))
+            controls.append(Command("rotate", plane=plane, amount=angle))
         w = math.hypot(a, w)
     return controls
 
@@ -501,13 +501,13 @@ class ServerApp:
                     f" ({more} more refused since, not logged)" if more else "")
 
     def _apply_controls(self, controls: list) -> None:
-        from server.mapping import ControlError, controls_from_display
+        from server.mapping import CommandError, controls_from_display
 
         for message in controls:
             try:
                 for control in controls_from_display(message):
                     self.mapper.apply(control)
-            except (ControlError, ValueError) as exc:
+            except (CommandError, ValueError) as exc:
                 self.counters.control_errors += 1
                 log.warning("control ignored: %s", exc)
 
@@ -535,11 +535,11 @@ class ServerApp:
             if out.object_name == self._good_object:
                 raise
             # An object the scene cannot build: say why once and go back to the last one.
-            from server.mapping import Control
+            from server.mapping import Command
 
             log.warning("object %r cannot be shown (%s); keeping %r", out.object_name, exc,
                         self._good_object)
-            self.mapper.apply(Control("object", value=self._good_object))
+            self.mapper.apply(Command("object", value=self._good_object))
             out = self.mapper.update(self._last_sample) if self._last_sample else out
             update = self.scene.update(out)
         self._last_out = out

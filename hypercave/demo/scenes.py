@@ -25,7 +25,7 @@ DEMO_MAX_CELLS = 120_000
 
 
 @dataclass(frozen=True)
-class Scene:
+class TourScene:
     """One stop of the tour: what the server shows, and its label on the pictures."""
 
     key: str  # short name, used in file names
@@ -53,29 +53,29 @@ class Scene:
         return [{**self.params, **step} for step in self.steps]
 
 
-SCENES: tuple[Scene, ...] = (
-    Scene("tesseract-projection", "Tesseract, 4D perspective projection",
+SCENES: tuple[TourScene, ...] = (
+    TourScene("tesseract-projection", "Tesseract, 4D perspective projection",
           "Murata Fig. 7, Hanson Eq. 1-2", "tesseract", lighting="off", cue="hue: 4D depth"),
-    Scene("tesseract-slice", "Tesseract sliced along (1, 1, 1, 1)", "Murata Fig. 11",
+    TourScene("tesseract-slice", "Tesseract sliced along (1, 1, 1, 1)", "Murata Fig. 11",
           "tesseract", mode="slice", slice_normal=(1.0, 1.0, 1.0, 1.0),
           slice_depth=(-0.95, 0.0, 0.95), lighting="diffuse",
           cue="hue: slice depth, brightness: 4D light"),
     # seen along y, the graph stands up as a hill of height w over (x, z), each y a layer
-    Scene("gaussian", "3D Gaussian graph w = exp(-|x|^2)", "Murata Fig. 8",
+    TourScene("gaussian", "3D Gaussian graph w = exp(-|x|^2)", "Murata Fig. 8",
           "gaussian", params={"extent": 1.5}, slice_normal=(0.0, -1.0, 0.0, 0.0),
           lighting="off", cue="hue: w"),
-    Scene("complex", "Complex function 1/z, projection", "Murata Fig. 9", "complex",
+    TourScene("complex", "Complex function 1/z, projection", "Murata Fig. 9", "complex",
           lighting="off", cue="blue into yellow: x"),
-    Scene("timeseries", "Time series: a walking figure sliced in time", "Murata Fig. 14",
+    TourScene("timeseries", "Time series: a walking figure sliced in time", "Murata Fig. 14",
           "timeseries", mode="slice", slice_depth=(-0.6, 0.0, 0.6), tile_at_s=0.3,
           lighting="diffuse", cue="hue: slice depth (time)"),
-    Scene("superquadric", "Superquadric, 3-sphere (g = 2) to tesseract", "Hanson Fig. 6",
+    TourScene("superquadric", "Superquadric, 3-sphere (g = 2) to tesseract", "Hanson Fig. 6",
           "superquadric", steps=({"g": 2.0}, {"g": 3.0}, {"g": 5.0}, {"g": 10.0})),
-    Scene("steiner", "Steiner surface, thickened, and its 4D shadow", "Hanson Figs. 4, 8",
+    TourScene("steiner", "Steiner surface, thickened, and its 4D shadow", "Hanson Figs. 4, 8",
           "steiner", tile_at_s=1.5, lighting="shadows", cue="4D light and 4D shadow (Eq. 2)"),
-    Scene("flat-torus", "Flat torus, thickened, 4D light", "Hanson Figs. 5, 9", "flat-torus",
+    TourScene("flat-torus", "Flat torus, thickened, 4D light", "Hanson Figs. 5, 9", "flat-torus",
           tile_at_s=1.5),
-    Scene("knotted-sphere", "Knotted sphere (spun trefoil), 4D light", "Hanson Fig. 10",
+    TourScene("knotted-sphere", "Knotted sphere (spun trefoil), 4D light", "Hanson Fig. 10",
           "knotted-sphere", tile_at_s=1.5, slice_normal=(0.0, -1.0, 0.0, 0.0)),
 )
 
@@ -85,7 +85,7 @@ def scene_names() -> list[str]:
     return [s.key for s in SCENES]
 
 
-def select(keys: list[str] | None) -> list[Scene]:
+def select(keys: list[str] | None) -> list[TourScene]:
     """The scenes named (all when None); ValueError naming the unknown ones."""
     if not keys:
         return list(SCENES)
@@ -97,7 +97,7 @@ def select(keys: list[str] | None) -> list[Scene]:
     return [by_key[k] for k in keys]
 
 
-def server_config(scene: Scene, params: dict[str, Any], *, listen: str = "127.0.0.1:0",
+def server_config(scene: TourScene, params: dict[str, Any], *, listen: str = "127.0.0.1:0",
                   size: tuple[int, int] = (1280, 720), rate_hz: float = 80.0,
                   script: str = "walk") -> Any:
     """The ServerConfig of one step of a scene, on the simulated walk and the demo wall."""
@@ -129,7 +129,7 @@ def server_config(scene: Scene, params: dict[str, Any], *, listen: str = "127.0.
 class Stop:
     """One server's stretch of the tour: the scene, its step's parameters, seconds."""
 
-    scene: Scene
+    scene: TourScene
     step: int
     params: dict[str, Any]
     seconds: float
@@ -143,7 +143,7 @@ class Stop:
         return f"{self.scene.label}: {swept}"
 
 
-def plan(scenes: list[Scene], duration_s: float) -> list[Stop]:
+def plan(scenes: list[TourScene], duration_s: float) -> list[Stop]:
     """Split `duration_s` evenly across the scenes (and a sweep's steps within its scene)."""
     if not duration_s > 0:
         raise ValueError(f"duration must be > 0 s, got {duration_s}")

@@ -23,7 +23,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from hypercave.demo.pictures import animated_gif, contact_sheet, coverage, label
-from hypercave.demo.scenes import DEMO_WALL, Scene, Stop, plan, server_config
+from hypercave.demo.scenes import DEMO_WALL, Stop, TourScene, plan, server_config
 
 #: The first picture of a stop must come within this (shape builds are well under it).
 FIRST_FRAME_TIMEOUT_S = 30.0
@@ -270,7 +270,7 @@ def _tile_for_scene(results: list[StopResult], size: tuple[int, int]) -> tuple[A
     """One contact-sheet tile per scene: its picture, or a 2 x 2 strip of a sweep's steps."""
     from PIL import Image
 
-    scene: Scene = results[0].stop.scene
+    scene: TourScene = results[0].stop.scene
     pictures = [r.tile for r in results if r.tile is not None]
     if not pictures:
         return label(Image.new("RGB", size, (40, 0, 0)), scene.label, "no picture"), 0.0
@@ -289,7 +289,7 @@ def _tile_for_scene(results: list[StopResult], size: tuple[int, int]) -> tuple[A
             float(np.mean([r.tile_coverage for r in results])))
 
 
-def run_headless_tour(scenes: list[Scene], duration_s: float, out_dir: Path, *,
+def run_headless_tour(scenes: list[TourScene], duration_s: float, out_dir: Path, *,
                       size: tuple[int, int] = (640, 360), gif_fps: float = 6.0,
                       gif_width: int = 320, progress_out: TextIO | None = sys.stderr,
                       sheet_name: str = "contact-sheet.png", gif_name: str = "walk.gif",
@@ -345,7 +345,7 @@ def run_headless_tour(scenes: list[Scene], duration_s: float, out_dir: Path, *,
     return result
 
 
-def run_window_tour(scenes: list[Scene], duration_s: float | None, *,
+def run_window_tour(scenes: list[TourScene], duration_s: float | None, *,
                     size: tuple[int, int] = (1280, 720), seconds_per_scene: float = 12.0,
                     out: TextIO = sys.stdout) -> int:
     """The tour in a glfw window (the client's window back end, keys and mouse included):

@@ -43,6 +43,8 @@ ROTATION6_PLANES = ("xy", "xz", "xw", "yz", "yw", "zw")
 TRACKING_STATES = ("ok", "lost")
 #: Suggested names; the protocol carries any short string so newer servers can add some.
 DRAW_MODES = ("solid", "wireframe", "points", "transparent")
+#: What a control's draw_mode asks the server for (Murata's drawing mode), besides "toggle".
+CONTROL_DRAW_MODES = ("polygon", "wireframe")
 COLORINGS = ("lighting", "scalar", "w_depth", "flat", "lit3d")
 #: Colour maps of the hue cue: the hue wheel blue to red ("hue": slice depth, w, 4D depth), and
 #: blue into yellow (Murata Fig. 9's 1/z, coloured by x).

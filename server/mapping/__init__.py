@@ -4,7 +4,7 @@ A pure state machine (Murata & Hashimoto §5, Tables 1-3), no sockets, no clock:
 
     mapper = Mapper(MappingConfig(...))      # or MappingConfig.from_dict(table)
     out = mapper.update(sample)              # per Sample -> MappingOutput
-    mapper.apply(Control("rotate", plane="xw", amount=0.1))   # optional controls, any time
+    mapper.apply(Command("rotate", plane="xw", amount=0.1))   # optional controls, any time
     for c in controls_from_display(msg): mapper.apply(c)      # a display-protocol `control`
     out = mapper.output()                    # the current view without a new sample
 
@@ -15,8 +15,8 @@ frozen, head pose and eye positions, the rejected count and whether 4D occlusion
 
 from server.mapping.config import FULL_SCALE_M, MappingConfig
 from server.mapping.controls import (
-    Control,
-    ControlError,
+    Command,
+    CommandError,
     ObjectTransform,
     controls_from_display,
     plane_rotation,
@@ -30,8 +30,8 @@ from server.mapping.transport import TransportedFrame, orthonormality_error
 
 __all__ = [
     "FULL_SCALE_M",
-    "Control",
-    "ControlError",
+    "Command",
+    "CommandError",
     "DistanceMap",
     "Mapper",
     "MappingConfig",

@@ -1,6 +1,6 @@
 """Optional controls (keyboard and mouse, forwarded by the screens) as plain command values.
 
-The server builds a `Control` from a display-protocol `control` message (`Control.from_message`)
+The server builds a `Command` from a display-protocol `control` message (`Command.from_message`)
 and hands it to `Mapper.apply`. Controls compose with the tracked view: the object transform they
 build (a 4D rotation about the object's origin, then a translation) is applied to the object in
 the scene, the scale multiplies the hands' scale, and mode / draw / object / freeze switch state.
@@ -15,15 +15,20 @@ from typing import Any
 
 import numpy as np
 
-from protocol.display import LIGHTING_MODES, ROTATION6_PLANES
+from protocol.display import (
+    CONTROL_DRAW_MODES,
+    LIGHTING_MODES,
+    MODES,
+    ROTATION6_PLANES,
+    SWITCHES,
+)
 from server.fourd.transforms import rotation
 
 PLANES = ROTATION6_PLANES
 AXES = "xyzw"
 KINDS = ("rotate", "translate", "scale", "set_scale", "mode", "draw", "object", "lighting",
          "occlusion", "freeze", "reset")
-MODES = ("projection", "slice")
-DRAW_MODES = ("polygon", "wireframe")
+DRAW_MODES = CONTROL_DRAW_MODES
 # The viewer's keyboard says "solid" for polygon mode.
 DRAW_SYNONYMS = {"solid": "polygon", "polygons": "polygon", "lines": "wireframe"}
 # The lighting names the viewer's L key steps through (off, diffuse, specular, shadows, 3d).
@@ -37,12 +42,12 @@ OBJECTS = ("tesseract", "3-sphere", "superquadric", "gaussian", "complex", "time
 SCALE_RANGE = (1e-3, 1e3)
 
 
-class ControlError(ValueError):
+class CommandError(ValueError):
     """A control command that cannot be applied; the message says which field and why."""
 
 
 @dataclass(frozen=True)
-class Control:
+class Command:
     """One optional-control command.
 
     kind:
@@ -70,45 +75,44 @@ class Control:
         if self.kind == "draw" and self.value in DRAW_SYNONYMS:
             object.__setattr__(self, "value", DRAW_SYNONYMS[self.value])
         if self.kind not in KINDS:
-            raise ControlError(f"control kind {self.kind!r} unknown; expected one of {KINDS}")
+            raise CommandError(f"control kind {self.kind!r} unknown; expected one of {KINDS}")
         if not math.isfinite(self.amount):
-            raise ControlError(f"control {self.kind}: amount must be finite, got {self.amount}")
+            raise CommandError(f"control {self.kind}: amount must be finite, got {self.amount}")
         if self.kind == "rotate" and self.plane not in PLANES:
-            raise ControlError(f"rotate: plane {self.plane!r} unknown; expected one of {PLANES}")
+            raise CommandError(f"rotate: plane {self.plane!r} unknown; expected one of {PLANES}")
         if self.kind == "translate" and (len(self.axis) != 1 or self.axis not in AXES):
-            raise ControlError(f"translate: axis {self.axis!r} unknown; expected x, y, z or w")
+            raise CommandError(f"translate: axis {self.axis!r} unknown; expected x, y, z or w")
         if self.kind in ("scale", "set_scale") and not self.amount > 0.0:
-            raise ControlError(f"scale: factor must be > 0, got {self.amount}")
+            raise CommandError(f"scale: factor must be > 0, got {self.amount}")
         allowed = {"mode": (*MODES, "toggle"), "draw": (*DRAW_MODES, "toggle"),
-                   "freeze": ("on", "off", "toggle"),
-                   "occlusion": ("on", "off", "toggle")}.get(self.kind)
+                   "freeze": SWITCHES, "occlusion": SWITCHES}.get(self.kind)
         if allowed is not None and self.value not in allowed:
-            raise ControlError(f"{self.kind}: value {self.value!r} unknown; expected {allowed}")
+            raise CommandError(f"{self.kind}: value {self.value!r} unknown; expected {allowed}")
         if self.kind in ("object", "lighting") and not self.value:
-            raise ControlError(f"{self.kind}: value must not be empty")
+            raise CommandError(f"{self.kind}: value must not be empty")
 
     @classmethod
-    def from_message(cls, message: Mapping[str, Any]) -> Control:
-        """A Control from a decoded message {"kind": ..., "plane"/"axis"/"amount"/"value": ...}.
+    def from_message(cls, message: Mapping[str, Any]) -> Command:
+        """A Command from a decoded message {"kind": ..., "plane"/"axis"/"amount"/"value": ...}.
 
-        Unknown keys are ignored (forward compatibility); wrong types raise ControlError.
+        Unknown keys are ignored (forward compatibility); wrong types raise CommandError.
         """
         if not isinstance(message, Mapping):
-            raise ControlError(f"control message must be a map, got {type(message).__name__}")
+            raise CommandError(f"control message must be a map, got {type(message).__name__}")
         kind = message.get("kind")
         if not isinstance(kind, str):
-            raise ControlError(f"control message needs a string 'kind', got {kind!r}")
+            raise CommandError(f"control message needs a string 'kind', got {kind!r}")
         fields: dict[str, Any] = {"kind": kind}
         for key in ("plane", "axis", "value"):
             if key in message:
                 v = message[key]
                 if not isinstance(v, str):
-                    raise ControlError(f"control {kind}: {key!r} must be a string, got {v!r}")
+                    raise CommandError(f"control {kind}: {key!r} must be a string, got {v!r}")
                 fields[key] = v
         if "amount" in message:
             v = message["amount"]
             if isinstance(v, bool) or not isinstance(v, int | float):
-                raise ControlError(f"control {kind}: 'amount' must be a number, got {v!r}")
+                raise CommandError(f"control {kind}: 'amount' must be a number, got {v!r}")
             fields["amount"] = float(v)
         return cls(**fields)
 
@@ -126,51 +130,51 @@ class Control:
         return out
 
 
-def controls_from_display(message: Any) -> list[Control]:
+def controls_from_display(message: Any) -> list[Command]:
     """The Controls in one display-protocol `control` message (or a map with its fields).
 
     Fields (absent or None = unchanged): rotation6 six increments in radians in the planes
     xy xz xw yz yw zw, translation a 4D increment, scale the absolute keyboard scale, mode
     (projection, slice, or toggle: the mapper flips the mode it holds), object, draw_mode,
-    lighting, occlusion (on, off, toggle). Raises ControlError naming the field that is wrong.
+    lighting, occlusion (on, off, toggle). Raises CommandError naming the field that is wrong.
     """
     def get(name: str) -> Any:
         if isinstance(message, Mapping):
             return message.get(name)
         return getattr(message, name, None)
 
-    out: list[Control] = []
+    out: list[Command] = []
     rotation6 = get("rotation6")
     if rotation6 is not None:
         angles = np.asarray(rotation6, dtype=np.float64).reshape(-1)
         if angles.shape != (6,):
-            raise ControlError(f"rotation6 needs 6 angles, got {angles.shape[0]}")
-        out += [Control("rotate", plane=p, amount=float(a))
+            raise CommandError(f"rotation6 needs 6 angles, got {angles.shape[0]}")
+        out += [Command("rotate", plane=p, amount=float(a))
                 for p, a in zip(PLANES, angles, strict=True) if a != 0.0]
     translation = get("translation")
     if translation is not None:
         offsets = np.asarray(translation, dtype=np.float64).reshape(-1)
         if offsets.shape != (4,):
-            raise ControlError(f"translation needs 4 numbers, got {offsets.shape[0]}")
-        out += [Control("translate", axis=a, amount=float(d))
+            raise CommandError(f"translation needs 4 numbers, got {offsets.shape[0]}")
+        out += [Command("translate", axis=a, amount=float(d))
                 for a, d in zip(AXES, offsets, strict=True) if d != 0.0]
     scale = get("scale")
     if scale is not None:
-        out.append(Control("set_scale", amount=float(scale)))
+        out.append(Command("set_scale", amount=float(scale)))
     for field_name, kind in (("mode", "mode"), ("object", "object"), ("draw_mode", "draw"),
                              ("lighting", "lighting"), ("occlusion", "occlusion")):
         value = get(field_name)
         if value is not None:
             if not isinstance(value, str):
-                raise ControlError(f"{field_name} must be a string, got {value!r}")
-            out.append(Control(kind, value=value))
+                raise CommandError(f"{field_name} must be a string, got {value!r}")
+            out.append(Command(kind, value=value))
     return out
 
 
 def plane_rotation(plane: str, angle: float) -> np.ndarray:
     """The (4, 4) rotation by `angle` in a plane: column e_a goes to cos e_a + sin e_b."""
     if plane not in PLANES:
-        raise ControlError(f"plane {plane!r} unknown; expected one of {PLANES}")
+        raise CommandError(f"plane {plane!r} unknown; expected one of {PLANES}")
     return rotation(plane, angle).linear
 
 

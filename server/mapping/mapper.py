@@ -22,7 +22,7 @@ import numpy as np
 
 from server.fourd.view import View4
 from server.mapping.config import MappingConfig
-from server.mapping.controls import LIGHTING, Control, ObjectTransform
+from server.mapping.controls import LIGHTING, Command, ObjectTransform
 from server.mapping.filters import PositionFilter
 from server.mapping.hands import hand_angles, rotation_from_angles, wrap_angle
 from server.mapping.output import MappingOutput, MappingStats
@@ -443,7 +443,7 @@ class Mapper:
                 a[1] + s * (b[1] - a[1]), a[2] + s * (b[2] - a[2]))
 
     # -------------------------------------------------------------- controls
-    def apply(self, control: Control) -> None:
+    def apply(self, control: Command) -> None:
         """Apply one optional control; the next output (or `output()`) shows it."""
         self.stats.controls += 1
         kind = control.kind

@@ -9,8 +9,8 @@ from client.controls import ControlState
 from protocol.display import LIGHTING_MODES, decode, encode
 from protocol.display import Control as DisplayControl
 from server.mapping import (
-    Control,
-    ControlError,
+    Command,
+    CommandError,
     Mapper,
     MappingConfig,
     controls_from_display,
@@ -43,39 +43,39 @@ def test_plane_rotation_turns_the_first_axis_toward_the_second():
     ({"kind": "object", "value": ""}, "object"),
 ])
 def test_invalid_controls_name_what_is_wrong(fields, words):
-    with pytest.raises(ControlError, match=words):
-        Control(**fields)
+    with pytest.raises(CommandError, match=words):
+        Command(**fields)
 
 
 def test_messages_round_trip_and_bad_types_are_refused():
-    controls = [Control("rotate", plane="zw", amount=0.1), Control("translate", axis="w",
-                amount=-0.5), Control("scale", amount=1.1), Control("set_scale", amount=2.0),
-                Control("mode", value="slice"), Control("draw", value="wireframe"),
-                Control("object", value="3-sphere"), Control("freeze", value="toggle"),
-                Control("lighting", value="specular"), Control("reset")]
+    controls = [Command("rotate", plane="zw", amount=0.1), Command("translate", axis="w",
+                amount=-0.5), Command("scale", amount=1.1), Command("set_scale", amount=2.0),
+                Command("mode", value="slice"), Command("draw", value="wireframe"),
+                Command("object", value="3-sphere"), Command("freeze", value="toggle"),
+                Command("lighting", value="specular"), Command("reset")]
     for c in controls:
-        assert Control.from_message(c.to_message()) == c
-    assert Control.from_message({"kind": "reset", "extra": 1}) == Control("reset")
-    with pytest.raises(ControlError, match="amount"):
-        Control.from_message({"kind": "scale", "amount": "2"})
-    with pytest.raises(ControlError, match="kind"):
-        Control.from_message({"plane": "xy"})
-    with pytest.raises(ControlError, match="map"):
-        Control.from_message(["rotate"])
-    assert Control("draw", value="solid").value == "polygon"
+        assert Command.from_message(c.to_message()) == c
+    assert Command.from_message({"kind": "reset", "extra": 1}) == Command("reset")
+    with pytest.raises(CommandError, match="amount"):
+        Command.from_message({"kind": "scale", "amount": "2"})
+    with pytest.raises(CommandError, match="kind"):
+        Command.from_message({"plane": "xy"})
+    with pytest.raises(CommandError, match="map"):
+        Command.from_message(["rotate"])
+    assert Command("draw", value="solid").value == "polygon"
 
 
 def test_rotations_compose_in_the_scene_frame():
     mapper = Mapper()
-    mapper.apply(Control("rotate", plane="xw", amount=0.2))
-    mapper.apply(Control("rotate", plane="xw", amount=0.3))
+    mapper.apply(Command("rotate", plane="xw", amount=0.2))
+    mapper.apply(Command("rotate", plane="xw", amount=0.3))
     out = mapper.output()
     assert np.allclose(out.object_rotation, plane_rotation("xw", 0.5), atol=1e-15)
-    mapper.apply(Control("rotate", plane="yz", amount=0.4))
+    mapper.apply(Command("rotate", plane="yz", amount=0.4))
     expected = plane_rotation("yz", 0.4) @ plane_rotation("xw", 0.5)
     assert np.allclose(mapper.output().object_rotation, expected, atol=1e-15)
     for _ in range(10_000):  # a key held for a long time: still a rotation
-        mapper.apply(Control("rotate", plane="zw", amount=0.0123))
+        mapper.apply(Command("rotate", plane="zw", amount=0.0123))
     rot = mapper.output().object_rotation
     assert np.allclose(rot @ rot.T, np.eye(4), atol=1e-14)
 
@@ -83,18 +83,18 @@ def test_rotations_compose_in_the_scene_frame():
 def test_translation_scale_and_affine():
     mapper = Mapper()
     for axis, amount in (("x", 0.1), ("w", -0.4), ("x", 0.2)):
-        mapper.apply(Control("translate", axis=axis, amount=amount))
-    mapper.apply(Control("rotate", plane="xy", amount=math.pi / 2))
+        mapper.apply(Command("translate", axis=axis, amount=amount))
+    mapper.apply(Command("rotate", plane="xy", amount=math.pi / 2))
     out = mapper.output()
     assert np.allclose(out.object_translation, (0.3, 0, 0, -0.4))
     # the point (1, 0, 0, 0) of the object: turned to y about the object's origin, then moved
     assert np.allclose(out.object_affine @ (1, 0, 0, 0, 1), (0.3, 1, 0, -0.4, 1), atol=1e-15)
-    mapper.apply(Control("scale", amount=2.0))
-    mapper.apply(Control("scale", amount=1.5))
+    mapper.apply(Command("scale", amount=2.0))
+    mapper.apply(Command("scale", amount=1.5))
     assert mapper.output().view.scale == pytest.approx(3.0)
-    mapper.apply(Control("set_scale", amount=0.5))
+    mapper.apply(Command("set_scale", amount=0.5))
     assert mapper.output().view.scale == pytest.approx(0.5)
-    mapper.apply(Control("reset"))
+    mapper.apply(Command("reset"))
     out = mapper.output()
     assert np.array_equal(out.object_rotation, np.eye(4)) and out.view.scale == 1.0
     assert not out.object_rotation.flags.writeable
@@ -105,8 +105,8 @@ def test_controls_compose_with_the_tracked_view():
     walker = Walker(mapper)
     walker.path(line((0, 0, 0), (0.5, 0, 0.2), 30))
     tracked = walker.out.view.frame.copy()
-    mapper.apply(Control("rotate", plane="xw", amount=0.7))
-    mapper.apply(Control("scale", amount=2.0))
+    mapper.apply(Command("rotate", plane="xw", amount=0.7))
+    mapper.apply(Command("scale", amount=2.0))
     out = mapper.output()
     assert np.array_equal(out.view.frame, tracked)  # the 4D view is the body's
     assert out.view.scale == pytest.approx(2.0)
@@ -118,23 +118,23 @@ def test_controls_compose_with_the_tracked_view():
 
 def test_mode_draw_object_and_freeze_switches():
     mapper = Mapper()
-    mapper.apply(Control("mode", value="toggle"))
+    mapper.apply(Command("mode", value="toggle"))
     assert mapper.output().view.mode == "slice"
-    mapper.apply(Control("mode", value="projection"))
+    mapper.apply(Command("mode", value="projection"))
     assert mapper.output().view.mode == "projection"
-    mapper.apply(Control("draw", value="toggle"))
+    mapper.apply(Command("draw", value="toggle"))
     assert mapper.output().draw_mode == "wireframe"
-    mapper.apply(Control("object", value="next"))
+    mapper.apply(Command("object", value="next"))
     assert mapper.output().object_name == OBJECTS[1]
-    mapper.apply(Control("object", value="previous"))
-    mapper.apply(Control("object", value="previous"))
+    mapper.apply(Command("object", value="previous"))
+    mapper.apply(Command("object", value="previous"))
     assert mapper.output().object_name == OBJECTS[-1]  # wraps round
-    mapper.apply(Control("object", value="file:my.off"))
+    mapper.apply(Command("object", value="file:my.off"))
     assert mapper.output().object_name == "file:my.off"
-    mapper.apply(Control("freeze", value="on"))
+    mapper.apply(Command("freeze", value="on"))
     walker = Walker(mapper)
     assert np.array_equal(walker.step((0.5, 0, 0)).view.frame, np.eye(4))
-    mapper.apply(Control("freeze", value="off"))
+    mapper.apply(Command("freeze", value="off"))
     assert not walker.step((0.5, 0, 0)).frozen
 
 
@@ -143,10 +143,10 @@ def test_display_protocol_control_messages():
         [0, 0, 0.05, 0]), scale=1.21, mode="slice", draw_mode="solid", object="next",
         lighting="shadows")
     controls = controls_from_display(msg)
-    assert Control("rotate", plane="xz", amount=0.1) in controls
-    assert Control("rotate", plane="zw", amount=-0.2) in controls
-    assert Control("translate", axis="z", amount=0.05) in controls
-    assert Control("set_scale", amount=1.21) in controls
+    assert Command("rotate", plane="xz", amount=0.1) in controls
+    assert Command("rotate", plane="zw", amount=-0.2) in controls
+    assert Command("translate", axis="z", amount=0.05) in controls
+    assert Command("set_scale", amount=1.21) in controls
     assert {c.kind for c in controls} == {"rotate", "translate", "set_scale", "mode", "draw",
                                           "object", "lighting"}
     mapper = Mapper()
@@ -155,9 +155,9 @@ def test_display_protocol_control_messages():
     out = mapper.output()
     assert (out.view.mode, out.draw_mode, out.object_name, out.lighting) == (
         "slice", "polygon", OBJECTS[1], "shadows")
-    assert controls_from_display({"scale": 2.0}) == [Control("set_scale", amount=2.0)]
+    assert controls_from_display({"scale": 2.0}) == [Command("set_scale", amount=2.0)]
     assert controls_from_display(DisplayControl()) == []
-    with pytest.raises(ControlError, match="rotation6"):
+    with pytest.raises(CommandError, match="rotation6"):
         controls_from_display({"rotation6": [0.1, 0.2]})
 
 
@@ -195,11 +195,11 @@ def test_every_lighting_of_the_l_key_reaches_the_output_unchanged():
     # a second screen's L goes on from what the server holds, not from a copy of its own
     assert _key_through_the_wire(mapper, ControlState(), "L").lighting == "specular"
     other = ControlState()
-    mapper.apply(Control("draw", value="wireframe"))
+    mapper.apply(Command("draw", value="wireframe"))
     _key_through_the_wire(mapper, other, "P")
     assert mapper.output().draw_mode == "polygon"
     for name in (*LIGHTING_MODES, "a-newer-mode"):
-        mapper.apply(Control("lighting", value=name))
+        mapper.apply(Command("lighting", value=name))
         assert mapper.output().lighting == name
     assert LIGHTING == LIGHTING_MODES
 
@@ -210,11 +210,11 @@ def test_o_toggles_the_4d_occlusion_the_server_holds():
     state = ControlState()
     assert not _key_through_the_wire(mapper, state, "O").occlusion
     assert _key_through_the_wire(mapper, ControlState(), "O").occlusion  # a second screen
-    mapper.apply(Control("occlusion", value="off"))
+    mapper.apply(Command("occlusion", value="off"))
     assert not mapper.output().occlusion
-    mapper.apply(Control("occlusion", value="off"))
+    mapper.apply(Command("occlusion", value="off"))
     assert not mapper.output().occlusion  # off stays off
-    mapper.apply(Control("occlusion", value="on"))
+    mapper.apply(Command("occlusion", value="on"))
     assert mapper.output().occlusion
-    with pytest.raises(ControlError, match="occlusion"):
-        Control("occlusion", value="maybe")
+    with pytest.raises(CommandError, match="occlusion"):
+        Command("occlusion", value="maybe")

@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from server.mapping import Control, ControlError, Mapper, MappingConfig, orthonormality_error
+from server.mapping import Command, CommandError, Mapper, MappingConfig, orthonormality_error
 from server.mapping.jsonl import SampleFormatError, sample_from_dict, sample_from_line
 from server.tracking.sample import Sample, SensorPose
 
@@ -27,8 +27,8 @@ floats = st.floats(allow_nan=True, allow_infinity=True, width=64) | st.sampled_f
                        max_size=5))
 def test_control_messages_give_a_control_or_a_control_error(message):
     try:
-        control = Control.from_message(message)
-    except ControlError:
+        control = Command.from_message(message)
+    except CommandError:
         return
     mapper = Mapper()
     mapper.apply(control)

@@ -240,14 +240,14 @@ def test_a_wands_buttons_count_when_configured_and_repeated_addresses_do_not():
 
 
 def test_freezing_in_the_middle_of_an_ease_resumes_it_without_a_jump():
-    from server.mapping import Control
+    from server.mapping import Command
     walker = walked_out(Mapper(MappingConfig(hold_s=0.2, ease_s=1.0)), to=(0.9, 0.0, 0.2))
     walker.path(arc(0.92, 0.2, 1.0, 40))  # some holonomy to unwind
     outs = walker.hold(0.7, None)  # lost: held 0.2 s, then half way to neutral
-    walker.mapper.apply(Control("freeze", value="on"))
+    walker.mapper.apply(Command("freeze", value="on"))
     frozen = walker.hold(0.5, None)
     assert all(np.array_equal(o.view.frame, outs[-1].view.frame) for o in frozen)
-    walker.mapper.apply(Control("freeze", value="off"))
+    walker.mapper.apply(Command("freeze", value="off"))
     rest = walker.hold(1.2, None)
     frames = [outs[-1].view.frame] + [o.view.frame for o in rest]
     jumps = [np.linalg.norm(b - a) for a, b in zip(frames, frames[1:], strict=False)]
