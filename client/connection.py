@@ -28,9 +28,9 @@ from protocol.display import (
     Frame,
     Hello,
     Mesh,
+    Session,
     Swap,
     Welcome,
-    decode,
     encode,
 )
 
@@ -75,6 +75,7 @@ class Connection:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._task: asyncio.Task | None = None
         self._outbox: asyncio.Queue | None = None
+        self._session: Session | None = None  # the open link's handshake (protocol/display)
         self._thread: threading.Thread | None = None
         self._stopping = False
         self._started = threading.Event()
@@ -106,8 +107,9 @@ class Connection:
         loop, box = self._loop, self._outbox
         if loop is None or box is None or not self._inbox.connected:
             return False
+        session = self._session
         try:
-            data = encode(message)
+            data = session.send(message) if session is not None else encode(message)
         except DisplayProtocolError as exc:
             log.warning("not sent: %s", exc)
             return False
@@ -154,7 +156,8 @@ class Connection:
                                    max_size=MAX_MESSAGE_BYTES, open_timeout=self.open_timeout_s,
                                    ping_interval=5, ping_timeout=10, max_queue=64,
                                    **tls) as ws:
-                    await ws.send(encode(self.hello))
+                    self._session = Session("client", stats=self.stats)
+                    await ws.send(self._session.send(self.hello))
                     self._outbox = asyncio.Queue(maxsize=256)
                     self.connects += 1
                     self._set_connected(True)
@@ -177,6 +180,7 @@ class Connection:
                 self.last_problem = problem
             finally:
                 self._outbox = None
+                self._session = None
                 self._set_connected(False)
             await asyncio.sleep(delay)
             delay = min(delay * 2, self.retry_max_s)
@@ -188,7 +192,7 @@ class Connection:
     def _receive(self, data: Any) -> None:
         arrival = time.perf_counter()
         try:
-            msg = decode(data, self.stats)
+            msg = self._session.receive(data)
         except DisplayProtocolError as exc:
             bad = self.stats.rejected
             if bad <= 10 or bad % 100 == 0:  # one line each, but a flood cannot fill the log

@@ -50,7 +50,6 @@ import numpy as np
 
 from protocol.display import (
     MAX_CLIENT_MESSAGE_BYTES,
-    SERVER_TYPES,
     SUBPROTOCOL,
     Control,
     DecodeStats,
@@ -58,10 +57,10 @@ from protocol.display import (
     Error,
     ErrorCode,
     Hello,
+    Session,
     Stats,
     Swap,
     Welcome,
-    decode,
     encode,
     error_for,
     type_of,
@@ -142,7 +141,7 @@ class ClientState:
     peer: str
     loopback: bool
     ws: Any
-    hello: Hello | None = None
+    session: Session  # the handshake and what may be sent when (protocol/display/session.py)
     authorized: bool = False
     wants_frames: bool = False
     wants_status: bool = False
@@ -168,6 +167,11 @@ class ClientState:
     control_at: float = 0.0
     limited_replied_at: float = -1e9
     flooded: bool = False  # closed for a control flood; what it still sends is dropped
+
+    @property
+    def hello(self) -> Hello | None:
+        """What the client said in its hello (None before it)."""
+        return self.session.hello
 
     @property
     def role(self) -> str:
@@ -492,6 +496,8 @@ class Broadcaster:
         client = ClientState(
             id=self._next_id, peer=f"{peer_host}:{ws.remote_address[1] if peer_host else ''}",
             loopback=_is_loopback(peer_host), ws=ws,
+            session=Session("server", stats=self.decode_stats,
+                            max_bytes=self.config.max_incoming_bytes),
         )
         self._next_id += 1
         self._clients[client.id] = client
@@ -551,9 +557,7 @@ class Broadcaster:
 
     def _on_message(self, client: ClientState, data: Any) -> None:
         try:
-            if isinstance(data, str):
-                raise DisplayProtocolError(ErrorCode.NOT_BINARY, "text frames are not accepted")
-            message = decode(data, self.decode_stats, self.config.max_incoming_bytes)
+            message = client.session.receive(data)
         except DisplayProtocolError as exc:
             ref = type_of(data) if isinstance(data, bytes) else None
             self._reject(client, exc, ref)
@@ -566,15 +570,10 @@ class Broadcaster:
             self._reject(client, exc, getattr(message, "TYPE", None))
 
     def _dispatch(self, client: ClientState, message: Any) -> None:
-        kind = message.TYPE
-        if kind in SERVER_TYPES and kind != "error":
-            raise DisplayProtocolError(ErrorCode.UNEXPECTED, f"{kind} is a server message")
+        # the session has checked the order (hello first, once) and the direction
         if isinstance(message, Hello):
             self._on_hello(client, message)
-            return
-        if client.hello is None:
-            raise DisplayProtocolError(ErrorCode.UNEXPECTED, f"send hello before {kind}")
-        if isinstance(message, Stats):
+        elif isinstance(message, Stats):
             self._on_stats(client, message)
         elif isinstance(message, Control):
             self._on_control(client, message)
@@ -593,15 +592,12 @@ class Broadcaster:
         return client.loopback
 
     def _on_hello(self, client: ClientState, hello: Hello) -> None:
-        if client.hello is not None:
-            raise DisplayProtocolError(ErrorCode.UNEXPECTED, "hello was already sent")
-        client.hello = hello
         client.authorized = self._control_allowed(client, hello.token)
         caps = set(hello.capabilities)
         client.wants_frames = hello.role == "display" or "frames" in caps
         client.wants_status = hello.role == "monitor" or "status" in caps
         cfg = self.config
-        self._reply(client, encode(Welcome(
+        self._reply(client, client.session.send(Welcome(
             server_version=cfg.server_version, client_id=client.id, role=hello.role,
             tracker_rate_hz=cfg.tracker_rate_hz, frame_rate_hz=cfg.tracker_rate_hz,
             sync=cfg.sync, control_allowed=client.authorized, scene=cfg.scene, mode=cfg.mode,

@@ -21,12 +21,11 @@ from protocol.display import (
     Frame,
     Hello,
     Mesh,
+    Session,
     Stats,
     Status,
     Swap,
     Welcome,
-    decode,
-    encode,
 )
 
 
@@ -86,6 +85,7 @@ class DisplayProbe:
         self.report = report
         self.keep_frames = keep_frames
         self.state = ProbeState()
+        self.session = Session("client", stats=self.state.decode_stats)
         self.ws: Any = None
         self._reader: asyncio.Task | None = None
         self._new = asyncio.Condition()
@@ -97,7 +97,8 @@ class DisplayProbe:
         tls = {"ssl": self.ssl} if self.ssl is not None else {}
         self.ws = await connect(self.url, subprotocols=[SUBPROTOCOL], compression=None,
                                 max_size=MAX_MESSAGE_BYTES, open_timeout=timeout, **tls)
-        await self.ws.send(encode(self.hello))
+        self.session = Session("client", stats=self.state.decode_stats)  # one per connection
+        await self.ws.send(self.session.send(self.hello))
         self._reader = asyncio.create_task(self._read_loop())
         await self.wait_for(lambda s: s.welcome is not None or s.errors, timeout)
         if self.state.welcome is None:
@@ -123,8 +124,8 @@ class DisplayProbe:
         await self.close()
 
     async def send(self, message: Any) -> None:
-        """Send one message."""
-        await self.ws.send(encode(message))
+        """Send one message (the session checks it may go now)."""
+        await self.ws.send(self.session.send(message))
 
     async def send_raw(self, data: bytes | str) -> None:
         """Send arbitrary bytes (or text): for tests of malformed input."""
@@ -156,7 +157,7 @@ class DisplayProbe:
         try:
             async for data in self.ws:
                 received = time.time()
-                message = decode(data, self.state.decode_stats)
+                message = self.session.receive(data)
                 decoded = time.time()
                 await self._apply(message, received, decoded)
         except ConnectionClosed:
@@ -188,7 +189,7 @@ class DisplayProbe:
             if len(s.frames) > self.keep_frames:
                 del s.frames[: len(s.frames) - self.keep_frames]
             if self.report:
-                await self.ws.send(encode(Stats(
+                await self.ws.send(self.session.send(Stats(
                     frame_id=message.frame_id, presented=True,
                     latency_ms=max(0.0, (decoded - message.sensor_time) * 1000.0),
                     decode_ms=(decoded - received) * 1000.0,

@@ -41,6 +41,10 @@ Unknown message types and unknown fields are ignored and counted (`DecodeStats`)
 malformed (bad msgpack, wrong types, non-finite numbers, huge or truncated arrays, dtype/shape
 mismatch, deep nesting, more than `MAX_MESSAGE_BYTES`) raises `DisplayProtocolError` with an
 `ErrorCode`, and nothing else.
+
+`Session` holds one connection's handshake and checks which side may send what when (hello
+first and once, welcome once, scene data after it); the server, the viewer and the test client
+each drive one per websocket (`session.py` has the table).
 """
 
 from protocol.display.codec import DecodeStats, decode, encode, error_for, type_of, unpack
@@ -81,6 +85,7 @@ from protocol.display.messages import (
     ViewState,
     Welcome,
 )
+from protocol.display.session import Session
 
 SUBPROTOCOL = PROTOCOL_VERSION
 
@@ -116,6 +121,7 @@ __all__ = [
     "Mesh",
     "Message",
     "ObjectUpdate",
+    "Session",
     "Stats",
     "Status",
     "Swap",

@@ -18,7 +18,7 @@ import pytest
 from websockets.exceptions import ConnectionClosed
 
 from hypercave.cli import main as cli_main
-from protocol.display import Control, ErrorCode
+from protocol.display import Control, ErrorCode, Session
 from server import datafiles
 from server.app import ServerApp
 from server.broadcast import BroadcastConfig, Broadcaster, ClientState
@@ -306,7 +306,8 @@ async def test_control_rate_slows_then_disconnects(monkeypatch):
     b = Broadcaster(BroadcastConfig(port=0, max_controls_per_s=rate))
     outcomes = {}
     for factor in (0.9, 1.5, 3.0):
-        client = ClientState(id=int(factor * 10), peer="x", loopback=True, ws=_FakeSocket())
+        client = ClientState(id=int(factor * 10), peer="x", loopback=True, ws=_FakeSocket(),
+                             session=Session("server"))
         taken, first_drop, closed_after, start = 0, None, None, clock[0]
         for k in range(int(20 * rate * factor)):  # 20 s of messages at factor x the rate
             clock[0] += 1.0 / (rate * factor)
