@@ -13,7 +13,9 @@ presented k-1, and `swap` k follows: at once for screens that only report presen
 (a screen that also sends `stats` with presented=false when k is rendered and ready) reported
 k ready. A member that misses `sync_timeout_s` leaves the barrier (counted; it still gets every
 frame and swap) and rejoins once it reports the newest released frame within the timeout of its
-release, i.e. once it keeps up again.
+release, i.e. once it keeps up again. Those rules are `protocol.display.barrier.SyncBarrier`,
+sans-I/O; this module carries out what it decides and wakes it at its deadlines. Each
+connection's handshake is a `protocol.display.Session`.
 
 Incoming messages come in one at a time per connection: malformed ones get an `error` reply,
 one log line (rate-limited per client), and a count; the connection stays open. Control
@@ -65,6 +67,7 @@ from protocol.display import (
     error_for,
     type_of,
 )
+from protocol.display.barrier import Action, Left, Rejoined, Release, SendSwap, SyncBarrier
 from server.tokens import tokens_match
 
 log = logging.getLogger("hypercave.broadcast")
@@ -152,10 +155,6 @@ class ClientState:
     swap: bytes | None = None
     status: bytes | None = None
     wake: asyncio.Event = field(default_factory=asyncio.Event)
-    in_barrier: bool = False
-    reported_id: int = -1  # newest frame this display reported (ready or presented)
-    presented_id: int = -1  # newest frame it reported presented
-    two_phase: bool = False  # it sends ready reports (presented=false) before presenting
     frames_sent: int = 0
     frames_replaced: int = 0
     errors: int = 0
@@ -237,12 +236,9 @@ class Broadcaster:
         # --sync state
         self._held: tuple[int, bytes] | None = None
         self._held_meshes: dict[str, bytes] = {}
-        self._released_id = -1
-        self._released_at = 0.0
-        self._swapped_id = -1
+        self.barrier = SyncBarrier(self.config.sync_timeout_s)  # the rules, sans-I/O
         self._last_swap: bytes | None = None
-        self._release_timer: asyncio.TimerHandle | None = None
-        self._swap_timer: asyncio.TimerHandle | None = None
+        self._tick_timer: asyncio.TimerHandle | None = None  # wakes the barrier's deadline
         self._loop: asyncio.AbstractEventLoop | None = None
         self._per_address: dict[str, int] = {}
         self._closing: set[asyncio.Future] = set()
@@ -279,9 +275,8 @@ class Broadcaster:
 
     async def stop(self) -> None:
         """Close every connection and stop listening."""
-        for timer in (self._release_timer, self._swap_timer):
-            if timer is not None:
-                timer.cancel()
+        if self._tick_timer is not None:
+            self._tick_timer.cancel()
         if self._server is not None:
             self._server.close()
             with contextlib.suppress(Exception):
@@ -344,7 +339,7 @@ class Broadcaster:
         self._held = (frame_id, data)
         if meshes:
             self._held_meshes.update(meshes)
-        self._try_release()
+        self._apply(self.barrier.offer(frame_id, time.monotonic()))
 
     def publish_status(self, data: bytes) -> None:
         """Hand one encoded `status` message to every monitor (newest replaces unsent)."""
@@ -401,83 +396,40 @@ class Broadcaster:
             client.frame_id = frame_id
             client.wake.set()
 
-    def _members(self) -> list[ClientState]:
-        return [c for c in self._clients.values() if c.in_barrier and c.wants_frames]
+    def _apply(self, actions: list[Action]) -> None:
+        """--sync: carry out what the barrier decided, then wake it at its next deadline."""
+        for action in actions:
+            if isinstance(action, Release):
+                frame_id, data = self._held  # type: ignore[misc]
+                meshes, self._held, self._held_meshes = self._held_meshes, None, {}
+                self._deliver(frame_id, data, meshes)
+            elif isinstance(action, SendSwap):
+                data = encode(Swap(frame_id=action.frame_id, members=action.members))
+                self._last_swap = data
+                for client in self._clients.values():
+                    if client.wants_frames and client.role == "display":
+                        client.swap = data
+                        client.wake.set()
+                self.counters.swaps_sent += 1
+            elif isinstance(action, Left):
+                self.counters.barrier_timeouts += 1
+                client = self._clients.get(action.member)
+                log.warning("client %d (%s) missed the %s barrier for frame %d; it leaves the "
+                            "barrier", action.member, client.peer if client else "?",
+                            action.phase, action.frame_id)
+            elif isinstance(action, Rejoined):
+                self.counters.barrier_rejoins += 1
+        if self._tick_timer is not None:
+            self._tick_timer.cancel()
+            self._tick_timer = None
+        deadline = self.barrier.next_deadline
+        if deadline is not None and self._loop is not None:
+            self._tick_timer = self._loop.call_later(max(0.0, deadline - time.monotonic()),
+                                                     self._tick)
 
-    def _try_release(self) -> None:
-        """--sync: release the held frame if every member presented the previous one."""
-        if self._held is None:
-            return
-        if self._released_id >= 0 and self._swapped_id < self._released_id:
-            return  # the previous frame's swap is still pending
-        waiting = [c for c in self._members() if c.presented_id < self._released_id]
-        if waiting:
-            if self._release_timer is None and self._loop is not None:
-                self._release_timer = self._loop.call_later(
-                    self.config.sync_timeout_s, self._release_timeout
-                )
-            return
-        self._release()
-
-    def _release_timeout(self) -> None:
-        self._release_timer = None
-        for c in self._members():
-            if c.presented_id < self._released_id:
-                self._leave_barrier(c, "present")
-        self._try_release()
-
-    def _release(self) -> None:
-        if self._release_timer is not None:
-            self._release_timer.cancel()
-            self._release_timer = None
-        frame_id, data = self._held  # type: ignore[misc]
-        meshes, self._held, self._held_meshes = self._held_meshes, None, {}
-        self._released_id = frame_id
-        self._released_at = time.monotonic()
-        self._deliver(frame_id, data, meshes)
-        self._try_swap()
-
-    def _try_swap(self) -> None:
-        if self._swapped_id >= self._released_id:
-            return
-        waiting = [c for c in self._members()
-                   if c.two_phase and c.reported_id < self._released_id]
-        if waiting:
-            if self._swap_timer is None and self._loop is not None:
-                self._swap_timer = self._loop.call_later(
-                    self.config.sync_timeout_s, self._swap_timeout
-                )
-            return
-        self._send_swap()
-
-    def _swap_timeout(self) -> None:
-        self._swap_timer = None
-        for c in self._members():
-            if c.two_phase and c.reported_id < self._released_id:
-                self._leave_barrier(c, "ready")
-        self._try_swap()
-
-    def _send_swap(self) -> None:
-        if self._swap_timer is not None:
-            self._swap_timer.cancel()
-            self._swap_timer = None
-        self._swapped_id = self._released_id
-        data = encode(Swap(frame_id=self._released_id, members=len(self._members())))
-        self._last_swap = data
-        for client in self._clients.values():
-            if client.wants_frames and client.role == "display":
-                client.swap = data
-                client.wake.set()
-        self.counters.swaps_sent += 1
-        self._try_release()
-
-    def _leave_barrier(self, client: ClientState, phase: str) -> None:
-        client.in_barrier = False
-        self.counters.barrier_timeouts += 1
-        log.warning(
-            "client %d (%s) missed the %s barrier for frame %d; it leaves the barrier",
-            client.id, client.peer, phase, self._released_id,
-        )
+    def _tick(self) -> None:
+        self._tick_timer = None
+        self._apply(self.barrier.tick(time.monotonic()))
 
     # ------------------------------------------------------------------ connections
 
@@ -521,8 +473,7 @@ class Broadcaster:
                 await writer
             if self.config.sync:
                 # A leaving member must not hold the others up.
-                self._try_swap()
-                self._try_release()
+                self._apply(self.barrier.leave(client.id, time.monotonic()))
             log.info("client %d (%s, %s) disconnected", client.id, client.role, client.peer)
 
     async def _write_loop(self, client: ClientState) -> None:
@@ -610,43 +561,25 @@ class Broadcaster:
             if cfg.sync and hello.role == "display":
                 # A new screen joins the barrier at once, with the frame the others show and
                 # its swap, so it can present and report like them.
-                client.in_barrier = True
-                if self._last_frame is not None and self._swapped_id == self._last_frame[0]:
+                self.barrier.join(client.id)
+                if self._last_frame is not None and \
+                        self.barrier.swapped_id == self._last_frame[0]:
                     client.swap = self._last_swap
         log.info("client %d (%s) hello: %s role=%s wall=%s eye=%s", client.id, client.peer,
                  hello.client, hello.role, hello.wall, hello.eye)
 
     def _on_stats(self, client: ClientState, stats: Stats) -> None:
         self.counters.stats_received += 1
-        client.reported_id = max(client.reported_id, stats.frame_id)
-        if not stats.presented:
-            client.two_phase = True
         if stats.presented:
-            client.presented_id = max(client.presented_id, stats.frame_id)
             if stats.latency_ms is not None:
                 self._latency.append(stats.latency_ms)
             else:
                 sensor_time = self._sensor_times.get(stats.frame_id)
                 if sensor_time is not None:
                     self._latency.append((time.time() - sensor_time) * 1000.0)
-        if not self.config.sync or client.role != "display":
-            return
-        if not client.in_barrier and self._keeps_up(client, stats):
-            client.in_barrier = True
-            self.counters.barrier_rejoins += 1
-        self._try_swap()
-        self._try_release()
-
-    def _keeps_up(self, client: ClientState, stats: Stats) -> bool:
-        """Whether a display outside the barrier may rejoin on this report: it reported the
-        newest released frame within the timeout of its release. A two-phase screen must do so
-        with a ready report: its presenting when the swap came proves nothing."""
-        if stats.frame_id < self._released_id:
-            return False
-        on_time = time.monotonic() - self._released_at <= self.config.sync_timeout_s
-        if stats.presented and client.two_phase:
-            return on_time and self._released_id > self._swapped_id
-        return on_time
+        if self.config.sync and client.role == "display":
+            self._apply(self.barrier.report(client.id, stats.frame_id, stats.presented,
+                                            time.monotonic()))
 
     def _on_control(self, client: ClientState, control: Control) -> None:
         if not self._admit_control(client):

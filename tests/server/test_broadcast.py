@@ -298,7 +298,7 @@ async def test_sync_barrier_releases_together_and_drops_a_late_screen():
         await asyncio.sleep(0.8)  # its late reports drain
         await publish_at_rate(b, 40, 30, first=120)
         assert b.counters.barrier_rejoins >= 1
-        assert all(c.in_barrier for c in b.client_states())
+        assert all(m.in_barrier for m in b.barrier.members.values())
         for s in screens:
             await s.close()
 
