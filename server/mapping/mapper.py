@@ -48,6 +48,53 @@ def _ease(elapsed: float, ease_s: float) -> float:
     return _smoothstep(elapsed / ease_s) if ease_s > 0 else 1.0
 
 
+class _Channel:
+    """Hold and ease of one tracked channel (the head's place, the hands' yaw, pitch and
+    distance): it follows the sensors; when they come back after a loss, or jump to a place
+    accepted as real, the view eases there from where it was; when they are gone past hold_s
+    it eases to neutral (the caller's neutral: the head's unwinds its holonomy)."""
+
+    __slots__ = ("live", "ever_live", "anchor", "t0")
+
+    def __init__(self) -> None:
+        self.live = False
+        self.ever_live = False
+        self.anchor: tuple[float, float, float] | None = None  # where the current ease starts
+        self.t0 = 0.0
+
+    def follow(self, t: float, current: tuple, relocated: bool) -> bool:
+        """The sensors are available; True when they just came back (an ease starts)."""
+        if not self.live:
+            self.live = True
+            # the very first pose is taken as it is: there is no earlier view to ease from
+            self.anchor = current if self.ever_live else None
+            self.ever_live = True
+            self.t0 = t
+            return True
+        if relocated:
+            self.restart(t, current)
+        return False
+
+    def lost(self, t: float, current: tuple) -> bool:
+        """The sensors are gone past hold_s; True when the ease to neutral starts now."""
+        if not self.live:
+            return False
+        self.live = False
+        self.restart(t, current)
+        return True
+
+    def restart(self, t: float, current: tuple) -> None:
+        """Ease again from `current` (a thaw, a jump, a loss)."""
+        self.anchor, self.t0 = current, t
+
+    def ramp(self, t: float, ease_s: float) -> float:
+        """How far the current ease has come, 0 to 1; at 1 the ease is over (no anchor)."""
+        s = _ease(t - self.t0, ease_s)
+        if s >= 1.0:
+            self.anchor = None
+        return s
+
+
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.flags.writeable = False
     return a
@@ -176,19 +223,13 @@ class Mapper:
         self._sequence = -1
         # head channel: effective displacement from home, the target (live or neutral), the ramp
         self._p = (0.0, 0.0, 0.0)
-        self._head_live = False
-        self._head_anchor: tuple[float, float, float] | None = None
-        self._head_t0 = 0.0
+        self._head_ease = _Channel()
         self._head_unwind: np.ndarray | None = None  # holonomy being unwound toward neutral
         # hands channel: yaw, pitch, distance
         self._neutral_hands = (0.0, 0.0, self._distance_neutral())
         self._hands = self._neutral_hands
-        self._hands_live = False
-        self._hands_anchor: tuple[float, float, float] | None = None
-        self._hands_t0 = 0.0
+        self._hands_ease = _Channel()
         self._yaw_live = 0.0
-        self._ever_head_live = False
-        self._ever_hands_live = False
         self._obj_cache: tuple[np.ndarray, ...] | None = None
 
     def _distance_neutral(self) -> float:
@@ -315,37 +356,27 @@ class Mapper:
             hx, hy, hz = cfg.home_m
             x, y, z = track.pos
             live = (x - hx, y - hy, z - hz)
-            if not self._head_live:
-                self._head_live = True
-                # the very first pose is taken as it is: there is no earlier view to ease from
-                self._head_anchor = self._p if self._ever_head_live else None
-                self._ever_head_live = True
-                self._head_t0 = t
+            ease = self._head_ease
+            if ease.follow(t, self._p, track.relocated):
                 self._head_unwind = None
-            elif track.relocated:
-                self._head_anchor = self._p
-                self._head_t0 = t
             track.relocated = False
-            anchor = self._head_anchor
+            anchor = ease.anchor
             if anchor is not None:
-                s = _ease(t - self._head_t0, cfg.ease_s)
-                if s >= 1.0:
-                    self._head_anchor = None
-                else:
+                s = ease.ramp(t, cfg.ease_s)
+                if s < 1.0:
                     live = (anchor[0] + s * (live[0] - anchor[0]),
                             anchor[1] + s * (live[1] - anchor[1]),
                             anchor[2] + s * (live[2] - anchor[2]))
             self._move_head(live)
             return
-        if self._head_live:
+        if self._head_ease.lost(t, self._p):
             # held past hold_s: ease to home, unwinding the holonomy on the way
-            self._head_live = False
             self.stats.losses += 1
             self._begin_head_neutral(t)
         if self._head_unwind is None:
             return  # already neutral (or never tracked)
-        s = _ease(t - self._head_t0, cfg.ease_s)
-        ax, ay, az = self._head_anchor
+        ax, ay, az = self._head_ease.anchor
+        s = self._head_ease.ramp(t, cfg.ease_s)
         k = 1.0 - s
         self._p = (ax * k, ay * k, az * k)
         if s >= 1.0:
@@ -361,8 +392,7 @@ class Mapper:
 
     def _begin_head_neutral(self, t: float) -> None:
         """Start easing from the current head state to home and the identity frame."""
-        self._head_anchor = self._p
-        self._head_t0 = t
+        self._head_ease.restart(t, self._p)
         radial = radial_frame(*self._p, self.config.radius_m)
         self._head_unwind = (self.frame.as_array() @ radial.T)[:3, :3]
 
@@ -403,37 +433,24 @@ class Mapper:
                 # hands together: the line has no direction; keep the last one
                 yaw, pitch = self._hands[0], self._hands[1]
             live = (yaw, pitch, dist)
-            if not self._hands_live:
-                self._hands_live = True
-                self._hands_anchor = self._hands if self._ever_hands_live else None
-                self._ever_hands_live = True
-                self._hands_t0 = t
-            elif left.relocated or right.relocated:
-                self._hands_anchor = self._hands
-                self._hands_t0 = t
+            ease = self._hands_ease
+            ease.follow(t, self._hands, left.relocated or right.relocated)
             left.relocated = right.relocated = False
-            anchor = self._hands_anchor
+            anchor = ease.anchor
             if anchor is not None:
-                s = _ease(t - self._hands_t0, cfg.ease_s)
-                if s >= 1.0:
-                    self._hands_anchor = None
-                else:
+                s = ease.ramp(t, cfg.ease_s)
+                if s < 1.0:
                     live = self._blend_hands(anchor, live, s)
             self._hands = live
             return
-        if self._hands_live:
-            self._hands_live = False
+        ease = self._hands_ease
+        if ease.lost(t, self._hands):
             self.stats.losses += 1
-            self._hands_anchor = self._hands
-            self._hands_t0 = t
-        anchor = self._hands_anchor
+        anchor = ease.anchor
         if anchor is None:
             return
-        s = _ease(t - self._hands_t0, cfg.ease_s)
-        self._hands = self._blend_hands(anchor, neutral, s)
-        if s >= 1.0:
-            self._hands = neutral
-            self._hands_anchor = None
+        s = ease.ramp(t, cfg.ease_s)
+        self._hands = neutral if s >= 1.0 else self._blend_hands(anchor, neutral, s)
 
     @staticmethod
     def _blend_hands(a: tuple[float, float, float], b: tuple[float, float, float],
@@ -496,7 +513,7 @@ class Mapper:
         # the hands' neutral distance belongs to the quantity they now set
         d = self._distance_neutral()
         self._neutral_hands = (0.0, 0.0, d)
-        if not self._hands_live and self._hands_anchor is None:
+        if not self._hands_ease.live and self._hands_ease.anchor is None:
             self._hands = self._neutral_hands
 
     def _set_frozen(self, frozen: bool) -> None:
@@ -507,14 +524,12 @@ class Mapper:
             # Ease from the frozen view to wherever the sensors are now; a channel that was
             # easing to neutral when frozen starts that ease again from where it stopped.
             t = self._time
-            if self._head_live:
-                self._head_anchor = self._p
-                self._head_t0 = t
+            if self._head_ease.live:
+                self._head_ease.restart(t, self._p)
             elif self._head_unwind is not None:
                 self._begin_head_neutral(t)
-            if self._hands_live or self._hands_anchor is not None:
-                self._hands_anchor = self._hands
-                self._hands_t0 = t
+            if self._hands_ease.live or self._hands_ease.anchor is not None:
+                self._hands_ease.restart(t, self._hands)
 
     # ---------------------------------------------------------------- output
     def output(self) -> MappingOutput:
