@@ -57,7 +57,7 @@ from server.broadcast import BroadcastConfig, Broadcaster, p50_p99
 from server.config import ServerConfig
 from server.datafiles import FILE_PREFIX, DataFolder, ObjectRefused, public_name
 from server.fourd.mesh import GeometryError
-from server.scene import SCREEN_LIGHT, Scene, SceneConfig, SceneError
+from server.scene import SCREEN_LIGHT, Scene, SceneConfig
 
 log = logging.getLogger("hypercave.server")
 
@@ -243,7 +243,6 @@ class ServerApp:
         self._next_frame_id = 0
         self._last_out: Any = None
         self._last_sample: Any = None
-        self._good_object = cfg.object_name
         self._tracking = "lost"
         self._frames_at: deque[float] = deque(maxlen=400)
         self._error_logged = 0.0
@@ -528,20 +527,11 @@ class ServerApp:
     def _make_frame(self, out: Any, tracking: str) -> tuple:
         """Scene and encoding for one mapping output (maybe in the worker thread)."""
         t0 = time.perf_counter()
-        try:
-            update = self.scene.update(out)
-            self._good_object = out.object_name
-        except SceneError as exc:
-            if out.object_name == self._good_object:
-                raise
-            # An object the scene cannot build: say why once and go back to the last one.
-            from server.mapping import Command
-
-            log.warning("object %r cannot be shown (%s); keeping %r", out.object_name, exc,
-                        self._good_object)
-            self.mapper.apply(Command("object", value=self._good_object))
-            out = self.mapper.update(self._last_sample) if self._last_sample else out
-            update = self.scene.update(out)
+        update = self.scene.update(out)
+        if update.refused is not None:
+            name, why = update.refused
+            log.warning("object %r cannot be shown (%s); keeping %r", public_name(name), why,
+                        public_name(self.scene.object_name))
         self._last_out = out
         self._tracking = tracking
         frame_id = self._next_frame_id
@@ -595,7 +585,7 @@ class ServerApp:
             compute_p50_ms=c50, compute_p99_ms=c99, superseded=self.counters.superseded,
             frames_replaced=self.broadcaster.counters.frames_replaced,
             malformed=self.broadcaster.counters.malformed, tracking=self._tracking,
-            object_name=public_name(self._good_object),
+            object_name=public_name(self.scene.object_name),
             mode=self._last_out.view.mode if self._last_out is not None else self.config.mode,
             resolution=stats.resolution, error_px=stats.error_px, building=stats.building,
             light=Scene.light_mode(self._last_out.lighting if self._last_out is not None

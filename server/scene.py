@@ -191,6 +191,9 @@ class SceneUpdate:
     objects: list[ObjectUpdate]
     recomputed: bool
     compute_ms: float
+    # (name, why) the first time an object asked for cannot be built: the scene goes on
+    # showing the one it had, and asks for that one no more
+    refused: tuple[str, str] | None = None
 
 
 def _used_only(mesh: Mesh4, normals: np.ndarray | None) -> tuple[Mesh4, np.ndarray | None]:
@@ -249,6 +252,7 @@ class Scene:
         self._shape: Shape | None = None
         self._cue_range: tuple[float, float] | None = None  # the shape cue's values
         self._name: str | None = None
+        self._refused: set[str] = set()  # objects that could not be built: the last one stays
         self._revision: dict[str, int] = {}
         self._cells: dict[str, np.ndarray] = {}  # the cells screens hold, per object id
         self._hidden: dict[str, int] = {}  # object id -> frames left to send "invisible"
@@ -284,7 +288,17 @@ class Scene:
         light = self.light_mode(out.lighting)
         rotation = np.asarray(out.object_rotation, dtype=np.float64)
         translation = np.asarray(out.object_translation, dtype=np.float64)
-        self._select(name, view, translation)
+        refused = None
+        if name in self._refused:
+            name = self._name  # type: ignore[assignment]
+        try:
+            self._select(name, view, translation)
+        except SceneError as exc:
+            if self._shape is None or name == self._name:
+                raise  # nothing else to show, or the object shown itself failed
+            self._refused.add(name)
+            refused, name = (name, str(exc)), self._name
+            self._select(name, view, translation)
         key = (name, self.stats.resolution, view.mode, view.frame.tobytes(),
                float(view.eye_distance), float(view.slice_depth), rotation.tobytes(),
                translation.tobytes(), light, out.draw_mode, out.occlusion,
@@ -305,7 +319,7 @@ class Scene:
         ms = (time.perf_counter() - t0) * 1000.0
         if recomputed:
             self.stats.last_compute_ms = ms
-        return SceneUpdate(meshes, objects, recomputed, ms)
+        return SceneUpdate(meshes, objects, recomputed, ms, refused)
 
     def needs_rebuild(self, out: MappingOutput) -> bool:
         """Whether `update(out)` will build something (a shape, a slice index, projection faces,
@@ -396,9 +410,15 @@ class Scene:
         """An object-unit error in pixels on the largest wall for this view."""
         return error * self.config.max_error_px / self.required_error(view, radius)
 
+    @property
+    def object_name(self) -> str:
+        """The object shown (the configured one before the first update)."""
+        return self._name or self.config.object_name
+
     def add_file_object(self, name: str, shape: Shape) -> None:
         """Make a file object (`file:NAME`, already read) showable; the four newest are kept."""
         self._files.pop(name, None)
+        self._refused.discard(name)  # read now: it may be shown
         while len(self._files) >= 4:
             oldest = next(iter(self._files))
             if oldest == self._name and len(self._files) > 1:

@@ -515,3 +515,21 @@ def test_the_gaussian_is_hued_by_w_and_one_over_z_blue_to_yellow_by_x():
     x = registry.build("complex").meshes["surface"].scalars["x"]
     assert surface.scalars["x"].min() == pytest.approx(x.min(), abs=1e-6)
     assert surface.scalars["x"].max() == pytest.approx(x.max(), abs=1e-6)
+
+
+def test_an_object_that_cannot_be_built_is_reported_once_and_the_last_one_stays():
+    scene = Scene(SceneConfig(object_name="3-sphere", resolution=3))
+    view = View4(frame=random_frame(4))
+    first = scene.update(output(view, name="3-sphere"))
+    assert first.refused is None and scene.object_name == "3-sphere"
+    asked = scene.update(output(view, name="no-such-object"))
+    assert asked.refused is not None and asked.refused[0] == "no-such-object"
+    assert "unknown object" in asked.refused[1]
+    assert scene.object_name == "3-sphere" and set(scene.geometry) == {"solid"}
+    again = scene.update(output(view, name="no-such-object"))  # said once, not every frame
+    assert again.refused is None and scene.object_name == "3-sphere"
+    assert scene.update(output(view, name="tesseract")).refused is None
+    assert scene.object_name == "tesseract"
+    with pytest.raises(SceneError, match="unknown object"):  # nothing to fall back to
+        Scene(SceneConfig(object_name="no-such-object")).update(
+            output(view, name="no-such-object"))
