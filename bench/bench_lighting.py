@@ -10,7 +10,8 @@ from bench.results import results_dir, write_results
 from bench.timing import best_of
 from server.fourd.lighting import LightingParams, light_mesh3, light_mesh4, shade
 from server.fourd.mesh import Mesh3, Mesh4
-from server.fourd.thicken import sphere3_mesh, thicken_surface
+from server.fourd.shapes.hypersphere import sphere3_mesh
+from server.fourd.thicken import thicken_surface
 from server.fourd.transforms import compose, rotation
 from server.fourd.view import View4
 from server.fourd.wbuffer import project_to_view_volume, projected_contour, wbuffer_render

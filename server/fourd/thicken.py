@@ -521,38 +521,12 @@ def thicken_curve(mesh: Mesh4, radius: float, subdivisions: int = 1) -> Mesh4:
     return Mesh4(verts, tets, scalars, normals, mesh.name)
 
 
-def sphere3_mesh(resolution: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """A unit 3-sphere as tetrahedra: the tesseract's boundary cubes, Kuhn-split, projected.
-
-    `resolution` cubes per edge of each of the 8 boundary cubes (48 r^3 tetrahedra). The Kuhn
-    split along global axes makes neighbouring cubes' triangulations agree on shared squares.
-    """
-    r = int(resolution)
-    if r < 1:
-        raise GeometryError(f"3-sphere resolution must be >= 1, got {resolution}")
-    grid = np.stack(np.meshgrid(*[np.arange(r)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    perms = np.array([[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]])
-    steps = np.eye(3, dtype=np.int64)[perms]  # (6, 3, 3): axis order of each Kuhn tetrahedron
-    path = np.concatenate([np.zeros((6, 1, 3), np.int64), np.cumsum(steps, axis=1)], axis=1)
-    local = grid[:, None, None, :] + path[None]  # (r^3, 6, 4, 3)
-    points = []
-    for axis in range(4):
-        others = [i for i in range(4) if i != axis]
-        for side in (0, r):
-            p = np.zeros(local.shape[:-1] + (4,), dtype=np.int64)
-            p[..., others] = local
-            p[..., axis] = side
-            points.append(p.reshape(-1, 4))
-    lattice = np.concatenate(points)
-    uniq, inv = np.unique(lattice, axis=0, return_inverse=True)
-    verts = normalize(uniq.astype(float) / r * 2.0 - 1.0)
-    return verts, inv.reshape(-1, 4)
-
-
 def thicken_points(mesh: Mesh4, radius: float, resolution: int = 1) -> Mesh4:
     """Each vertex of a Mesh4 becomes a small 3-sphere of `radius` (tetrahedra, exact normals)."""
     if not isinstance(mesh, Mesh4):
         raise GeometryError(f"thicken_points needs a Mesh4, got {type(mesh).__name__}")
+    from server.fourd.shapes.hypersphere import sphere3_mesh  # shapes build on thicken
+
     _check_radius(radius)
     sv, st = sphere3_mesh(resolution)
     n, ns = len(mesh.vertices), len(sv)

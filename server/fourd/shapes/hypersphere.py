@@ -6,11 +6,23 @@ import math
 
 import numpy as np
 
-from server.fourd.mesh import Mesh4
+from server.fourd.mesh import GeometryError, Mesh4
 from server.fourd.refine import sphere_implicit
 from server.fourd.shapes._lattice import tesseract_boundary
 from server.fourd.shapes.base import Shape, orient_outward, parse_resolution, positive
 from server.fourd.transforms import cross4
+
+
+def sphere3_mesh(resolution: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """A unit 3-sphere as tetrahedra, outward: the tesseract's boundary lattice (48 r^3
+    tetrahedra) pushed radially onto it, unwarped: the small spheres that thicken points."""
+    n = int(resolution)
+    if n < 1:
+        raise GeometryError(f"3-sphere resolution must be >= 1, got {resolution}")
+    lattice, tets, _, _ = tesseract_boundary(n)
+    p = lattice * (2.0 / n) - 1.0
+    vertices = p / np.linalg.norm(p, axis=1, keepdims=True)
+    return vertices, orient_outward(vertices, tets, vertices[tets].mean(axis=1))
 
 
 def _warp(lattice: np.ndarray, n: int, angle: float) -> np.ndarray:

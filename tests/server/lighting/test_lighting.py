@@ -17,7 +17,7 @@ from server.fourd.lighting import (
 )
 from server.fourd.mesh import Mesh3, Mesh4
 from server.fourd.normals import diffuse_eq5
-from server.fourd.thicken import sphere3_mesh
+from server.fourd.shapes.hypersphere import sphere3_mesh
 from server.fourd.view import View4
 
 RNG = np.random.default_rng(3)

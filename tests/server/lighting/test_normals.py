@@ -15,7 +15,7 @@ from server.fourd.normals import (
     superquadric_normals,
     vertex_normals,
 )
-from server.fourd.thicken import sphere3_mesh
+from server.fourd.shapes.hypersphere import sphere3_mesh
 
 from .surfaces import tesseract
 

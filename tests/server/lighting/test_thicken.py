@@ -6,9 +6,9 @@ import pytest
 from server.fourd.lighting import LightingParams, light_4d
 from server.fourd.mesh import GeometryError, Mesh4
 from server.fourd.normals import cell_adjacency, cell_normals
+from server.fourd.shapes.hypersphere import sphere3_mesh
 from server.fourd.thicken import (
     normal_frames,
-    sphere3_mesh,
     split_prisms,
     thicken,
     thicken_curve,

@@ -5,7 +5,7 @@ import pytest
 
 from server.fourd.lighting import LightingParams, shade
 from server.fourd.mesh import GeometryError, Mesh4
-from server.fourd.thicken import sphere3_mesh
+from server.fourd.shapes.hypersphere import sphere3_mesh
 from server.fourd.view import View4
 from server.fourd.wbuffer import (
     isosurface,
