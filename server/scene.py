@@ -71,9 +71,10 @@ _NORMAL_SCALARS = ("_n0", "_n1", "_n2", "_n3")
 #: computed by the screens.
 LIGHT_MODES = ("off", "diffuse", "specular", "shadows", "3d")
 _LIT = ("diffuse", "specular", "shadows")
-#: The walls' light when the server file sets none: Eq. 3 + 6 with I_0 = I_1 = 1 as the
-#: papers', from above right, in front and toward the 4D eye (the sheet a visitor sees), with
-#: a little ambient so the side turned away still shows its shape and hue.
+#: The walls' light when the server file sets none: Eq. 3 + 6 from above right of the visitor
+#: and toward the 4D eye (the sheet a visitor sees), not from straight in front, so the shape
+#: shows in the shading; I_0 0.8 so that diffuse and highlight together rarely wash out to
+#: white, and a little ambient so the side turned away still shows its shape and hue.
 SCREEN_LIGHT = LightingParams(light_dir=(1.0, 1.0, 0.0, 1.0), diffuse=0.8, ambient=0.1)
 #: The scalar of 4D occlusion (`Scene._facing`): a screen draws a projected solid only where
 #: it is positive, the sheet nearer the 4D eye.
