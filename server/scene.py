@@ -79,9 +79,12 @@ SCREEN_LIGHT = LightingParams(light_dir=(1.0, 1.0, 0.0, 1.0), diffuse=0.8, ambie
 #: The scalar of 4D occlusion (`Scene._facing`): a screen draws a projected solid only where
 #: it is positive, the sheet nearer the 4D eye.
 FACING = "4D facing"
-#: The shadow: a grey semi-transparent film (Hanson & Heng Figs. 4-5), RGBA; faint per face,
-#: so its stacked layers build the "darkened, smokelike cloud" the paper describes.
-SHADOW_RGBA = (120, 120, 136, 14)
+#: The shadow's grey (Hanson & Heng Figs. 4-5) and its opacity: a surface's shadow is one
+#: semi-transparent film; a solid's is many stacked faces, each faint, so that together they
+#: build the "darkened, smokelike cloud" the paper describes.
+SHADOW_RGB = (120, 120, 136)
+SHADOW_FILM_ALPHA = 110
+SHADOW_CLOUD_ALPHA = 14
 
 
 #: Cells of the mesh a new object shows at once while its level of detail is built beside it.
@@ -829,17 +832,25 @@ class Scene:
 
     def _shadow_part(self, part: _Part, view: View4, rotation: np.ndarray,
                      translation: np.ndarray) -> Mesh3:
-        """The part's 4D shadow (Eq. 2, `shadows.shadow_behind`), projected like the object."""
+        """The part's 4D shadow (Eq. 2, `shadows.shadow_behind`), projected like the object: of
+        a thickened surface, the bare surface's, a thin film as in Figs. 4-5; its "shadow"
+        scalar is the film's opacity."""
         params = self._params("shadows", view)
-        world = matmul_rows(part.base.vertices, rotation.T) + translation
+        source = part.base
+        surface = self._shape.surface if self._shape is not None else None
+        if surface is not None and part.base.cell_size == 4:
+            source = surface
+        world = matmul_rows(source.vertices, rotation.T) + translation
         radius = self._radius(self._shape) if self._shape is not None else 1.0
         name = f"{part.name}-shadow"
-        shadow = shadow_behind(Mesh4.trusted(world, part.base.cells, {}, None, name), radius,
+        shadow = shadow_behind(Mesh4.trusted(world, source.cells, {}, None, name), radius,
                                params.light_pos, params.light_dir, name=name)
         mesh3 = project(shadow, view).mesh
-        cells = _unique_faces(mesh3.cells) if mesh3.cell_size == 4 else mesh3.cells
-        return Mesh3.trusted(mesh3.vertices, cells, {"shadow": mesh3.scalars["shadow"]}, None,
-                             name)
+        solid = mesh3.cell_size == 4
+        cells = _unique_faces(mesh3.cells) if solid else mesh3.cells
+        alpha = (SHADOW_CLOUD_ALPHA if solid else SHADOW_FILM_ALPHA) / 255.0
+        return Mesh3.trusted(mesh3.vertices, cells,
+                             {"shadow": np.full(len(mesh3.vertices), alpha)}, None, name)
 
     # ------------------------------------------------------------------ protocol objects
 
@@ -883,7 +894,9 @@ class Scene:
             shadow = "shadow" in mesh3.scalars
             if shadow:
                 scalars, coloring, color_range, color_map = {}, "flat", None, "hue"
-                colors = np.tile(np.asarray(SHADOW_RGBA, np.uint8), (len(positions), 1))
+                alpha = np.round(mesh3.scalars["shadow"] * 255).astype(np.uint8)[:, None]
+                grey = np.tile(np.asarray(SHADOW_RGB, np.uint8), (len(positions), 1))
+                colors = np.hstack([grey, alpha])
             else:
                 scalars, coloring, color_range, color_map = self._colouring(mesh3, view, light)
                 colors = None

@@ -327,7 +327,12 @@ def export_object(name: str, params: dict, mode: str, *, normal: np.ndarray | No
             chosen = chosen or [next(iter(parts.values()))]
             out = [project(m, view, orthographic=orthographic).mesh for m in chosen]
         if shadows:
-            out += _shadow_parts(parts, view, light, orthographic)
+            # of a thickened surface, the bare surface's shadow: a thin film (Figs. 4-5)
+            surface = shape.surface
+            if surface is not None and transform:
+                surface = transform_mesh(surface, transform)
+            out += _shadow_parts({"surface": surface} if surface is not None else parts, view,
+                                 light, orthographic)
     elif mode == "slice":
         n = np.array([0.0, 0, 0, 1]) if normal is None else np.asarray(normal, dtype=np.float64)
         length = float(np.linalg.norm(n))
@@ -362,9 +367,11 @@ def export_object(name: str, params: dict, mode: str, *, normal: np.ndarray | No
 
 def _shadow_parts(parts: dict[str, Mesh4], view: View4, light: LightingParams,
                   orthographic: bool) -> list[Mesh3]:
-    """The lit solids' 4D shadows, projected, marked by the scalar "shadow"."""
+    """The 4D shadows of the solids (or of the surface given), projected, marked by the
+    scalar "shadow"."""
     out = []
-    for key, m in _lit_solids(parts).items():
+    casters = parts if "surface" in parts else _lit_solids(parts)
+    for key, m in casters.items():
         radius = float(np.linalg.norm(m.vertices, axis=1).max(initial=0.0))
         shadow = shadow_behind(Mesh4(m.vertices, m.cells, name=f"{key}-shadow"), radius,
                                light.light_pos, light.light_dir, name=f"{key}-shadow")

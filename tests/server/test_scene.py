@@ -533,3 +533,19 @@ def test_an_object_that_cannot_be_built_is_reported_once_and_the_last_one_stays(
     with pytest.raises(SceneError, match="unknown object"):  # nothing to fall back to
         Scene(SceneConfig(object_name="no-such-object")).update(
             output(view, name="no-such-object"))
+
+
+def test_a_thickened_surface_casts_its_bare_surfaces_shadow_as_one_film():
+    from server.scene import SHADOW_CLOUD_ALPHA, SHADOW_FILM_ALPHA
+
+    scene = Scene(SceneConfig(object_name="steiner", resolution=12))
+    view = View4(frame=random_frame(3), eye_distance=5.0)
+    update = scene.update(output(view, name="steiner", lighting="shadows"))
+    surface = registry.build("steiner", 12).surface
+    film = scene.geometry["solid-shadow"]
+    assert film.cell_size == 3 and len(film.cells) == len(surface.cells)  # not the tube's
+    assert np.all(update.meshes["solid-shadow"].colors[:, 3] == SHADOW_FILM_ALPHA)
+    # a solid without a surface casts the faint stacked cloud
+    sphere = Scene(SceneConfig(object_name="3-sphere", resolution=3))
+    cloud = sphere.update(output(view, name="3-sphere", lighting="shadows"))
+    assert np.all(cloud.meshes["solid-shadow"].colors[:, 3] == SHADOW_CLOUD_ALPHA)
