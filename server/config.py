@@ -78,6 +78,7 @@ from typing import Any
 
 import numpy as np
 
+from server.mapping.config import PROJECTION_HANDS, button_sensor_ok, mask_ok
 from server.room import Staging, stage_room
 
 
@@ -333,7 +334,7 @@ def _projection_hands(value: Any, where: str) -> str:
     """[mapping] projection_hands: "eye_distance" (Murata Table 3) or "scale" (Fig. 16)."""
     # `hypercave map --hands` spells it eye-distance; the file takes either spelling.
     choice = value.replace("-", "_") if isinstance(value, str) else value
-    if choice not in ("eye_distance", "scale"):
+    if choice not in PROJECTION_HANDS:
         raise ConfigError(f"{where} must be \"eye_distance\" (hands apart: the 4D eye nearer) "
                           f"or \"scale\" (hands apart: the 3D object bigger), got {value!r}")
     return choice
@@ -341,8 +342,7 @@ def _projection_hands(value: Any, where: str) -> str:
 
 def _button_sensor(value: Any, where: str) -> str | int:
     """[mapping] mode_button_sensor / freeze_button_sensor: a role, "any", or an address."""
-    if value in ("right", "left", "head", "any") or (
-            type(value) is int and value >= 0):
+    if button_sensor_ok(value):
         return value
     raise ConfigError(f"{where} must be \"right\", \"left\", \"head\", \"any\" or a sensor's "
                       f"FBB address, got {value!r}")
@@ -566,7 +566,7 @@ def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerCon
         elif key in _MAPPING_CHOICES:
             cfg.mapping[key] = _button_sensor(value, where)
         elif key in _MAPPING_MASKS:
-            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 0xFFFF:
+            if not mask_ok(value):
                 raise ConfigError(f"{where} must be an integer 0..0xFFFF (the button bits, "
                                   f"e.g. 0x01 for button 1, 0 for none), got {value!r}")
             cfg.mapping[key] = value

@@ -29,14 +29,14 @@ BUTTON_SENSORS = ("right", "left", "head", "any")
 PROJECTION_HANDS = ("eye_distance", "scale")
 
 
-def _button_sensor_ok(value: object) -> bool:
+def button_sensor_ok(value: object) -> bool:
     """Whether `value` names a button sensor: one of BUTTON_SENSORS or an address >= 0."""
     if isinstance(value, str):
         return value in BUTTON_SENSORS
     return type(value) is int and value >= 0
 
 
-def _mask_ok(value: object) -> bool:
+def mask_ok(value: object) -> bool:
     """Whether `value` is a button mask: bits of the chassis' 16-bit button word."""
     return type(value) is int and 0 <= value <= 0xFFFF
 
@@ -127,11 +127,11 @@ class MappingConfig:
             problems.append(f"projection_hands must be eye_distance or scale, "
                             f"got {self.projection_hands!r}")
         for name in ("mode_button_sensor", "freeze_button_sensor"):
-            if not _button_sensor_ok(getattr(self, name)):
+            if not button_sensor_ok(getattr(self, name)):
                 problems.append(f"{name} must be one of {', '.join(BUTTON_SENSORS)} or a "
                                 f"sensor address >= 0, got {getattr(self, name)!r}")
         for name in ("mode_button_mask", "freeze_button_mask"):
-            if not _mask_ok(getattr(self, name)):
+            if not mask_ok(getattr(self, name)):
                 problems.append(f"{name} must be an integer 0..0xFFFF (button bits), "
                                 f"got {getattr(self, name)!r}")
         if len({self.head, self.left, self.right}) != 3:
