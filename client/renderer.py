@@ -18,6 +18,7 @@ from client.colormap import GLSL_HUE, hue_range
 from client.offaxis import Wall, off_axis
 from client.scene import ClientScene, DrawObject
 from client.text import legend_image, text_image
+from protocol.motionstar.frames import matrix_from_quat
 
 log = logging.getLogger(__name__)
 
@@ -133,12 +134,10 @@ def mesh_fragment_shader(variant: str) -> str:
 def headlight(head_position: np.ndarray, head_quaternion_wxyz: np.ndarray) -> np.ndarray:
     """Room position of the "lit3d" light: `HEADLIGHT_OFFSET` in the tracked head's frame."""
     q = np.asarray(head_quaternion_wxyz, np.float64).reshape(4)
-    norm = float(np.linalg.norm(q))
-    # A broken tracker's zero quaternion: keep the light, unrotated, rather than lose it.
-    w, x, y, z = q / norm if np.isfinite(norm) and norm > 1e-9 else (1.0, 0.0, 0.0, 0.0)
-    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    if not np.all(np.isfinite(q)):
+        q = np.array([1.0, 0.0, 0.0, 0.0])
+    # a broken tracker's zero quaternion turns into the identity: the light stays, unrotated
+    rot = matrix_from_quat(q)
     return np.asarray(head_position, np.float64).reshape(3) + rot @ np.asarray(HEADLIGHT_OFFSET)
 
 
