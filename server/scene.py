@@ -56,7 +56,7 @@ from server.fourd.mesh import GeometryError, Mesh3, Mesh4
 from server.fourd.normals import lit_part
 from server.fourd.products import matmul_rows
 from server.fourd.projection import project
-from server.fourd.shadows import shadow_behind
+from server.fourd.shadows import SHADOW_RGB, shadow_behind
 from server.fourd.shapes import registry
 from server.fourd.shapes.base import Shape
 from server.fourd.slicing import SliceIndex, slice_mesh
@@ -79,10 +79,9 @@ SCREEN_LIGHT = LightingParams(light_dir=(1.0, 1.0, 0.0, 1.0), diffuse=0.8, ambie
 #: The scalar of 4D occlusion (`Scene._facing`): a screen draws a projected solid only where
 #: it is positive, the sheet nearer the 4D eye.
 FACING = "4D facing"
-#: The shadow's grey (Hanson & Heng Figs. 4-5) and its opacity: a surface's shadow is one
-#: semi-transparent film; a solid's is many stacked faces, each faint, so that together they
-#: build the "darkened, smokelike cloud" the paper describes.
-SHADOW_RGB = (120, 120, 136)
+#: The shadow's opacity (its grey is `shadows.SHADOW_RGB`; Hanson & Heng Figs. 4-5): a surface's
+#: shadow is one semi-transparent film; a solid's is many stacked faces, each faint, so that
+#: together they build the "darkened, smokelike cloud" the paper describes.
 SHADOW_FILM_ALPHA = 110
 SHADOW_CLOUD_ALPHA = 14
 

@@ -24,7 +24,8 @@ point (the normals are the scene's, `normals.lit_part`: exact where the object h
 form, the tesseract's cubes flat, else averaged); '3d' projects (or slices) first and lights
 the 3D result with 3D light (the bare surface of a tube, the paper's comparison; two-sided
 from the command, as a one-sided surface has no outside). `shadows` adds the object's 4D
-shadow (Eq. 2, `shadows.shadow_behind`) as one more part, projected, in SHADOW_RGB. The camera
+shadow (Eq. 2, `shadows.shadow_behind`) as one more part, projected, in `shadows.SHADOW_RGB`
+(the walls' grey). The camera
 is the 4D eye (projection) or the 4D eye of the default view, (0, 0, 0, 4) in the slice's frame
 (slices).
 """
@@ -44,7 +45,7 @@ from server.fourd.mesh import GeometryError, Mesh3, Mesh4
 from server.fourd.normals import lit_part, mesh_normals
 from server.fourd.projection import project
 from server.fourd.refine import ImplicitFunction, moved_implicit, refine_section
-from server.fourd.shadows import shadow_behind
+from server.fourd.shadows import SHADOW_RGB, shadow_behind
 from server.fourd.shapes import build, build_for_error
 from server.fourd.slicing import slice_hyperplane
 from server.fourd.thicken import thicken
@@ -55,8 +56,6 @@ _NORMAL_SCALARS = ("_n0", "_n1", "_n2", "_n3")
 #: Per-vertex colour of a written part, each in [0, 1].
 COLOR_SCALARS = ("red", "green", "blue")
 COLORS = ("none", "cue", "depth")
-#: The shadow part's colour: the grey of the walls' shadow film.
-SHADOW_RGB = (120 / 255, 120 / 255, 136 / 255)
 
 
 @dataclass(frozen=True)
@@ -401,7 +400,7 @@ def _coloured(out: list[Mesh3], shape, parts: dict[str, Mesh4], view: View4,
     coloured = []
     for m, v in zip(out, values, strict=True):
         if "shadow" in m.scalars:
-            rgb = np.tile(SHADOW_RGB, (len(m.vertices), 1))
+            rgb = np.tile(np.asarray(SHADOW_RGB) / 255.0, (len(m.vertices), 1))
         else:
             rgb = hue_map(scalar_t(v, *lo_hi), color_map)
             if INTENSITY in m.scalars:  # hue from the cue, brightness from the light

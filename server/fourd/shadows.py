@@ -136,6 +136,8 @@ def shadows(
     ]
 
 
+#: The grey a shadow is drawn in (0-255 RGB), on the walls and in exported files.
+SHADOW_RGB = (120, 120, 136)
 #: The shadow wall of `shadow_behind` faces the light from this many object radii behind the
 #: origin: near enough that object and shadow share the view, far enough not to overlap much.
 SHADOW_DISTANCE = 1.0
