@@ -239,6 +239,7 @@ class Broadcaster:
         self.barrier = SyncBarrier(self.config.sync_timeout_s)  # the rules, sans-I/O
         self._last_swap: bytes | None = None
         self._tick_timer: asyncio.TimerHandle | None = None  # wakes the barrier's deadline
+        self._tick_at: float | None = None  # the deadline that timer is for
         self._loop: asyncio.AbstractEventLoop | None = None
         self._per_address: dict[str, int] = {}
         self._closing: set[asyncio.Future] = set()
@@ -419,16 +420,20 @@ class Broadcaster:
                             action.phase, action.frame_id)
             elif isinstance(action, Rejoined):
                 self.counters.barrier_rejoins += 1
+        deadline = self.barrier.next_deadline
+        if deadline == self._tick_at:
+            return  # the timer already set wakes it then (most reports change no deadline)
         if self._tick_timer is not None:
             self._tick_timer.cancel()
             self._tick_timer = None
-        deadline = self.barrier.next_deadline
+        self._tick_at = None
         if deadline is not None and self._loop is not None:
             self._tick_timer = self._loop.call_later(max(0.0, deadline - time.monotonic()),
                                                      self._tick)
+            self._tick_at = deadline
 
     def _tick(self) -> None:
-        self._tick_timer = None
+        self._tick_timer, self._tick_at = None, None
         self._apply(self.barrier.tick(time.monotonic()))
 
     # ------------------------------------------------------------------ connections
