@@ -51,7 +51,13 @@ import numpy as np
 
 from protocol.display import Mesh, ObjectUpdate
 from server.fourd.cues import SLICE_CUE, cue_range, shape_cue
-from server.fourd.lighting import LightingParams, ShadingPoints, shade, shade_points
+from server.fourd.lighting import (
+    LightingParams,
+    ShadingPoints,
+    shade,
+    shade_points,
+    toward_light_across,
+)
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
 from server.fourd.normals import lit_part
 from server.fourd.products import matmul_rows
@@ -819,7 +825,9 @@ class Scene:
             n_world /= np.maximum(np.linalg.norm(n_world, axis=1, keepdims=True), 1e-300)
             # The cut points in 4D: frame rows e1, e2, e3 span the section, n at depth d.
             p4 = matmul_rows(vertices, frame[:3]) + float(view.slice_depth) * frame[3]
-            scalars["intensity"] = shade(p4, n_world, view.eye_4d, self._params(light, view))
+            params = self._params(light, view)
+            n_world = toward_light_across(p4, n_world, frame[3], params)
+            scalars["intensity"] = shade(p4, n_world, view.eye_4d, params)
         return Mesh3.trusted(vertices, mesh3.cells, scalars, None, mesh3.name)
 
     def _cue_scalars(self, mesh3: Mesh3) -> dict[str, np.ndarray]:

@@ -40,7 +40,14 @@ import numpy as np
 
 from protocol.display.colormaps import hue_map, scalar_t
 from server.fourd.cues import DEPTH_CUE, SLICE_CUE, cue_range, shape_cue
-from server.fourd.lighting import INTENSITY, LightingParams, light_mesh3, light_mesh4, shade
+from server.fourd.lighting import (
+    INTENSITY,
+    LightingParams,
+    light_mesh3,
+    light_mesh4,
+    shade,
+    toward_light_across,
+)
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
 from server.fourd.normals import lit_part, mesh_normals
 from server.fourd.projection import project
@@ -262,7 +269,7 @@ def _slice_4d_lit(parts: dict[str, Mesh4], normal: np.ndarray, depth: float,
         if implicit is not None:
             n4 = implicit(p4)[1]
         length = np.linalg.norm(n4, axis=1, keepdims=True)
-        n4 = n4 / np.where(length > 0, length, 1.0)
+        n4 = toward_light_across(p4, n4 / np.where(length > 0, length, 1.0), normal, light)
         scalars = dict(section.scalars, **{INTENSITY: shade(p4, n4, eye, light)})
         out.append(Mesh3(section.vertices, section.cells, scalars, None, section.name))
     return out

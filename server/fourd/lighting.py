@@ -247,6 +247,30 @@ def shade_points(prepared: ShadingPoints, eye: np.ndarray, params: LightingParam
     return params.ambient + params.diffuse * diffuse + params.specular * specular
 
 
+def toward_light_across(points: np.ndarray, normals: np.ndarray, plane_normal: np.ndarray,
+                        params: LightingParams) -> np.ndarray:
+    """A section's 4D normals, each mirrored across the slicing hyperplane where it points to
+    the side away from the light.
+
+    A slice shows the solid's cut from both sides of its hyperplane, so, like a surface seen
+    from both sides (Hanson & Heng: "the absolute value may be used"), it is lit from the side
+    the light is on: slices at depths d and -d of a symmetric solid look alike, and a slice on
+    the far side of the light is not left in the ambient alone.
+    """
+    u = np.asarray(plane_normal, dtype=np.float64)
+    if params.light_pos is not None:
+        side = (np.asarray(params.light_pos, dtype=np.float64) - points) @ u
+    else:
+        side = float(np.asarray(params.light_dir, dtype=np.float64) @ u)
+    along = normals @ u
+    away = along * side < 0
+    if not np.any(away):
+        return normals
+    out = normals.copy()
+    out[away] -= 2.0 * along[away, None] * u
+    return out
+
+
 def light_4d(mesh: Mesh4, eye_4d: np.ndarray, params: LightingParams) -> np.ndarray:
     """Per-vertex 4D intensities of a 3-manifold (tetrahedra, or any mesh carrying normals)."""
     if not isinstance(mesh, Mesh4):

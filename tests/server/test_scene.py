@@ -549,3 +549,18 @@ def test_a_thickened_surface_casts_its_bare_surfaces_shadow_as_one_film():
     sphere = Scene(SceneConfig(object_name="3-sphere", resolution=3))
     cloud = sphere.update(output(view, name="3-sphere", lighting="shadows"))
     assert np.all(cloud.meshes["solid-shadow"].colors[:, 3] == SHADOW_CLOUD_ALPHA)
+
+
+@pytest.mark.parametrize("depth", [0.5, -0.5])
+def test_a_slice_is_lit_from_the_side_of_its_hyperplane_the_light_is_on(depth):
+    # The unit 3-sphere cut at w = d: every cut point's normal has w-component d, so a light
+    # along +w gives Eq. 3 = d on the near side; the far side's cut, seen from both sides like
+    # any section, is lit as its mirror image (|d|), not left in the dark.
+    light = LightingParams(light_dir=(0.0, 0.0, 0.0, 1.0), specular=0.0)
+    scene = Scene(SceneConfig(object_name="3-sphere", resolution=6, light=light,
+                              light_frame="world"))
+    scene.update(output(View4(frame=np.eye(4), mode="slice", slice_depth=depth),
+                        name="3-sphere"))
+    intensity = scene.geometry["solid"].scalars["intensity"]
+    assert len(intensity) > 50
+    np.testing.assert_allclose(intensity, abs(depth), atol=0.02)

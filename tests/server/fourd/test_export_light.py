@@ -118,3 +118,20 @@ def test_export_light_options_are_checked(tmp_path, capsys):
     assert main(["export", "--object", "3-sphere", "--light", "4d", "--specular", "-1",
                  "-o", out]) == 2
     assert "specular" in capsys.readouterr().err
+
+
+def test_export_lights_a_slice_beyond_the_light_as_its_mirror_image(tmp_path):
+    # w = -0.4, the light along (1, 0, 0, 1): the cut is lit from the hyperplane's lit side,
+    # its normals mirrored across it (w -> +0.4), as the cut at w = +0.4 is lit
+    for depth in ("0.4", "-0.4"):
+        out = tmp_path / f"section{depth}.ply"
+        assert main(["export", "--object", "3-sphere", "--resolution", "6", "--mode", "slice",
+                     "--depth", depth, "--light", "diffuse", "--light-dir", "1,0,0,1",
+                     "-o", str(out)]) == 0
+        verts, _, _ = read_ply_back(out)
+        p3 = np.stack([verts["x"], verts["y"], verts["z"]], axis=1).astype(float)
+        n = np.concatenate([p3, np.full((len(p3), 1), 0.4)], axis=1)
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        expected = np.maximum(0.0, n @ (np.array([1, 0, 0, 1.0]) / np.sqrt(2)))
+        assert np.abs(verts["intensity"] - expected).max() < 1e-6
+        assert expected.max() > 0.9

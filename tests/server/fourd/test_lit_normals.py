@@ -138,8 +138,13 @@ def test_lit_tesseract_section_is_flat_and_the_welded_section(seed):
     lit = next(m for m in out if m.cell_size == 3)
     corner = lit.scalars[INTENSITY][lit.cells]
     assert np.all(np.ptp(corner, axis=1) < 1e-15)
-    allowed = np.maximum(0.0, np.concatenate([-np.array(light), np.array(light)]))
-    allowed /= np.linalg.norm(light)
+    # each cube's axis +-e_i, mirrored across the hyperplane when it points to the side away
+    # from the light (a section is lit from the light's side of its hyperplane)
+    axes = np.concatenate([np.eye(4), -np.eye(4)])
+    lhat = np.array(light) / np.linalg.norm(light)
+    away = (axes @ normal) * (lhat @ normal) < 0
+    axes[away] -= 2.0 * (axes[away] @ normal)[:, None] * normal
+    allowed = np.maximum(0.0, axes @ lhat)
     assert np.all(np.min(np.abs(corner[:, :1] - allowed[None]), axis=1) < 1e-12)
     welded = slice_hyperplane(build("tesseract").primary, normal, depth)
     assert_clean_closed_surface(welded)
