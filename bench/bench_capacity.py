@@ -127,7 +127,7 @@ def lod_times(name: str, mode: str, frames: int, max_cells: int) -> dict:
             t = 2.0 + k / RATE
             out, tracking = app._map(source.sample_at(t, k, t), [])
             before = (stats.resolution, app.scene.shape)
-            rebuild = app.scene.shape is None or app.scene.needs_rebuild(out)
+            rebuild = app.scene.shape is None
             gc.disable()
             t1 = time.perf_counter()
             app._make_frame(_through_centre(out), tracking)

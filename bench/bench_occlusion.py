@@ -14,7 +14,8 @@ from bench.bench_client import SIZE, time_interleaved
 from bench.results import write_results
 from bench.timing import best_of
 from server.fourd.view import View4
-from server.scene import FACING, Scene, SceneConfig, _unique_faces
+from server.parts import Geometry, unique_faces
+from server.scene import FACING, Scene, SceneConfig
 
 OBJECTS = (("superquadric", {"g": 3.0}), ("flat-torus", {}), ("knotted-sphere", {}))
 VIEW = View4(frame=np.linalg.qr(np.random.default_rng(3).normal(size=(4, 4)))[0],
@@ -24,16 +25,16 @@ VIEW = View4(frame=np.linalg.qr(np.random.default_rng(3).normal(size=(4, 4)))[0]
 def _server_rows(name: str, params: dict) -> tuple[list, dict]:
     scene = Scene(SceneConfig(object_name=name, params=params))
     part = scene.compute(VIEW, light="diffuse")  # builds the level of detail and the faces
-    base = scene._parts["solid"]
+    base = scene.level.parts["solid"]
     rotation, translation = np.eye(4), np.zeros(4)
     t_plain = best_of(lambda: scene.compute(VIEW, light="diffuse"), 5)
     t_clip = best_of(lambda: scene.compute(VIEW, light="diffuse", occlusion=True), 5)
-    facing = scene._facing(base, VIEW, rotation, translation)
+    facing = Geometry.facing(base, VIEW, rotation, translation)
 
     def culled() -> np.ndarray:
-        f = scene._facing(base, VIEW, rotation, translation)
+        f = Geometry.facing(base, VIEW, rotation, translation)
         kept = base.base.cells[(f[base.base.cells] > 0).any(axis=1)]
-        return _unique_faces(kept)
+        return unique_faces(kept)
 
     t_cull = best_of(culled, 5)
     faces = culled()

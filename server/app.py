@@ -215,7 +215,8 @@ class ServerApp:
             for control in orientation_controls(cfg.slice_normal):
                 self.mapper.apply(control)
         # finer or coarser meshes are built here while the frames keep the one in use
-        self._lod_builder = ThreadPoolExecutor(1, thread_name_prefix="hypercave-lod")
+        # Two: a new object's first mesh need not wait behind a level of detail being built.
+        self._lod_builder = ThreadPoolExecutor(2, thread_name_prefix="hypercave-lod")
         self.scene = Scene(scene_config(cfg), builder=self._lod_builder)
         self.files = DataFolder(Path(cfg.data_dir) if cfg.data_dir else None,
                                 cfg.max_file_bytes)
@@ -387,8 +388,7 @@ class ServerApp:
         self._loaded_controls = []
         try:
             out, tracking = self._map(sample, controls)
-            if (self._last_compute_ms <= self._inline_limit_ms
-                    and not self.scene.needs_rebuild(out)):
+            if self._last_compute_ms <= self._inline_limit_ms:
                 # A quick frame runs right here: handing it to a thread costs more (the GIL
                 # switch interval is 5 ms) than it saves.
                 result = self._make_frame(out, tracking)
@@ -532,6 +532,8 @@ class ServerApp:
             name, why = update.refused
             log.warning("object %r cannot be shown (%s); keeping %r", public_name(name), why,
                         public_name(self.scene.object_name))
+        if update.level_failed is not None:
+            log.warning("%s", update.level_failed)
         self._last_out = out
         self._tracking = tracking
         frame_id = self._next_frame_id

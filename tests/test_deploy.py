@@ -160,6 +160,8 @@ def test_slice_normal_cuts_the_tesseract_along_the_diagonal(tmp_path: Path) -> N
                     'slice_normal = [1, 1, 1, 1]\n')
     app = ServerApp(load_server_config(path))
     out = app.mapper.output()  # home: the identity view, depth 0
+    app.scene.update(out)  # the server's scene builds on its builder thread
+    assert app.scene.wait_for_builds(timeout=60)
     app.scene.update(out)
     solid = app.scene.geometry["solid"]
     frame = np.asarray(out.view.frame)

@@ -49,7 +49,7 @@ from server.fourd.lighting import (
     toward_light_across,
 )
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
-from server.fourd.normals import lit_part, mesh_normals
+from server.fourd.normals import NORMAL_SCALARS, lit_part, mesh_normals
 from server.fourd.projection import project
 from server.fourd.refine import ImplicitFunction, moved_implicit, refine_section
 from server.fourd.shadows import SHADOW_RGB, shadow_behind
@@ -59,7 +59,6 @@ from server.fourd.thicken import thicken
 from server.fourd.transforms import frame_from_normal, parse_rotations, transform_mesh
 from server.fourd.view import View4
 
-_NORMAL_SCALARS = ("_n0", "_n1", "_n2", "_n3")
 #: Per-vertex colour of a written part, each in [0, 1].
 COLOR_SCALARS = ("red", "green", "blue")
 COLORS = ("none", "cue", "depth")
@@ -257,14 +256,14 @@ def _slice_4d_lit(parts: dict[str, Mesh4], normal: np.ndarray, depth: float,
     out = []
     for m in _lit_solids(parts).values():
         normals = mesh_normals(m)
-        scalars = dict(m.scalars, **{k: normals[:, i] for i, k in enumerate(_NORMAL_SCALARS)})
+        scalars = dict(m.scalars, **{k: normals[:, i] for i, k in enumerate(NORMAL_SCALARS)})
         section = slice_hyperplane(Mesh4(m.vertices, m.cells, scalars, None, m.name), normal,
                                    depth, frame)
         if not len(section.cells):
             continue
         if implicit is not None:
             section = refine_section(section, implicit, frame, depth)
-        n4 = np.stack([section.scalars.pop(k) for k in _NORMAL_SCALARS], axis=1)
+        n4 = np.stack([section.scalars.pop(k) for k in NORMAL_SCALARS], axis=1)
         p4 = section.vertices @ frame[:3] + depth * frame[3]
         if implicit is not None:
             n4 = implicit(p4)[1]

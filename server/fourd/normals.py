@@ -31,6 +31,9 @@ if TYPE_CHECKING:  # annotations only: the shapes package imports this module
     from server.fourd.shapes.base import Shape
 
 _TINY = 1e-300
+#: The names a part's 4D normal components ride under as scalars (through slicing, to be lit
+#: at the cut points).
+NORMAL_SCALARS = ("_n0", "_n1", "_n2", "_n3")
 
 
 def normalize(v: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:

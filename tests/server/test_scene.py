@@ -217,17 +217,28 @@ def held_sphere_scene(max_error_px: float = 2.0) -> tuple[Scene, HeldExecutor, i
                       max_error_px=max_error_px)
     builder = HeldExecutor()
     scene = Scene(cfg, builder=builder)
-    scene.update(at_scale(1.0))  # the quick first mesh, its level ordered
-    builder.finish()
-    scene.update(at_scale(1.0))
+    settle(scene, builder, at_scale(1.0))
     return scene, builder, scene.stats.resolution
 
 
-def test_a_new_object_shows_a_quick_mesh_at_once_then_its_level_of_detail():
+def settle(scene: Scene, builder: HeldExecutor, out: MappingOutput) -> None:
+    """Update and let the builder finish until the scene asks for no more builds."""
+    scene.update(out)
+    while builder.jobs:
+        builder.finish()
+        scene.update(out)
+
+
+def test_a_new_object_shows_a_quick_mesh_first_then_its_level_of_detail():
+    """Every build runs on the builder: no frame waits for one."""
     cfg = SceneConfig(object_name="3-sphere", px_per_m=500.0, size_m=0.1, max_error_px=0.5)
     builder = HeldExecutor()
     scene = Scene(cfg, builder=builder)
-    update = scene.update(at_scale(1.0))
+    update = scene.update(at_scale(1.0))  # nothing built yet: nothing drawn, one build ordered
+    assert not update.objects and not update.meshes and scene.shape is None
+    assert scene.stats.building and len(builder.jobs) == 1
+    builder.finish()
+    update = scene.update(at_scale(1.0))  # the quick mesh, its level ordered
     quick = scene.stats.resolution
     assert scene.stats.cells <= 2 * QUICK_CELLS and "solid" in update.meshes
     assert scene.stats.building and len(builder.jobs) == 1
@@ -235,7 +246,7 @@ def test_a_new_object_shows_a_quick_mesh_at_once_then_its_level_of_detail():
     scene.update(at_scale(1.0))
     level = scene.stats.resolution
     assert level > quick and scene.stats.error_px <= 0.5
-    assert scene.stats.cells > QUICK_CELLS
+    assert scene.stats.cells > QUICK_CELLS and not scene.stats.building
 
 
 def at_scale(scale: float) -> MappingOutput:
@@ -286,10 +297,10 @@ def test_a_failed_background_build_keeps_the_mesh_in_use():
     scene.update(near)
     future, _, _ = builder.jobs.pop()
     future.set_exception(MemoryError("no room for the finer mesh"))
-    with pytest.raises(SceneError, match="no room for the finer mesh"):
-        scene.update(near)  # said once, as a scene error (the server skips that frame)
+    update = scene.update(near)  # reported up once; the frame goes on with the mesh in use
+    assert "no room for the finer mesh" in update.level_failed and update.objects
     for _ in range(3):  # then frames go on with the mesh in use, asking for no other build
-        scene.update(near)
+        assert scene.update(near).level_failed is None
         assert scene.stats.resolution == n
     assert not builder.jobs
 
@@ -299,9 +310,11 @@ def test_level_of_detail_on_a_real_builder_thread():
     with ThreadPoolExecutor(1) as pool:
         scene = Scene(cfg, builder=pool)
         view = View4(frame=np.eye(4), eye_distance=4.0)
+        for _ in range(3):  # the quick mesh, then its level
+            scene.update(output(view, name="3-sphere"))
+            assert scene.wait_for_builds(timeout=60)
         scene.update(output(view, name="3-sphere"))
-        assert scene.wait_for_builds(timeout=60)
-        scene.update(output(view, name="3-sphere"))
+        assert not scene.stats.building
         n, builds = scene.stats.resolution, scene.stats.lod_builds
         near = View4(frame=np.eye(4), eye_distance=4.0, scale=2.0)
         scene.update(output(near, name="3-sphere"))

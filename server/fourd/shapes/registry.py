@@ -1,9 +1,12 @@
 """Object registry: name -> builder with typed parameters, and level-of-detail by error bound.
 
-`build(name, resolution=None, **params)` builds one object; `build_for_error(name, max_error)`
-the coarsest resolution whose stated geometric error (`Shape.error`, in object units) is at
-most `max_error`; `error_at(name, resolution)` that error without keeping the mesh (cached).
-`name` may also be `file:PATH` (Geomview 4OFF / nOFF, Stella 4OFF; see `readers`).
+`build(name, resolution=None, **params)` builds one object; `resolution_for_error(name,
+max_error)` is the one level-of-detail search: the coarsest resolution whose stated geometric
+error (`Shape.error`, in object units) is at most `max_error`, within a finest resolution
+(`finest_within` turns a cell budget into one); `build_for_error` builds it; `error_at(name,
+resolution)` is that error (cached; built, and kept a while in `build_cached`, where the shape
+states no cheaper `error_of`). `name` may also be `file:PATH` (Geomview 4OFF / nOFF, Stella
+4OFF; see `readers`).
 """
 
 from __future__ import annotations
@@ -129,46 +132,117 @@ def build(name: str, resolution: int | None = None, **params: object) -> Shape:
     return spec.builder(resolution, **parse_params(name, params))
 
 
+def _frozen(name: str, params: dict) -> tuple:
+    return tuple(sorted(parse_params(name, params).items()))
+
+
+@lru_cache(maxsize=4)
+def _built(name: str, resolution: int | None, frozen: tuple) -> Shape:
+    return build(name, resolution, **dict(frozen))
+
+
+def build_cached(name: str, resolution: int | None = None, **params: object) -> Shape:
+    """`build`, keeping the four newest shapes: a level-of-detail search reads the error of the
+    mesh it then shows, and a view that comes back shows a mesh built before."""
+    if name.startswith("file:"):
+        return build(name)
+    return _built(name, resolution, _frozen(name, params))
+
+
 @lru_cache(maxsize=256)
 def _error_cached(name: str, resolution: int, frozen: tuple) -> float:
     spec = SPECS.get(name)
     if spec is not None and spec.error_of is not None:
         return spec.error_of(resolution, **{**spec.params, **dict(frozen)})
-    return build(name, resolution, **dict(frozen)).error
+    return _built(name, resolution, frozen).error
 
 
 def error_at(name: str, resolution: int, **params: object) -> float:
     """The stated geometric error of `name` at `resolution` (cached per parameters)."""
-    frozen = tuple(sorted(parse_params(name, params).items()))
-    return _error_cached(name, int(resolution), frozen)
+    return _error_cached(name, int(resolution), _frozen(name, params))
+
+
+@lru_cache(maxsize=64)
+def _reference(name: str, frozen: tuple) -> tuple[int, int, float]:
+    """(default resolution, its cells, its stated error): the yardstick the search and the cell
+    budget extrapolate from."""
+    shape = _built(name, None, frozen)
+    return max(shape.resolution, 1), max(len(shape.primary.cells), 1), shape.error
+
+
+def finest_within(name: str, max_cells: int, **params: object) -> int:
+    """The finest resolution of about `max_cells` cells, extrapolated as n^3 from the default
+    resolution's count. For a surface (cells ~ n^2) this under-uses the budget, on purpose: a
+    surface projected with the eye close is clipped, and a clipped frame resends its topology."""
+    spec = _spec(name)
+    n0, cells0, _ = _reference(name, _frozen(name, params))
+    n = int(n0 * (max(max_cells, 1) / cells0) ** (1.0 / 3.0))
+    return max(spec.min_resolution, min(spec.max_resolution, n))
+
+
+def resolution_for_error(name: str, max_error: float, *, finest: int | None = None,
+                         **params: object) -> int:
+    """The coarsest resolution whose stated error is <= max_error, up to `finest` (default: the
+    object's finest); `finest` itself when none is.
+
+    The first guess extrapolates the default resolution's error (error ~ n^-order); the search
+    then gallops from it and bisects on the (monotone) stated error, so a good guess costs two
+    reads of the error, and a poor one a few more.
+    """
+    _check_error(max_error)
+    spec = _spec(name)
+    lo_limit = spec.min_resolution
+    hi_limit = spec.max_resolution if finest is None else max(lo_limit, min(finest,
+                                                                           spec.max_resolution))
+    if not spec.smooth:
+        return lo_limit
+    n0, _, error0 = _reference(name, _frozen(name, params))
+    if error0 <= 0:
+        return lo_limit
+    # an infinite error (a mesh cell spanning a pole) gives no guess: start at the default
+    guess = math.ceil(n0 * (error0 / max_error) ** (1.0 / spec.order)) \
+        if math.isfinite(error0) else n0
+    n = max(lo_limit, min(hi_limit, guess))
+
+    def ok(resolution: int) -> bool:
+        return error_at(name, resolution, **params) <= max_error
+
+    step = 1
+    if ok(n):  # gallop down to a resolution above the bound (or below the range)
+        hi, lo = n, n - 1
+        while lo >= lo_limit and ok(lo):
+            hi, step = lo, step * 2
+            lo = max(hi - step, lo_limit - 1)
+    else:  # gallop up to one under the bound
+        lo, hi = n, n + 1
+        while hi <= hi_limit and not ok(hi):
+            lo, step = hi, step * 2
+            hi = lo + step
+        if hi > hi_limit:
+            if lo == hi_limit or not ok(hi_limit):
+                return hi_limit
+            hi = hi_limit
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if ok(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def _check_error(max_error: object) -> None:
+    if not (isinstance(max_error, (int, float)) and math.isfinite(max_error) and max_error > 0):
+        raise GeometryError(f"max_error must be a finite positive number, got {max_error!r}")
 
 
 def build_for_error(name: str, max_error: float, **params: object) -> Shape:
     """The coarsest mesh whose stated error is <= max_error (GeometryError if out of reach)."""
-    if not (isinstance(max_error, (int, float)) and math.isfinite(max_error) and max_error > 0):
-        raise GeometryError(f"max_error must be a finite positive number, got {max_error!r}")
+    _check_error(max_error)
     if name.startswith("file:"):
         return build(name)
-    spec = _spec(name)
-    lo = spec.min_resolution
-    if not spec.smooth or error_at(name, lo, **params) <= max_error:
-        return build(name, lo, **params)
-    # first guess from error ~ n^-order, then bisect on the measured (monotone) error
-    e_lo = error_at(name, lo, **params)
-    # an infinite error (a mesh cell spanning a pole) gives no guess: step up from lo
-    guess = math.ceil(lo * (e_lo / max_error) ** (1.0 / spec.order)) if math.isfinite(e_lo) \
-        else lo + 1
-    hi = min(max(guess, lo + 1), spec.max_resolution)
-    while error_at(name, hi, **params) > max_error:
-        if hi == spec.max_resolution:
-            raise GeometryError(
-                f"{name}: error {error_at(name, hi, **params):.3g} at the finest resolution "
-                f"{hi} is still above {max_error:.3g}")
-        lo, hi = hi, min(spec.max_resolution, math.ceil(hi * 1.3) + 1)
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if error_at(name, mid, **params) <= max_error:
-            hi = mid
-        else:
-            lo = mid
-    return build(name, hi, **params)
+    n = resolution_for_error(name, max_error, **params)
+    if _spec(name).smooth and error_at(name, n, **params) > max_error:
+        raise GeometryError(f"{name}: error {error_at(name, n, **params):.3g} at the finest "
+                            f"resolution {n} is still above {max_error:.3g}")
+    return build_cached(name, n, **params)

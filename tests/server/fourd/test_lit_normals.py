@@ -12,7 +12,7 @@ from server.fourd.mesh import GeometryError, Mesh3, Mesh4
 from server.fourd.normals import lit_part, mesh_normals, vertex_normals
 from server.fourd.shapes import build
 from server.fourd.slicing import slice_hyperplane
-from server.scene import Scene
+from server.parts import build_level
 from tests.server.fourd.checks import assert_clean_closed_surface, enclosed_volume
 
 RNG = np.random.default_rng(18)
@@ -171,7 +171,7 @@ def test_shapes_without_a_closed_form_get_averaged_normals():
 
 def test_the_scene_lights_with_the_same_normals():
     for shape in (build("superquadric", 4, g=10.0), build("tesseract", 2)):
-        part = Scene._prepare(shape)["solid"]
+        part = build_level(shape.name, shape, "projection").parts["solid"]
         lit, normals = lit_part(shape, "solid")
         assert np.array_equal(part.base.vertices, lit.vertices)
         assert np.array_equal(part.normals, normals)
