@@ -60,6 +60,9 @@ from server.fourd.mesh import GeometryError
 from server.scene import SCREEN_LIGHT, Scene, SceneConfig
 
 log = logging.getLogger("hypercave.server")
+#: Frames whose level's cells are remembered, to date the displays' render reports (stats
+#: come back a few frames late; 80 Hz for several seconds).
+_FRAME_CELLS_KEPT = 1024
 
 
 @dataclass
@@ -103,6 +106,7 @@ class StatusFigures:
     mode: str
     resolution: int
     error_px: float
+    lod_bound: str = ""  # why the level is what it is: error, cells, budget, fixed
     light: str = "diffuse"  # the light mode shown (server.scene.LIGHT_MODES)
     building: bool = False  # a finer or coarser mesh is being built
     refused: int = 0  # control messages refused: no token, over the rate, an object refused
@@ -119,7 +123,8 @@ class StatusFigures:
                 f"{self.superseded} | clients {self.clients} | latency p50 "
                 f"{ms(self.latency_p50_ms)} p99 {ms(self.latency_p99_ms)} ms | compute p50 "
                 f"{ms(self.compute_p50_ms)} ms | {self.tracking} | {self.object_name} "
-                f"{self.mode} res {self.resolution} ({self.error_px:.2f} px) light {self.light}"
+                f"{self.mode} res {self.resolution} ({self.error_px:.2f} px, {self.lod_bound}) "
+                f"light {self.light}"
                 f"{', building' if self.building else ''}"
                 f"{f' | control refused {self.refused}' if self.refused else ''}")
 
@@ -174,6 +179,7 @@ def scene_config(config: ServerConfig) -> SceneConfig:
         slice_depth_range=(min(mapping.slice_depth.at_low, mapping.slice_depth.at_high),
                            max(mapping.slice_depth.at_low, mapping.slice_depth.at_high)),
         max_cells=config.max_cells,
+        display_hz=config.display_hz or config.rate_hz,
         positions_dtype=config.positions_dtype,
         light=replace(SCREEN_LIGHT, **config.light) if config.light else SCREEN_LIGHT,
         light_frame=config.light_frame,
@@ -242,6 +248,7 @@ class ServerApp:
         self._executor = ThreadPoolExecutor(1, thread_name_prefix="hypercave-frame")
         self._tasks: list[asyncio.Task] = []
         self._next_frame_id = 0
+        self._frame_cells: dict[int, int] = {}  # frame id -> cells of the level it showed
         self._last_out: Any = None
         self._last_sample: Any = None
         self._tracking = "lost"
@@ -384,6 +391,11 @@ class ServerApp:
             await self._publish(loop, sample)
 
     async def _publish(self, loop: asyncio.AbstractEventLoop, sample: Any) -> None:
+        now = time.monotonic()
+        for client_id, frame_id, render_ms in self.broadcaster.take_renders():
+            cells = self._frame_cells.get(frame_id)
+            if cells is not None:
+                self.scene.report_render(client_id, cells, render_ms, now)
         controls = self._loaded_controls + self._screen_objects(self.broadcaster.take_controls())
         self._loaded_controls = []
         try:
@@ -538,6 +550,8 @@ class ServerApp:
         self._tracking = tracking
         frame_id = self._next_frame_id
         self._next_frame_id += 1
+        self._frame_cells[frame_id] = self.scene.stats.cells  # what its displays' draws cost
+        self._frame_cells.pop(frame_id - _FRAME_CELLS_KEPT, None)
         base = self._last_sample
         now_epoch = time.time()
         if base is not None:
@@ -589,7 +603,8 @@ class ServerApp:
             malformed=self.broadcaster.counters.malformed, tracking=self._tracking,
             object_name=public_name(self.scene.object_name),
             mode=self._last_out.view.mode if self._last_out is not None else self.config.mode,
-            resolution=stats.resolution, error_px=stats.error_px, building=stats.building,
+            resolution=stats.resolution, error_px=stats.error_px, lod_bound=stats.bound,
+            building=stats.building,
             light=Scene.light_mode(self._last_out.lighting if self._last_out is not None
                                    else self.mapper.lighting),
             refused=(self.broadcaster.counters.controls_refused
@@ -608,7 +623,8 @@ class ServerApp:
             extra = {k: v for k, v in fig.as_dict().items()
                      if k in ("superseded", "frames_replaced", "malformed", "displays",
                               "compute_p50_ms", "compute_p99_ms", "object_name", "mode",
-                              "resolution", "error_px", "tracker_connected", "refused",
+                              "resolution", "error_px", "lod_bound", "tracker_connected",
+                              "refused",
                               "controls_limited", "flood_disconnects")
                      and v is not None and not (isinstance(v, float) and not math.isfinite(v))}
             self.broadcaster.publish_status(encode(Status(

@@ -233,6 +233,8 @@ class Broadcaster:
         self._sensor_order: deque[int] = deque()
         self._latency: deque[float] = deque(maxlen=2048)
         self._controls: deque[tuple[int, Control]] = deque()
+        # (client id, frame id, render ms) of the displays' stats, for the frame budget
+        self._renders: deque[tuple[int, int, float]] = deque(maxlen=4096)
         # --sync state
         self._held: tuple[int, bytes] | None = None
         self._held_meshes: dict[str, bytes] = {}
@@ -354,6 +356,12 @@ class Broadcaster:
         the client that sent each."""
         out = list(self._controls)
         self._controls.clear()
+        return out
+
+    def take_renders(self) -> list[tuple[int, int, float]]:
+        """(client id, frame id, render ms) of every display's `stats` since the last call."""
+        out = list(self._renders)
+        self._renders.clear()
         return out
 
     def reply_error(self, client_id: int, code: str, message: str,
@@ -575,6 +583,8 @@ class Broadcaster:
 
     def _on_stats(self, client: ClientState, stats: Stats) -> None:
         self.counters.stats_received += 1
+        if stats.presented and stats.render_ms is not None and client.role == "display":
+            self._renders.append((client.id, stats.frame_id, stats.render_ms))
         if stats.presented:
             if stats.latency_ms is not None:
                 self._latency.append(stats.latency_ms)

@@ -101,7 +101,8 @@ _SERVER_KEYS = {"listen", "tracker", "sync", "sync_timeout_s", "control_token",
                 "tls_key", "rate_hz",
                 "status_interval_s", "lost_after_s", "origins", "max_connections_per_address"}
 _SCENE_KEYS = {"object", "mode", "params", "resolution", "max_error_px", "max_cells",
-               "positions", "size_m", "center_m", "slice_normal", "data_dir", "max_file_mb"}
+               "display_hz", "positions", "size_m", "center_m", "slice_normal", "data_dir",
+               "max_file_mb"}
 #: The environment variable a control token may come from (a service's EnvironmentFile).
 TOKEN_ENV = "HYPERCAVE_CONTROL_TOKEN"
 _TRACKER_KEYS = {"rotation", "translation_m", "metres_per_unit", "body_rotation"}
@@ -146,6 +147,7 @@ class ServerConfig:
     resolution: int | None = None
     max_error_px: float = 0.5
     max_cells: int = 400_000
+    display_hz: float | None = None  # the frame rate displays must keep; None: rate_hz
     positions_dtype: str = "float32"
     size_m: float | None = None
     center_m: tuple[float, float, float] | None = None
@@ -497,6 +499,9 @@ def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerCon
                                    positive=True)
     if "max_cells" in scene:
         cfg.max_cells = int(_number(scene["max_cells"], f"{src} [scene] max_cells", 1))
+    if "display_hz" in scene:
+        cfg.display_hz = _number(scene["display_hz"], f"{src} [scene] display_hz",
+                                 positive=True)
     if "positions" in scene:
         if scene["positions"] not in ("float16", "float32"):
             raise ConfigError(f"{src} [scene] positions must be float16 or float32")

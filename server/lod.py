@@ -9,11 +9,20 @@ finer one aims `lod_margin` under the bound and is asked for before the bound is
 more than `max_cells` cells (then the error achieved is reported, above the bound, and the level
 is "cells"-bound). The decisions here are cheap comparisons, made every frame; the search for a
 resolution (`registry.resolution_for_error`) and every build run on the scene's builder.
+
+The frame budget bounds it too (`FrameBudget`): displays report how long each frame took to
+draw (`stats.render_ms`) and the server knows how many cells that frame had, so the slowest
+display's cost per cell says how many cells it draws inside its frame period. A level that
+makes it fall behind (its cells past what fills the period) is replaced by one `headroom`
+under the period; a budget-bound level is refined only once the budget has grown `grow` times
+past it, and budget-driven changes are `settle_s` apart, so the level does not oscillate.
+Such a level is "budget"-bound: a display that cannot show a finer mesh is never sent one.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from server.fourd.shapes import registry
@@ -34,9 +43,59 @@ class Order:
     mode: str
     aim: float | None = None  # object units; None: the configured resolution, or quick
     quick: bool = False
+    budget_cells: int | None = None  # the displays' frame budget, where it is below max_cells
     # the level shown: with no aim, prepared for `mode` as well; with one, kept (no longer
     # quick) where the aim's resolution is its own
     base: Level | None = None
+
+
+class FrameBudget:
+    """How many cells the slowest display draws inside its frame period; see the module
+    docstring. Time is passed in (seconds, any monotonic clock)."""
+
+    def __init__(self, period_ms: float, *, headroom: float = 0.75, grow: float = 2.0,
+                 window_s: float = 1.0, settle_s: float = 1.0) -> None:
+        self.period_ms = period_ms
+        self.headroom = headroom
+        self.grow = grow
+        self.window_s = window_s
+        self.settle_s = settle_s
+        self._costs: dict[int, deque[tuple[float, float]]] = {}  # display -> (time, ms per cell)
+        self._changed_at = -math.inf
+
+    def report(self, display: int, cells: int, render_ms: float, now: float) -> None:
+        """A display drew a frame of `cells` cells in `render_ms`."""
+        if cells <= 0 or not (math.isfinite(render_ms) and render_ms > 0):
+            return
+        costs = self._costs.setdefault(display, deque(maxlen=256))
+        costs.append((now, render_ms / cells))
+
+    def full_cells(self, now: float) -> float | None:
+        """The cells that fill the slowest display's frame period, from its reports of the last
+        `window_s` (a display quiet that long is forgotten); None when none report."""
+        slowest = None
+        for display, costs in list(self._costs.items()):
+            while costs and now - costs[0][0] > self.window_s:
+                costs.popleft()
+            if not costs:
+                del self._costs[display]
+                continue
+            cost = sorted(c for _, c in costs)[len(costs) // 2]  # the median: one slow frame
+            slowest = cost if slowest is None else max(slowest, cost)  # is not a trend
+        return None if slowest is None else self.period_ms / slowest
+
+    def target_cells(self, now: float) -> int | None:
+        """The cells a new level may have: `headroom` under the full period."""
+        full = self.full_cells(now)
+        return None if full is None else max(1, int(self.headroom * full))
+
+    def settled(self, now: float) -> bool:
+        """Whether the last budget-driven change is `settle_s` behind."""
+        return now - self._changed_at >= self.settle_s
+
+    def changed(self, now: float) -> None:
+        """A level was ordered because of the budget."""
+        self._changed_at = now
 
 
 class LevelPolicy:
@@ -44,6 +103,7 @@ class LevelPolicy:
 
     def __init__(self, config: SceneConfig) -> None:
         self.config = config
+        self.budget = FrameBudget(1000.0 / config.display_hz)
 
     def detailed(self, name: str) -> bool:
         """Whether the object's resolution follows the view (a smooth object, no fixed one)."""
@@ -74,29 +134,59 @@ class LevelPolicy:
     def too_coarse(self, level: Level, needed: float) -> bool:
         """Its error past the bound / sqrt(lod_margin), so that the finer mesh is under way
         before the bound itself is crossed; unless the cell budget already caps it."""
-        capped = level.finest is not None and level.resolution >= level.finest
-        return level.shape.error > needed / math.sqrt(self.config.lod_margin) and not capped
+        return level.shape.error > needed / math.sqrt(self.config.lod_margin) \
+            and not _capped(level)
 
     def too_fine(self, level: Level, needed: float) -> bool:
         """Hysteresis times under what a new level would aim for."""
         return (level.shape.error * self.config.hysteresis * self.config.lod_margin < needed
                 and level.resolution > 1)
 
-    def wanted(self, level: Level, needed: float) -> bool:
-        """Whether the level shown should be replaced by one nearer the bound (a quick first
-        mesh always is)."""
-        return level.quick or self.too_coarse(level, needed) or self.too_fine(level, needed)
+    def over_budget(self, level: Level, now: float) -> bool:
+        """Whether the slowest display falls behind drawing it (and the budget has settled)."""
+        full = self.budget.full_cells(now)
+        return full is not None and level.cells > full and level.resolution > 1 \
+            and self.budget.settled(now)
+
+    def under_budget(self, level: Level, needed: float, now: float) -> bool:
+        """Whether a budget-bound level above the error bound may now be refined: the displays'
+        budget has grown `grow` times past its cells."""
+        target = self.budget.target_cells(now)
+        if level.budget_cells is None or not _capped(level) or level.shape.error <= needed:
+            return False
+        return (target is None or target >= self.budget.grow * level.cells) \
+            and self.budget.settled(now)
+
+    def wanted(self, level: Level, needed: float, now: float = 0.0) -> bool:
+        """Whether the level shown should be replaced by one nearer the bound or the budget (a
+        quick first mesh always is)."""
+        return level.quick or self.over_budget(level, now) \
+            or self.under_budget(level, needed, now) \
+            or self.too_coarse(level, needed) or self.too_fine(level, needed)
+
+    def max_cells(self, now: float) -> tuple[int, bool]:
+        """The cells a new level may have, and whether the displays' budget (not the
+        configured `max_cells`) sets it."""
+        target = self.budget.target_cells(now)
+        if target is not None and target < self.config.max_cells:
+            return target, True
+        return self.config.max_cells, False
 
     def aim(self, needed: float) -> float:
         """The error a new level is built for: the margin under the bound."""
         return needed / self.config.lod_margin
 
     def bound(self, level: Level, needed: float) -> str:
-        """Why the level is what it is: "error" (its error bound), "cells" (the cell budget
-        caps it above the bound) or "fixed" (the object has one resolution)."""
+        """Why the level is what it is: "error" (its error bound), "cells" (the configured
+        max_cells caps it above the bound), "budget" (the slowest display's frame budget does)
+        or "fixed" (the object has one resolution)."""
         if not self.detailed(level.name):
             return "fixed"
-        if level.shape.error > needed and level.finest is not None \
-                and level.resolution >= level.finest:
-            return "cells"
+        if level.shape.error > needed and _capped(level):
+            return "cells" if level.budget_cells is None else "budget"
         return "error"
+
+
+def _capped(level: Level) -> bool:
+    """Whether the level is at the finest resolution its cell budget allowed."""
+    return level.finest is not None and level.resolution >= level.finest

@@ -133,6 +133,7 @@ class Level:
     cells: int = 0
     finest: int | None = None  # the finest resolution the cell budget allows (smooth objects)
     quick: bool = False  # a new object's first mesh, shown until its level for the view is built
+    budget_cells: int | None = None  # the displays' frame budget that set `finest`, if one did
 
     @property
     def resolution(self) -> int:
@@ -148,7 +149,7 @@ class Level:
 
 
 def build_level(name: str, shape: Shape, mode: str, finest: int | None = None,
-                quick: bool = False) -> Level:
+                quick: bool = False, budget_cells: int | None = None) -> Level:
     """A shape prepared to draw: base meshes with their normals, only the vertices used, and
     what `mode` needs (see `for_mode`)."""
     parts = {}
@@ -173,7 +174,7 @@ def build_level(name: str, shape: Shape, mode: str, finest: int | None = None,
                   size_radius=float(np.percentile(r, 90)),
                   cue_range=cue_range(shape, cue) if cue is not None else None,
                   cells=sum(len(m.cells) for m in shape.meshes.values()), finest=finest,
-                  quick=quick)
+                  quick=quick, budget_cells=budget_cells)
     return for_mode(level, mode)
 
 

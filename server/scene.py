@@ -154,16 +154,23 @@ class Scene:
         """The object shown (the configured one before the first)."""
         return self.config.object_name if self._level is None else self._level.name
 
-    def update(self, out: MappingOutput) -> SceneUpdate:
-        """The scene for one MappingOutput (view, object transform, drawing mode, lighting)."""
+    def report_render(self, display: int, cells: int, render_ms: float, now: float) -> None:
+        """A display drew a frame of a level of `cells` cells in `render_ms` (its frame
+        budget bounds the level of detail: `lod.FrameBudget`)."""
+        self.policy.budget.report(display, cells, render_ms, now)
+
+    def update(self, out: MappingOutput, now: float | None = None) -> SceneUpdate:
+        """The scene for one MappingOutput (view, object transform, drawing mode, lighting);
+        `now` (time.monotonic() by default) dates the displays' frame budget."""
         t0 = time.perf_counter()
+        now = time.monotonic() if now is None else now
         self.stats.updates += 1
         view: View4 = out.view
         light = self.light_mode(out.lighting)
         rotation = np.asarray(out.object_rotation, dtype=np.float64)
         translation = np.asarray(out.object_translation, dtype=np.float64)
         refused, failed = self._advance(out.object_name or self.config.object_name, view,
-                                        translation)
+                                        translation, now)
         level = self._level
         meshes: dict[str, Mesh] = {}
         recomputed = False
@@ -203,7 +210,7 @@ class Scene:
         rotation = np.eye(4) if rotation is None else rotation
         translation = np.zeros(4) if translation is None else translation
         if self._level is None or view.mode not in self._level.modes:
-            self._advance(self.object_name, view, translation)
+            self._advance(self.object_name, view, translation, time.monotonic())
         level = self._level
         if level is None or view.mode not in level.modes:
             raise SceneError(f"{self.object_name!r} is still being built")
@@ -251,7 +258,7 @@ class Scene:
 
     # ------------------------------------------------------------------ levels
 
-    def _advance(self, name: str, view: View4, translation: np.ndarray
+    def _advance(self, name: str, view: View4, translation: np.ndarray, now: float
                  ) -> tuple[tuple[str, str] | None, str | None]:
         """Collect a finished build, then order the next one the view needs: (refused object,
         failed level) when a build failed."""
@@ -267,7 +274,7 @@ class Scene:
                 if not job.future.done():
                     break
                 self._job = None
-                problem = self._collect(job, name, view, translation)
+                problem = self._collect(job, name, view, translation, now)
                 if problem is not None and job.order.name == name \
                         and (self._level is None or self._level.name != name):
                     self._refused.add(name)
@@ -282,7 +289,7 @@ class Scene:
                     raise SceneError(refusal)
                 self._refused.add(name)
                 refused, name = (name, refusal), self._level.name
-            order = self._order(name, view, translation)
+            order = self._order(name, view, translation, now)
             if order is None:
                 break
             self._job = _Job(order, self._builder.submit(self._built, order))
@@ -305,15 +312,21 @@ class Scene:
         radius = level.radius + float(np.linalg.norm(translation))
         return self.policy.required_error(view, radius, self.drawing.unit_m(level, view.mode))
 
-    def _order(self, name: str, view: View4, translation: np.ndarray) -> Order | None:
+    def _order(self, name: str, view: View4, translation: np.ndarray, now: float
+               ) -> Order | None:
         """What to build for this view, or None when the level in use is right."""
         level = self._level
+        policy = self.policy
         if level is None or level.name != name:
-            return self.policy.first(name, view.mode, quick=True)
-        if self.policy.detailed(name) and name not in self._lod_failed:
+            return policy.first(name, view.mode, quick=True)
+        if policy.detailed(name) and name not in self._lod_failed:
             needed = self._needed(level, view, translation)
-            if self.policy.wanted(level, needed):
-                return Order(name, view.mode, aim=self.policy.aim(needed), base=level)
+            if policy.wanted(level, needed, now):
+                if policy.over_budget(level, now) or policy.under_budget(level, needed, now):
+                    policy.budget.changed(now)
+                cells, by_budget = policy.max_cells(now)
+                return Order(name, view.mode, aim=policy.aim(needed), base=level,
+                             budget_cells=cells if by_budget else None)
         if view.mode not in level.modes:
             return Order(name, view.mode, base=level)
         return None
@@ -332,20 +345,23 @@ class Scene:
             finest = None
             resolution = cfg.resolution
             if self.policy.detailed(name):
-                finest = registry.finest_within(name, cfg.max_cells, **params)
+                finest = registry.finest_within(name, order.budget_cells or cfg.max_cells,
+                                                **params)
                 if order.quick:
                     resolution = min(finest, registry.finest_within(name, QUICK_CELLS, **params))
                 elif order.aim is not None:
                     resolution = registry.resolution_for_error(name, order.aim, finest=finest,
                                                                **params)
             if base is not None and resolution == base.resolution:
-                return for_mode(replace(base, quick=False), order.mode)
+                return for_mode(replace(base, quick=False, finest=finest,
+                                        budget_cells=order.budget_cells), order.mode)
             shape = registry.build_cached(name, resolution, **params)
         except (GeometryError, KeyError) as exc:
             raise SceneError(str(exc)) from exc
-        return build_level(name, shape, order.mode, finest, quick=order.quick)
+        return build_level(name, shape, order.mode, finest, quick=order.quick,
+                           budget_cells=order.budget_cells)
 
-    def _collect(self, job: _Job, name: str, view: View4, translation: np.ndarray
+    def _collect(self, job: _Job, name: str, view: View4, translation: np.ndarray, now: float
                  ) -> str | None:
         """Install a finished build when it is still what the view needs; why it failed."""
         try:
@@ -364,7 +380,7 @@ class Scene:
         same_object = shown is not None and shown.name == name
         if same_object and not shown.quick and level.resolution != shown.resolution \
                 and self.policy.detailed(name) \
-                and self.policy.wanted(level, self._needed(level, view, translation)):
+                and self.policy.wanted(level, self._needed(level, view, translation), now):
             return None  # built for a view that has moved on: the next order is for this one
         if same_object and level.resolution != shown.resolution:
             self.stats.lod_builds += 1

@@ -37,6 +37,9 @@ class SceneConfig:
     reference_eye_distance: float = 4.0
     center_m: tuple[float, float, float] = (0.0, 1.17, -0.6)  # where the object's origin sits
     max_cells: int = 400_000  # the bench capacity_lod's first table says what holds 80 Hz
+    # the frame rate every display must keep: the level of detail coarsens until the slowest
+    # display draws a frame inside 1 / display_hz (see `lod.FrameBudget`)
+    display_hz: float = 80.0
     positions_dtype: str = "float32"  # or "float16" (see bench_frame_bytes for its error)
     light: LightingParams = SCREEN_LIGHT
     # The slice depths the hands sweep (low, high): a slice's hue is where its depth lies here.
@@ -66,6 +69,8 @@ class SceneConfig:
             raise SceneError(f"size_m must be > 0, got {self.size_m}")
         if not (math.isfinite(self.object_radius_m) and self.object_radius_m > 0):
             raise SceneError(f"object_radius_m must be > 0, got {self.object_radius_m}")
+        if not (math.isfinite(self.display_hz) and self.display_hz > 0):
+            raise SceneError(f"display_hz must be > 0, got {self.display_hz}")
         if self.positions_dtype not in ("float16", "float32"):
             raise SceneError(f"positions_dtype must be float16 or float32, got "
                              f"{self.positions_dtype!r}")

@@ -75,6 +75,7 @@ class DisplayProbe:
         wall: str | None = None,
         eye: str = "mono",
         report: bool = False,
+        render_ms: float | None = None,
         keep_frames: int = 100_000,
         ssl: Any = None,
     ) -> None:
@@ -83,6 +84,7 @@ class DisplayProbe:
         self.hello = Hello(client=name, role=role, wall=wall, eye=eye,
                            capabilities=list(capabilities), token=token)
         self.report = report
+        self.render_ms = render_ms  # what its `stats` say each draw took (a slow display)
         self.keep_frames = keep_frames
         self.state = ProbeState()
         self.session = Session("client", stats=self.state.decode_stats)
@@ -192,7 +194,7 @@ class DisplayProbe:
                 await self.ws.send(self.session.send(Stats(
                     frame_id=message.frame_id, presented=True,
                     latency_ms=max(0.0, (decoded - message.sensor_time) * 1000.0),
-                    decode_ms=(decoded - received) * 1000.0,
+                    decode_ms=(decoded - received) * 1000.0, render_ms=self.render_ms,
                 )))
         elif isinstance(message, Swap):
             s.swaps.append(message)

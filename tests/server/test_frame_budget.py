@@ -1,0 +1,95 @@
+"""The displays' frame budget bounds the level of detail: coarser when the slowest display falls
+behind, finer when it catches up, steady in between (server.lod.FrameBudget)."""
+
+import asyncio
+
+import numpy as np
+import pytest
+
+from server.fourd.view import View4
+from server.lod import FrameBudget
+from server.scene import Scene, SceneConfig
+from tests.display_probe import DisplayProbe
+from tests.server.test_scene import output
+from tests.tracked_server import tracked_server
+
+NEAR = output(View4(frame=np.eye(4), eye_distance=4.0, scale=2.0), name="3-sphere")
+
+
+def budget_scene() -> Scene:
+    """A 3-sphere whose error bound alone asks for a fine mesh, at 80 Hz."""
+    return Scene(SceneConfig(object_name="3-sphere", px_per_m=500.0, size_m=0.1,
+                             max_error_px=0.5, display_hz=80.0))
+
+
+def run(scene: Scene, t0: float, seconds: float, ms_per_cell: float, *, display: int = 1,
+        rate: float = 20.0) -> list[int]:
+    """Updates at `rate` for `seconds` from t0, a display reporting each frame's draw at
+    `ms_per_cell` of the level shown: the resolutions seen."""
+    seen = []
+    for k in range(int(seconds * rate)):
+        now = t0 + k / rate
+        if scene.level is not None:
+            scene.report_render(display, scene.level.cells, ms_per_cell * scene.level.cells, now)
+        scene.update(NEAR, now=now)
+        seen.append(scene.stats.resolution)
+    return seen
+
+
+def test_with_no_reports_the_error_bound_alone_chooses():
+    scene = budget_scene()
+    scene.update(NEAR, now=0.0)
+    assert scene.stats.bound == "error" and scene.stats.error_px <= 0.5
+
+
+def test_a_slow_display_gets_a_coarser_level_said_budget_bound_then_finer_again():
+    scene = budget_scene()
+    scene.update(NEAR, now=0.0)
+    fine, fine_cells = scene.stats.resolution, scene.stats.cells
+    slow = 12.5 / (fine_cells / 10)  # this display fills 12.5 ms with a tenth of the cells
+    seen = run(scene, 1.0, 4.0, slow)
+    assert scene.stats.bound == "budget" and scene.stats.resolution < fine
+    assert scene.stats.cells <= 0.75 * fine_cells / 10 * 1.5  # under the period, with headroom
+    assert scene.stats.error_px > 0.5  # above the bound, and it says why
+    # steady reports: the level settles and stays (no oscillation)
+    assert len(set(seen[-40:])) == 1
+    # the display catches up: back to the error bound's level
+    run(scene, 6.0, 4.0, slow / 100)
+    assert scene.stats.resolution == fine and scene.stats.bound == "error"
+
+
+def test_the_slowest_display_sets_the_budget_and_a_silent_one_is_forgotten():
+    budget = FrameBudget(12.5, window_s=1.0)
+    budget.report(1, 1000, 1.0, now=0.0)
+    budget.report(2, 1000, 10.0, now=0.0)
+    assert budget.full_cells(0.5) == pytest.approx(1250)  # the slow one: 10 ms per 1000 cells
+    budget.report(1, 1000, 1.0, now=1.2)
+    assert budget.full_cells(1.5) == pytest.approx(12500)  # the slow one stopped reporting
+    assert budget.full_cells(5.0) is None
+    budget.report(1, 0, 1.0, now=5.0)  # nothing to learn from
+    budget.report(1, 10, float("nan"), now=5.0)
+    assert budget.full_cells(5.0) is None
+
+
+async def until(predicate, timeout: float = 30.0) -> bool:
+    """Poll `predicate` until it holds (True) or the timeout passes (False)."""
+    end = asyncio.get_running_loop().time() + timeout
+    while not predicate():
+        if asyncio.get_running_loop().time() > end:
+            return False
+        await asyncio.sleep(0.05)
+    return True
+
+
+async def test_a_slow_display_on_a_real_server_is_sent_a_coarser_mesh():
+    async with tracked_server(object_name="3-sphere", max_error_px=0.5) as (_, app):
+        async with DisplayProbe(app.url, "slow", report=True, render_ms=400.0) as slow, \
+                DisplayProbe(app.url, "monitor", role="monitor") as monitor:
+            assert await until(lambda: app.read_figures().lod_bound == "budget")
+            assert "budget" in app.read_figures().line()
+            assert await monitor.wait_for(lambda s: any(
+                m.extra.get("lod_bound") == "budget" for m in s.statuses), timeout=5.0)
+            coarse = app.scene.stats.cells
+            assert coarse < 30_000  # a quick mesh's size: 400 ms a frame is far behind 80 Hz
+            slow.render_ms = 0.01  # the display caught up
+            assert await until(lambda: app.scene.stats.cells > coarse)
