@@ -57,7 +57,8 @@ from server.broadcast import BroadcastConfig, Broadcaster, p50_p99
 from server.config import ServerConfig
 from server.datafiles import FILE_PREFIX, DataFolder, ObjectRefused, public_name
 from server.fourd.mesh import GeometryError
-from server.scene import SCREEN_LIGHT, Scene, SceneConfig
+from server.scene import Scene
+from server.scene_config import SCREEN_LIGHT, SceneConfig
 
 log = logging.getLogger("hypercave.server")
 
@@ -166,17 +167,12 @@ def scene_config(config: ServerConfig) -> SceneConfig:
     _, _, _, px_per_m = config.largest_wall()
     mapping = mapping_config(config)
     eye_distance = mapping.eye_distance.neutral
-    return SceneConfig(
-        object_name=config.object_name, params=dict(config.params),
-        resolution=config.resolution, max_error_px=config.max_error_px, px_per_m=px_per_m,
-        size_m=config.size_m, center_m=staging.object_center_m,
+    return SceneConfig.from_settings(
+        config, px_per_m=px_per_m, center_m=staging.object_center_m,
         object_radius_m=staging.object_radius_m, reference_eye_distance=eye_distance,
         slice_depth_range=(min(mapping.slice_depth.at_low, mapping.slice_depth.at_high),
                            max(mapping.slice_depth.at_low, mapping.slice_depth.at_high)),
-        max_cells=config.max_cells,
-        positions_dtype=config.positions_dtype,
         light=replace(SCREEN_LIGHT, **config.light) if config.light else SCREEN_LIGHT,
-        light_frame=config.light_frame,
     )
 
 

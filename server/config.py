@@ -68,23 +68,34 @@ pixel size, `[render]` is the client's and ignored here).
 
 from __future__ import annotations
 
-import math
 import os
 import ssl
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from server.mapping.config import PROJECTION_HANDS, button_sensor_ok, mask_ok
+from protocol.config import (
+    WALL_KEYS,
+    ConfigError,
+    FilePath,
+    Flag,
+    Number,
+    Rule,
+    Strings,
+    Text,
+    Vector,
+    declared,
+    decode_toml,
+    read_table,
+    setting,
+    sub_table,
+    where,
+)
+from server.mapping.config import MappingConfig
 from server.room import Staging, stage_room
-
-
-class ConfigError(ValueError):
-    """A configuration value the server cannot use; the message names the file and key."""
-
+from server.scene_config import LIGHT_KEYS, SceneSettings
 
 #: The wall used when the configuration names none: the client's desk monitor (0.6 x 0.34 m).
 DESK_WALLS = {
@@ -96,76 +107,101 @@ DESK_WALLS = {
     }
 }
 
-_SERVER_KEYS = {"listen", "tracker", "sync", "sync_timeout_s", "control_token",
-                "control_token_file", "trusted_network", "max_controls_per_s", "tls_cert",
-                "tls_key", "rate_hz",
-                "status_interval_s", "lost_after_s", "origins", "max_connections_per_address"}
-_SCENE_KEYS = {"object", "mode", "params", "resolution", "max_error_px", "max_cells",
-               "positions", "size_m", "center_m", "slice_normal", "data_dir", "max_file_mb"}
 #: The environment variable a control token may come from (a service's EnvironmentFile).
 TOKEN_ENV = "HYPERCAVE_CONTROL_TOKEN"
-_TRACKER_KEYS = {"rotation", "translation_m", "metres_per_unit", "body_rotation"}
-_LIGHT_KEYS = {"direction", "position", "frame", "diffuse", "specular", "shininess", "ambient",
-               "two_sided"}
-_WALL_KEYS = {"lower_left", "lower_right", "upper_left", "size", "monitor", "fullscreen",
-              "stereo"}
-_MAPPING_SCALARS = {"radius_m", "hold_s", "ease_s", "max_speed_mps", "ipd_m", "lead_s",
-                    "head", "left", "right"}
-_MAPPING_VECTORS = {"home_m", "transmitter_m", "eye_offset_m"}
-# Named choices: what the hand distance sets in projection, whose buttons switch the mode and
-# freeze (checked here so the error names the file and key, as for every other key).
-_MAPPING_CHOICES = {"projection_hands", "mode_button_sensor", "freeze_button_sensor"}
-_MAPPING_MASKS = {"mode_button_mask", "freeze_button_mask"}
-# Hand distance -> eye distance / 3D scale / slice depth, as [mapping.slice_depth] tables.
-_MAPPING_TABLES = {"eye_distance", "scale", "slice_depth"}
-_DISTANCE_MAP_KEYS = {"at_low", "neutral", "at_high", "low_m", "neutral_m", "high_m",
-                      "dead_zone_m"}
+
+
+def _listen(value: Any) -> str:
+    """[server] listen: a string parse_listen takes (its error is the reason)."""
+    if not isinstance(value, str):
+        raise ValueError
+    parse_listen(value)
+    return value
+
+
+def _token(value: Any) -> str:
+    """[server] control_token: a usable token; the reason never quotes it."""
+    from server.tokens import HOW_TO_MAKE, token_problem
+
+    found = token_problem(value)
+    if found:
+        raise ValueError(f"{found}: {HOW_TO_MAKE}")
+    return value
+
+
+def _mebibytes(mb: float) -> int:
+    """A size in MiB as bytes."""
+    return int(mb * (1 << 20))
+
+
+_POSITIVE = Number(above=0)
 
 
 @dataclass
-class ServerConfig:
-    """Everything `hypercave serve` and `ServerApp` need; the command line overrides a file."""
+class ServerConfig(SceneSettings):
+    """Everything `hypercave serve` and `ServerApp` need; the command line overrides a file.
+
+    The fields a file sets are declared by their keys (`setting`): [server] here, [scene] here
+    and in SceneSettings; [light], [tracker], [mapping] and the walls are kept as tables.
+    """
 
     source: str = "<defaults>"
-    listen: str = "127.0.0.1:8765"
-    tracker: str = "sim"
-    rate_hz: float = 80.0
-    sync: bool = False
-    sync_timeout_s: float = 0.1
-    control_token: str | None = None
-    control_token_file: str | None = None  # read by `secure()` at start, not at load
-    trusted_network: bool = False  # listening beyond loopback without a token is allowed
-    max_controls_per_s: float = 100.0
-    tls_cert: str | None = None  # PEM certificate (chain) and its key: serve wss://
-    tls_key: str | None = None
-    allowed_origins: tuple[str, ...] = ()
-    max_connections_per_address: int = 32
-    object_name: str = "tesseract"
-    mode: str = "projection"
-    params: dict[str, Any] = field(default_factory=dict)
-    resolution: int | None = None
-    max_error_px: float = 0.5
-    max_cells: int = 400_000
-    positions_dtype: str = "float32"
-    size_m: float | None = None
-    center_m: tuple[float, float, float] | None = None
+    listen: str = setting(Rule("HOST:PORT (e.g. 127.0.0.1:8765)", _listen), "127.0.0.1:8765",
+                          "where the screens connect", table="server")
+    tracker: str = setting(Text(what="sim, sim:SCRIPT or tcp://HOST:PORT"), "sim",
+                           "the tracker: simulated, or a MotionStar chassis", table="server")
+    rate_hz: float = setting(_POSITIVE, 80.0, "the tracker's measurement rate", table="server",
+                             unit="Hz")
+    sync: bool = setting(Flag(), False, "swap barrier: every wall (and eye) presents together",
+                         table="server")
+    sync_timeout_s: float = setting(_POSITIVE, 0.1, "a screen slower than this leaves the "
+                                    "barrier, rejoins later", table="server", unit="s")
+    control_token: str | None = setting(Rule("a token of 16 or more characters", _token), None,
+                                        "the token control clients must give",
+                                        table="server")
+    # read by `secure()` at start, not at load
+    control_token_file: str | None = setting(FilePath(what="a path"), None, "a file holding "
+                                             "the token", table="server")
+    # listening beyond loopback without a token is allowed
+    trusted_network: bool = setting(Flag(), False, "listen beyond loopback with no token (a "
+                                    "closed network)", table="server")
+    max_controls_per_s: float = setting(_POSITIVE, 100.0, "a control client past this is "
+                                        "slowed, then disconnected", table="server")
+    # PEM certificate (chain) and its key: serve wss://
+    tls_cert: str | None = setting(FilePath(what="a path to a PEM file"), None, "the "
+                                   "certificate (chain), with tls_key: wss://", table="server")
+    tls_key: str | None = setting(FilePath(what="a path to a PEM file"), None, "its private "
+                                  "key", table="server")
+    allowed_origins: tuple[str, ...] = setting(Strings(), (), "browser origins accepted, such "
+                                               "as \"https://host\"", name="origins",
+                                               table="server")
+    max_connections_per_address: int = setting(Number(1, integer=True), 32, "connections one "
+                                               "address may hold", table="server")
+    status_interval_s: float = setting(_POSITIVE, 1.0, "the status line's period",
+                                       table="server", unit="s")
+    lost_after_s: float = setting(_POSITIVE, 0.25, "no sample this long: frames say tracking "
+                                  "lost", table="server", unit="s")
+    mode: str = setting(Text(("projection", "slice")), "projection", "the method shown first",
+                        table="scene")
     # The object turned at start so that the home view (normal (0, 0, 0, 1)) meets it along
     # this 4D direction: the slice normal at home (Murata's (1, 1, 1, 1) cut), or the line of
     # sight of the projection. None: the object as built.
-    slice_normal: tuple[float, float, float, float] | None = None
+    slice_normal: tuple[float, float, float, float] | None = setting(
+        Vector(4, nonzero=True), None, "the object turned so the home view meets it along "
+        "this", table="scene")
     # The folder control clients' file:NAME objects are read from (None: they are refused);
     # the operator's own object (--scene file:PATH) may be anywhere.
-    data_dir: str | None = None
-    max_file_bytes: int = 64 << 20
+    data_dir: str | None = setting(FilePath(what="a folder's path"), None, "control clients "
+                                   "may ask for file:NAME inside it", table="scene")
+    max_file_bytes: int = setting(_POSITIVE, 64, "the largest object file read",
+                                  name="max_file_mb", table="scene", unit="MiB",
+                                  store=_mebibytes)
     # [light] of a file: LightingParams keyword arguments, and the frame the light is given in.
     light: dict[str, Any] = field(default_factory=dict)
-    light_frame: str = "view"
     # [tracker] of a file: TrackerToRoom.from_config keys, for a tcp:// chassis.
     tracker_to_room: dict[str, Any] = field(default_factory=dict)
     walls: dict[str, dict[str, Any]] = field(default_factory=lambda: dict(DESK_WALLS))
     mapping: dict[str, Any] = field(default_factory=dict)
-    status_interval_s: float = 1.0
-    lost_after_s: float = 0.25
     log_json: bool = False
     gc_freeze: bool = True  # move start-up objects out of the garbage collector's walks
 
@@ -300,282 +336,83 @@ def parse_listen(text: str) -> tuple[str, int]:
     return host or "127.0.0.1", number
 
 
-def _finite_list(value: Any, n: int) -> bool:
-    """Whether `value` is a list of `n` finite numbers (booleans are not numbers here)."""
-    return (isinstance(value, list) and len(value) == n
-            and all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-                    for x in value))
+#: The keys of each table a server file may have, as their owners declare them.
+SERVER_TABLES = {
+    "server": declared(ServerConfig, "server"),
+    "scene": declared(ServerConfig, "scene"),
+    "light": LIGHT_KEYS + declared(ServerConfig, "light"),
+    "mapping": declared(MappingConfig, "mapping"),
+    "walls.NAME": WALL_KEYS,
+}
 
 
-def _vec3(value: Any, where: str) -> list[float]:
-    if not _finite_list(value, 3):
-        raise ConfigError(f"{where} must be a list of 3 finite numbers, got {value!r}")
-    return [float(x) for x in value]
-
-
-def _distance_map(value: Any, where: str) -> Any:
-    from server.mapping.hands import DistanceMap
-
-    if not isinstance(value, dict):
-        raise ConfigError(f"{where} must be a table")
-    _check_keys(value, _DISTANCE_MAP_KEYS, where)
-    numbers = {k: _number(v, f"{where} {k}") for k, v in value.items()}
-    missing = sorted({"at_low", "neutral", "at_high"} - set(numbers))
-    if missing:
-        raise ConfigError(f"{where} needs {', '.join(missing)} (the values at hands together, "
-                          "shoulder-wide and arms wide)")
-    try:
-        return DistanceMap(**numbers)
-    except ValueError as exc:
-        raise ConfigError(f"{where}: {exc}") from None
-
-
-def _projection_hands(value: Any, where: str) -> str:
-    """[mapping] projection_hands: "eye_distance" (Murata Table 3) or "scale" (Fig. 16)."""
-    # `hypercave map --hands` spells it eye-distance; the file takes either spelling.
-    choice = value.replace("-", "_") if isinstance(value, str) else value
-    if choice not in PROJECTION_HANDS:
-        raise ConfigError(f"{where} must be \"eye_distance\" (hands apart: the 4D eye nearer) "
-                          f"or \"scale\" (hands apart: the 3D object bigger), got {value!r}")
-    return choice
-
-
-def _button_sensor(value: Any, where: str) -> str | int:
-    """[mapping] mode_button_sensor / freeze_button_sensor: a role, "any", or an address."""
-    if button_sensor_ok(value):
-        return value
-    raise ConfigError(f"{where} must be \"right\", \"left\", \"head\", \"any\" or a sensor's "
-                      f"FBB address, got {value!r}")
-
-
-def _normal4(value: Any, where: str) -> tuple[float, float, float, float]:
-    if not _finite_list(value, 4) or math.hypot(*value) < 1e-9:
-        raise ConfigError(f"{where} must be a list of 4 finite numbers, not all 0, got {value!r}")
-    return tuple(float(x) for x in value)  # type: ignore[return-value]
-
-
-def _light(table: dict[str, Any], where: str) -> tuple[dict[str, Any], str]:
+def _light(table: dict[str, Any], src: str) -> tuple[dict[str, Any], str]:
     """The [light] table as LightingParams keywords (checked by building them) and its frame."""
     from server.fourd.lighting import LightingError, LightingParams
 
-    frame = table.get("frame", "view")
-    if frame not in ("view", "world"):
-        raise ConfigError(f"{where} frame must be \"view\" or \"world\", got {frame!r}")
-    params: dict[str, Any] = {"mode": "4d"}
-    if "direction" in table:
-        params["light_dir"] = _normal4(table["direction"], f"{where} direction")
-    if "position" in table:
-        position = table["position"]
-        if not _finite_list(position, 4):
-            raise ConfigError(f"{where} position must be a list of 4 finite numbers, "
-                              f"got {position!r}")
-        params["light_pos"] = tuple(float(x) for x in position)
-    for key in ("diffuse", "specular", "shininess", "ambient"):
-        if key in table:
-            params[key] = _number(table[key], f"{where} {key}", 0.0)
-    if "two_sided" in table:
-        if not isinstance(table["two_sided"], bool):
-            raise ConfigError(f"{where} two_sided must be true or false")
-        params["two_sided"] = table["two_sided"]
+    values = read_table(table, SERVER_TABLES["light"], src, "light")
+    frame = values.pop("light_frame", "view")
+    params = {"mode": "4d", **values}
     try:
         LightingParams(**params)
     except (LightingError, TypeError, ValueError) as exc:
-        raise ConfigError(f"{where}: {exc}") from None
+        raise ConfigError(f"{where(src, 'light')}: {exc}") from None
     return params, frame
 
 
-def _number(value: Any, where: str, lo: float = -math.inf, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(f"{where} must be a finite number, got {value!r}")
-    if positive and value <= 0 or value < lo:
-        raise ConfigError(f"{where} must be {'> 0' if positive else f'>= {lo}'}, got {value!r}")
-    return float(value)
-
-
-def _check_keys(table: dict, allowed: set[str], where: str) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}; "
-                          f"known: {', '.join(sorted(allowed))}")
-
-
-def _table(data: dict, name: str, src: str) -> dict:
-    table = data.get(name, {})
-    if not isinstance(table, dict):
-        raise ConfigError(f"{src}: [{name}] must be a table")
-    return table
+def _walls(walls: dict[str, Any], default_size: Any, src: str) -> dict[str, dict[str, Any]]:
+    """The [walls.NAME] tables: corners (lists of floats) and pixels, each wall checked."""
+    out = {}
+    for name, wall in walls.items():
+        table = f"walls.{name}"
+        # a wall without its own size takes the default, checked as its own would be
+        sized = {"size": default_size, **wall} if isinstance(wall, dict) else wall
+        values = read_table(sized, WALL_KEYS, src, table)
+        corners = {k: list(values[k]) for k in ("lower_left", "lower_right", "upper_left")}
+        ll, lr, ul = (np.asarray(corners[k]) for k in ("lower_left", "lower_right",
+                                                       "upper_left"))
+        if min(np.linalg.norm(lr - ll), np.linalg.norm(ul - ll)) < 1e-6:
+            raise ConfigError(f"{where(src, table)}: the wall has a zero-length edge")
+        out[name] = {**corners, "size": list(values["size"])}
+    return out
 
 
 def load_config(path: str | Path, base: ServerConfig | None = None) -> ServerConfig:
-    """Read a TOML file over `base` (defaults); ConfigError names the file and the key."""
+    """Read a TOML file over `base` (defaults); ConfigError names the file, table and key."""
     path = Path(path)
     src = str(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        raw = path.read_bytes()
     except OSError as exc:
-        raise ConfigError(f"cannot read {src}: {exc.strerror or exc}") from exc
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{src} is not valid TOML: {exc}") from exc
+        raise ConfigError(f"{src}: cannot read the configuration file "
+                          f"({exc.strerror or exc})") from exc
+    data = decode_toml(raw, src)
     cfg = base or ServerConfig()
     cfg.source = src
-    server = _table(data, "server", src)
-    _check_keys(server, _SERVER_KEYS, f"{src} [server]")
-    for key in ("listen", "tracker"):
-        if key in server and not isinstance(server[key], str):
-            raise ConfigError(f"{src} [server] {key} must be a string, got {server[key]!r}")
-    if "listen" in server:
-        try:
-            parse_listen(server["listen"])
-        except ConfigError as exc:
-            raise ConfigError(f"{src} [server] listen: {exc}") from None
-        cfg.listen = server["listen"]
-    if "tracker" in server:
-        cfg.tracker = server["tracker"]
-    if "sync" in server:
-        if not isinstance(server["sync"], bool):
-            raise ConfigError(f"{src} [server] sync must be true or false")
-        cfg.sync = server["sync"]
-    if "sync_timeout_s" in server:
-        cfg.sync_timeout_s = _number(server["sync_timeout_s"], f"{src} [server] sync_timeout_s",
-                                     positive=True)
-    if "control_token" in server:
-        from server.tokens import HOW_TO_MAKE, token_problem
+    for name in ("server", "scene"):
+        values = read_table(sub_table(data, name, src), SERVER_TABLES[name], src, name,
+                            folder=path.parent)
+        for attr, value in values.items():
+            setattr(cfg, attr, value)
 
-        token = server["control_token"]
-        problem = token_problem(token)
-        if problem:
-            raise ConfigError(f"{src} [server] control_token {problem}: {HOW_TO_MAKE}")
-        cfg.control_token = token
-    if "control_token_file" in server:
-        if not isinstance(server["control_token_file"], str) or not server["control_token_file"]:
-            raise ConfigError(f"{src} [server] control_token_file must be a path")
-        cfg.control_token_file = str(path.parent / server["control_token_file"])
-    if "trusted_network" in server:
-        if not isinstance(server["trusted_network"], bool):
-            raise ConfigError(f"{src} [server] trusted_network must be true or false")
-        cfg.trusted_network = server["trusted_network"]
-    for key in ("tls_cert", "tls_key"):
-        if key in server:
-            if not isinstance(server[key], str) or not server[key]:
-                raise ConfigError(f"{src} [server] {key} must be a path to a PEM file")
-            setattr(cfg, key, str(path.parent / server[key]))
-    if "max_controls_per_s" in server:
-        cfg.max_controls_per_s = _number(server["max_controls_per_s"],
-                                         f"{src} [server] max_controls_per_s", positive=True)
-    if "origins" in server:
-        origins = server["origins"]
-        if not isinstance(origins, list) or not all(isinstance(o, str) and o for o in origins):
-            raise ConfigError(f"{src} [server] origins must be a list of strings such as "
-                              f"\"https://host\"")
-        cfg.allowed_origins = tuple(origins)
-    if "max_connections_per_address" in server:
-        cfg.max_connections_per_address = int(_number(
-            server["max_connections_per_address"], f"{src} [server] max_connections_per_address",
-            1))
-    for key in ("rate_hz", "status_interval_s", "lost_after_s"):
-        if key in server:
-            setattr(cfg, key, _number(server[key], f"{src} [server] {key}", positive=True))
-
-    scene = _table(data, "scene", src)
-    _check_keys(scene, _SCENE_KEYS, f"{src} [scene]")
-    if "object" in scene:
-        if not isinstance(scene["object"], str):
-            raise ConfigError(f"{src} [scene] object must be a string")
-        cfg.object_name = scene["object"]
-    if "mode" in scene:
-        if scene["mode"] not in ("projection", "slice"):
-            raise ConfigError(f"{src} [scene] mode must be projection or slice")
-        cfg.mode = scene["mode"]
-    if "params" in scene:
-        if not isinstance(scene["params"], dict):
-            raise ConfigError(f"{src} [scene] params must be a table")
-        cfg.params = dict(scene["params"])
-    if "resolution" in scene:
-        cfg.resolution = int(_number(scene["resolution"], f"{src} [scene] resolution", 1))
-    if "max_error_px" in scene:
-        cfg.max_error_px = _number(scene["max_error_px"], f"{src} [scene] max_error_px",
-                                   positive=True)
-    if "max_cells" in scene:
-        cfg.max_cells = int(_number(scene["max_cells"], f"{src} [scene] max_cells", 1))
-    if "positions" in scene:
-        if scene["positions"] not in ("float16", "float32"):
-            raise ConfigError(f"{src} [scene] positions must be float16 or float32")
-        cfg.positions_dtype = scene["positions"]
-    if "size_m" in scene:
-        cfg.size_m = _number(scene["size_m"], f"{src} [scene] size_m", positive=True)
-    if "center_m" in scene:
-        cfg.center_m = tuple(_vec3(scene["center_m"], f"{src} [scene] center_m"))
-    if "slice_normal" in scene:
-        cfg.slice_normal = _normal4(scene["slice_normal"], f"{src} [scene] slice_normal")
-    if "data_dir" in scene:
-        if not isinstance(scene["data_dir"], str) or not scene["data_dir"]:
-            raise ConfigError(f"{src} [scene] data_dir must be a folder's path")
-        cfg.data_dir = str(path.parent / scene["data_dir"])
-    if "max_file_mb" in scene:
-        cfg.max_file_bytes = int(_number(scene["max_file_mb"], f"{src} [scene] max_file_mb",
-                                         positive=True) * (1 << 20))
-
-    light = _table(data, "light", src)
-    _check_keys(light, _LIGHT_KEYS, f"{src} [light]")
+    light = sub_table(data, "light", src)
     if light:
-        cfg.light, cfg.light_frame = _light(light, f"{src} [light]")
+        cfg.light, cfg.light_frame = _light(light, src)
 
-    tracker = _table(data, "tracker", src)
-    _check_keys(tracker, _TRACKER_KEYS, f"{src} [tracker]")
+    tracker = sub_table(data, "tracker", src)
     if tracker:
         from protocol.motionstar import TrackerToRoom
 
-        try:
-            TrackerToRoom.from_config(tracker)
-        except ValueError as exc:
-            raise ConfigError(f"{src} [tracker]: {exc}") from None
+        TrackerToRoom.from_config(tracker, src)
         cfg.tracker_to_room = dict(tracker)
 
+    # a viewer's [client] size is every wall's default (its checks are the viewer's)
     client = data.get("client", {})
     default_size = client.get("size", [1280, 720]) if isinstance(client, dict) else [1280, 720]
-    walls = _table(data, "walls", src)
+    walls = sub_table(data, "walls", src)
     if walls:
-        cfg.walls = {}
-        for name, wall in walls.items():
-            where = f"{src} [walls.{name}]"
-            if not isinstance(wall, dict):
-                raise ConfigError(f"{where} must be a table")
-            _check_keys(wall, _WALL_KEYS, where)
-            try:
-                corners = {k: _vec3(wall[k], f"{where} {k}")
-                           for k in ("lower_left", "lower_right", "upper_left")}
-            except KeyError as exc:
-                raise ConfigError(f"{where} needs {exc.args[0]}") from None
-            size = wall.get("size", default_size)
-            if (not isinstance(size, list) or len(size) != 2
-                    or not all(isinstance(v, int) and v > 0 for v in size)):
-                raise ConfigError(f"{where} size must be [width, height] in pixels")
-            ll, lr, ul = (np.asarray(corners[k]) for k in ("lower_left", "lower_right",
-                                                           "upper_left"))
-            if min(np.linalg.norm(lr - ll), np.linalg.norm(ul - ll)) < 1e-6:
-                raise ConfigError(f"{where} has a zero-length edge")
-            cfg.walls[name] = {**corners, "size": list(size)}
+        cfg.walls = _walls(walls, default_size, src)
 
-    mapping = _table(data, "mapping", src)
-    _check_keys(mapping, _MAPPING_SCALARS | _MAPPING_VECTORS | _MAPPING_TABLES
-                | _MAPPING_CHOICES | _MAPPING_MASKS, f"{src} [mapping]")
-    for key, value in mapping.items():
-        where = f"{src} [mapping] {key}"
-        if key == "projection_hands":
-            cfg.mapping[key] = _projection_hands(value, where)
-        elif key in _MAPPING_CHOICES:
-            cfg.mapping[key] = _button_sensor(value, where)
-        elif key in _MAPPING_MASKS:
-            if not mask_ok(value):
-                raise ConfigError(f"{where} must be an integer 0..0xFFFF (the button bits, "
-                                  f"e.g. 0x01 for button 1, 0 for none), got {value!r}")
-            cfg.mapping[key] = value
-        elif key in _MAPPING_TABLES:
-            cfg.mapping[key] = _distance_map(value, f"{src} [mapping.{key}]")
-        elif key in _MAPPING_VECTORS:
-            cfg.mapping[key] = tuple(_vec3(value, where))
-        elif key in ("head", "left", "right"):
-            cfg.mapping[key] = int(_number(value, where, 1))
-        else:
-            cfg.mapping[key] = _number(value, where, 0.0)
+    cfg.mapping.update(read_table(sub_table(data, "mapping", src), SERVER_TABLES["mapping"],
+                                  src, "mapping"))
     return cfg

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from protocol.config import Key, Number, Rule, Section, Vector, read_section
 from protocol.motionstar.choices import WIRE_ROTATION_IS_REFERENCE_TO_SENSOR
 
 # Transmitter X (forward) -> room -z, Y (right) -> room +x, Z (down) -> room -y.
@@ -193,30 +194,10 @@ class TrackerToRoom:
         object.__setattr__(self, "wire_quat_to_room_matrix", to_room @ WIRE_TO_SENSOR_QUAT)
 
     @classmethod
-    def from_config(cls, config: dict) -> TrackerToRoom:
-        """From a mapping with optional keys `rotation` (3x3 rows), `translation_m` (3),
-        `metres_per_unit` and `body_rotation`; ValueError naming the key when one is wrong."""
-        known = {"rotation", "translation_m", "metres_per_unit", "body_rotation"}
-        unknown = set(config) - known
-        if unknown:
-            raise ValueError(f"unknown tracker-to-room keys {sorted(unknown)}; "
-                             f"known: {sorted(known)}")
-        kwargs = {}
-        for key in known & set(config):
-            try:
-                value = np.asarray(config[key], dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"tracker-to-room {key!r} is not numeric") from exc
-            shape = {"rotation": (3, 3), "body_rotation": (3, 3), "translation_m": (3,),
-                     "metres_per_unit": ()}[key]
-            if value.shape != shape or not np.all(np.isfinite(value)):
-                raise ValueError(f"tracker-to-room {key!r} must be finite with shape {shape}")
-            kwargs[key] = float(value) if key == "metres_per_unit" else value
-        if "rotation" in kwargs and "body_rotation" not in kwargs:
-            kwargs["body_rotation"] = kwargs["rotation"]
-        if kwargs.get("metres_per_unit", 1.0) <= 0:
-            raise ValueError("tracker-to-room 'metres_per_unit' must be > 0")
-        return cls(**kwargs)
+    def from_config(cls, config: dict, source: str = "tracker-to-room") -> TrackerToRoom:
+        """From a `[tracker]` table (keys: TRACKER_KEYS, all optional; `body_rotation` follows
+        `rotation` unless given); ConfigError (a ValueError) naming `source` and the key."""
+        return read_section(config, TRACKER_TABLE, source, "tracker")
 
     def position_to_room(self, position_units: np.ndarray) -> np.ndarray:
         """(..., 3) transmitter-frame positions in tracker units -> room metres."""
@@ -235,3 +216,33 @@ class TrackerToRoom:
     def quat_from_room(self, q_room: np.ndarray) -> np.ndarray:
         """Inverse of `quat_to_room`."""
         return quat_normalise(np.asarray(q_room, dtype=np.float64) @ self._from_room.T)
+
+
+def _rows3(value: object) -> np.ndarray:
+    """A 3x3 matrix of finite numbers from its rows (ValueError otherwise)."""
+    if not (isinstance(value, list | tuple | np.ndarray) and len(value) == 3):
+        raise ValueError
+    return np.array([Vector(3).convert(row) for row in value])
+
+
+def _tracker_to_room(**values: object) -> TrackerToRoom:
+    """The transform of a checked [tracker] table: the body axes turn as the axes do unless
+    the table says otherwise."""
+    if "rotation" in values:
+        values.setdefault("body_rotation", values["rotation"])
+    return TrackerToRoom(**values)  # type: ignore[arg-type]
+
+
+_DEFAULT = TrackerToRoom()
+_ROWS = Rule("3 rows of 3 numbers", _rows3)
+#: The `[tracker]` table of a server file: the transmitter's frame and units to the room's.
+TRACKER_KEYS = (
+    Key("rotation", _ROWS, _DEFAULT.rotation, "rows: the room's x, y, z in transmitter axes"),
+    Key("translation_m", Vector(3), _DEFAULT.translation_m, "the transmitter's origin in the "
+        "room", unit="m"),
+    Key("metres_per_unit", Number(above=0), _DEFAULT.metres_per_unit,
+        "the tracker's position unit (inches)", unit="m"),
+    Key("body_rotation", _ROWS, _DEFAULT.body_rotation, "the sensors' body axes to the "
+        "project's", shown="rotation"),
+)
+TRACKER_TABLE = Section(TRACKER_KEYS, _tracker_to_room)

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from protocol.config import Number, Rule, Section, Vector, declared, setting
 from protocol.motionstar.frames import TrackerToRoom
 from server.fourd.view import Mode
 from server.mapping.controls import OBJECTS
@@ -39,6 +40,34 @@ def button_sensor_ok(value: object) -> bool:
 def mask_ok(value: object) -> bool:
     """Whether `value` is a button mask: bits of the chassis' 16-bit button word."""
     return type(value) is int and 0 <= value <= 0xFFFF
+
+
+def _projection_hands(value: object) -> str:
+    """[mapping] projection_hands, in either spelling (`hypercave map --hands` says
+    eye-distance)."""
+    choice = value.replace("-", "_") if isinstance(value, str) else value
+    if choice not in PROJECTION_HANDS:
+        raise ValueError
+    return choice  # type: ignore[return-value]
+
+
+def _checked(ok: Callable[[object], bool]) -> Callable[[object], object]:
+    """A rule that passes the values `ok` accepts and refuses the others."""
+    def rule(value: object) -> object:
+        if not ok(value):
+            raise ValueError
+        return value
+    return rule
+
+
+_ADDRESS = Number(1, integer=True)
+_HANDS = Rule('"eye_distance" (hands apart: the 4D eye nearer) or "scale" (hands apart: the '
+              '3D object bigger)', _projection_hands)
+_SENSOR = Rule('"right", "left", "head", "any" or a sensor\'s FBB address',
+               _checked(button_sensor_ok))
+_MASK = Rule("an integer 0..0xFFFF (the button bits, e.g. 0x01 for button 1, 0 for none)",
+             _checked(mask_ok))
+_DISTANCE = Section(declared(DistanceMap), DistanceMap)
 
 
 def _eye_distance_map() -> DistanceMap:
@@ -80,36 +109,55 @@ class MappingConfig:
       into sub-steps along the straight room path, so the transported frame follows that path.
     """
 
-    radius_m: float = 3.0 / math.pi
-    home_m: tuple[float, float, float] = (0.0, 1.6, 0.0)
-    head: int = 2
-    left: int = 3
-    right: int = 4
+    radius_m: float = setting(Number(above=0), 3.0 / math.pi, "R of the 4D sphere the walk "
+                              "maps onto", table="mapping", unit="m", shown="from the walls")
+    home_m: tuple[float, float, float] = setting(
+        Vector(3), (0.0, 1.6, 0.0), "the room point of the identity view", table="mapping",
+        unit="m", shown="from the walls")
+    head: int = setting(_ADDRESS, 2, "the head sensor's FBB address", table="mapping")
+    left: int = setting(_ADDRESS, 3, "the left hand's", table="mapping")
+    right: int = setting(_ADDRESS, 4, "the right hand's", table="mapping")
     mode: Mode = "projection"
-    projection_hands: Literal["eye_distance", "scale"] = "eye_distance"
-    eye_distance: DistanceMap = field(default_factory=_eye_distance_map)
-    scale: DistanceMap = field(default_factory=_scale_map)
-    slice_depth: DistanceMap = field(default_factory=_depth_map)
+    projection_hands: Literal["eye_distance", "scale"] = setting(
+        _HANDS, "eye_distance", "what the hand distance sets in projection", table="mapping")
+    eye_distance: DistanceMap = setting(_DISTANCE, _eye_distance_map(), "hand distance to the "
+                                        "4D eye distance", table="mapping")
+    scale: DistanceMap = setting(_DISTANCE, _scale_map(), "hand distance to the 3D scale",
+                                 table="mapping")
+    slice_depth: DistanceMap = setting(_DISTANCE, _depth_map(), "hand distance to the slice "
+                                       "depth", table="mapping")
     vertical_cos: float = 0.1  # hand line within ~84 degrees of vertical: yaw holds
     min_hand_separation_m: float = 0.03  # closer than this the hand line has no direction
-    mode_button_mask: int = 0x01  # a press (rising edge) of these bits toggles the mode
-    freeze_button_mask: int = 0x02  # a press toggles freeze
-    mode_button_sensor: str | int = "right"
-    freeze_button_sensor: str | int = "right"
-    transmitter_m: tuple[float, float, float] = TRANSMITTER_M
+    mode_button_mask: int = setting(_MASK, 0x01, "the bits whose press toggles projection / "
+                                    "slice", table="mapping")
+    freeze_button_mask: int = setting(_MASK, 0x02, "the bits whose press toggles freeze",
+                                      table="mapping")
+    mode_button_sensor: str | int = setting(_SENSOR, "right", "whose buttons switch the mode",
+                                            table="mapping")
+    freeze_button_sensor: str | int = setting(_SENSOR, "right", "whose buttons freeze",
+                                              table="mapping")
+    transmitter_m: tuple[float, float, float] = setting(
+        Vector(3), TRANSMITTER_M, "the transmitter's place, for the range check (= [tracker] "
+        "translation_m)", table="mapping", unit="m")
     full_scale_m: float = FULL_SCALE_M
-    max_speed_mps: float | None = 20.0
+    max_speed_mps: float | None = setting(Number(0.0), 20.0, "a pose implying a faster move "
+                                          "is a glitch", table="mapping", unit="m/s")
     jump_accept_after: int = 3
-    hold_s: float = 0.5
-    ease_s: float = 1.0
+    hold_s: float = setting(Number(0.0), 0.5, "a lost sensor's last pose is held this long",
+                            table="mapping", unit="s")
+    ease_s: float = setting(Number(0.0), 1.0, "then the view eases to neutral over this",
+                            table="mapping", unit="s")
     max_substep_m: float = 0.03
     max_substeps: int = 256
     reortho_every: int = 8
     filter: OneEuroConfig = field(default_factory=OneEuroConfig)
-    lead_s: float = 0.0  # constant-velocity prediction of every sensor by this time
-    ipd_m: float = 0.064
-    # Where the eyes' midpoint sits in the head sensor's frame (sensor on the glasses' bridge).
-    eye_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    lead_s: float = setting(Number(0.0), 0.0, "every sensor predicted this far ahead "
+                            "(constant velocity)", table="mapping", unit="s")
+    ipd_m: float = setting(Number(0.0), 0.064, "the eyes' distance apart", table="mapping",
+                           unit="m")
+    eye_offset_m: tuple[float, float, float] = setting(
+        Vector(3), (0.0, 0.0, 0.0), "the eyes' midpoint in the head sensor's frame",
+        table="mapping", unit="m")
     object_name: str = "tesseract"
     objects: tuple[str, ...] = OBJECTS  # what the object control's next / previous step through
     draw_mode: Literal["polygon", "wireframe"] = "polygon"

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from protocol.config import Number, setting
+
 
 @dataclass(frozen=True)
 class DistanceMap:
@@ -28,13 +30,14 @@ class DistanceMap:
     curve is continuous and monotonic between its three values.
     """
 
-    at_low: float
-    neutral: float
-    at_high: float
-    low_m: float = 0.15
-    neutral_m: float = 0.5
-    high_m: float = 1.2
-    dead_zone_m: float = 0.05  # half-width of the band around neutral_m that gives `neutral`
+    at_low: float = setting(Number(), doc="the value with the hands together (low_m or less)")
+    neutral: float = setting(Number(), doc="the value with the hands shoulder-wide")
+    at_high: float = setting(Number(), doc="the value with the arms wide (high_m or more)")
+    low_m: float = setting(Number(0.0), 0.15, "hands this close or closer: at_low", unit="m")
+    neutral_m: float = setting(Number(0.0), 0.5, "the shoulder-wide separation", unit="m")
+    high_m: float = setting(Number(0.0), 1.2, "hands this far or farther: at_high", unit="m")
+    dead_zone_m: float = setting(Number(0.0), 0.05, "half-width of the band around "
+                                 "neutral_m that gives neutral", unit="m")
 
     def __post_init__(self) -> None:
         lo, hi = self.neutral_m - self.dead_zone_m, self.neutral_m + self.dead_zone_m

@@ -130,7 +130,7 @@ def test_config_file_sets_origins_and_connection_limit(tmp_path):
     assert cfg.allowed_origins == ("https://a.example",)
     assert cfg.max_connections_per_address == 3
     path.write_text('[server]\norigins = "https://a.example"\n')
-    with pytest.raises(ValueError, match="origins must be a list"):
+    with pytest.raises(ValueError, match="origins: expected a list of strings"):
         load_config(path)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from server.config import ConfigError, ServerConfig, load_config, parse_listen
-from server.scene import SCREEN_LIGHT
+from server.scene_config import SCREEN_LIGHT
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 
