@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+# One configuration error for both ends (a ValueError, not a ClientError): it is declared with
+# the configuration mechanism, and named here for the client's own imports.
+from protocol.config import ConfigError as ConfigError
+
 
 class ClientError(RuntimeError):
     """The renderer cannot do what it was asked; the message says what and why."""
-
-
-class ConfigError(ClientError):
-    """A configuration file (or option) is invalid; the message names file, key and expectation."""
 
 
 class WallError(ClientError):

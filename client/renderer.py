@@ -18,6 +18,7 @@ from client.colormap import GLSL_HUE, hue_range
 from client.offaxis import Wall, off_axis
 from client.scene import ClientScene, DrawObject
 from client.text import legend_image, text_image
+from protocol.config import Flag, Number, Vector, setting
 from protocol.motionstar.frames import matrix_from_quat
 
 log = logging.getLogger(__name__)
@@ -169,15 +170,16 @@ SORT_TRIANGLE_LIMIT = 200_000
 class RenderOptions:
     """Look of the picture: background, floor grid, legend, point size, clip planes."""
 
-    background: tuple[float, float, float] = (0.05, 0.05, 0.08)
-    floor_grid: bool = False
-    grid_extent: float = 3.0
-    grid_step: float = 0.5
+    background: tuple[float, float, float] = setting(
+        Vector(3, lo=0.0), (0.05, 0.05, 0.08), "the clear colour, red, green, blue")
+    floor_grid: bool = setting(Flag(), False, "a grid on the floor (y = 0)")
+    grid_extent: float = setting(Number(0.1, 100.0), 3.0, "the grid's half-width", unit="m")
+    grid_step: float = setting(Number(0.01, 10.0), 0.5, "its spacing", unit="m")
     grid_colour: tuple[float, float, float, float] = (0.35, 0.35, 0.4, 1.0)
-    legend: bool = True
-    point_size: float = 4.0
-    near: float = 0.05
-    far: float = 100.0
+    legend: bool = setting(Flag(), True, "the colour legend in a corner")
+    point_size: float = setting(Number(1.0, 64.0), 4.0, "points' size", unit="px")
+    near: float = setting(Number(1e-4, 10.0), 0.05, "the near clip plane", unit="m")
+    far: float = setting(Number(0.1, 1e5), 100.0, "the far clip plane (above near)", unit="m")
 
 
 class _GpuObject:

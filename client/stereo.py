@@ -18,8 +18,7 @@ from client.errors import StereoUnavailable, WallError
 from client.offaxis import Wall, eye_in_front
 from client.renderer import Renderer
 from client.scene import ClientScene
-
-STEREO_MODES = ("mono", "left", "right", "side-by-side", "top-bottom", "anaglyph", "quad-buffer")
+from protocol.config import STEREO_MODES  # declared with the walls' table, which names them
 
 ALL = (True, True, True, True)
 RED = (True, False, False, True)

@@ -10,10 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from client.config import ConfigError as ClientConfigError
 from client.config import load_config as load_client_config
 from hypercave.cli import build_parser
-from server.config import ConfigError as ServerConfigError
+from protocol.config import ConfigError
 from server.config import load_config as load_server_config
 
 DEPLOY = Path(__file__).resolve().parents[1] / "deploy"
@@ -94,11 +93,10 @@ def _broken_copies(path: Path) -> list[tuple[str, str, str]]:
 @pytest.mark.parametrize("path", TOMLS, ids=lambda p: p.name)
 def test_broken_copy_is_refused(path: Path, tmp_path: Path) -> None:
     loader = load_server_config if is_server_file(path) else load_client_config
-    error = ServerConfigError if is_server_file(path) else ClientConfigError
     for what, text, key in _broken_copies(path):
         broken = tmp_path / f"broken-{what.replace(' ', '-')}-{path.name}"
         broken.write_text(text)
-        with pytest.raises(error) as info:
+        with pytest.raises(ConfigError) as info:
             loader(broken)
         message = str(info.value)
         assert str(broken) in message, (what, message)
@@ -185,6 +183,6 @@ def test_bad_slice_normal_and_tracker_table_are_refused(tmp_path: Path) -> None:
                        'low_m = 0.9\n', "slice_depth")):
         path = tmp_path / "bad.toml"
         path.write_text(text)
-        with pytest.raises(ServerConfigError) as info:
+        with pytest.raises(ConfigError) as info:
             load_server_config(path)
         assert str(path) in str(info.value) and key in str(info.value), str(info.value)

@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     """Build the viewer settings from config and options, then run the chosen back end."""
     from client.app import ViewerSettings, run_headless
     from client.config import ClientConfig, load_config
-    from client.errors import ClientError
+    from client.errors import ClientError, ConfigError
 
     try:
         cfg = load_config(args.config) if args.config else ClientConfig()
@@ -92,6 +92,6 @@ def run(args: argparse.Namespace) -> int:
         return run_window(settings, fullscreen=fullscreen, monitor=monitor,
                           frames=args.frames, screenshot=args.screenshot,
                           timeout_s=args.timeout)
-    except ClientError as exc:
+    except (ClientError, ConfigError) as exc:
         print(f"hypercave view: {exc}", file=sys.stderr)
         return 2

@@ -39,19 +39,19 @@ def write(tmp_path, text: str) -> Path:
 
 
 @pytest.mark.parametrize("text, needle", [
-    ("[client]\nstereo = 'holo'\n", "client.stereo: expected one of mono"),
-    ("[client]\nsize = [640]\n", "client.size: expected a list of 2 integers"),
-    ("[client]\neye_separation = 'wide'\n", "client.eye_separation: expected a number"),
-    ("[client]\nserver = 'http://x'\n", "client.server: expected a ws://HOST:PORT"),
-    ("[client]\ncolour = 1\n", "client.colour: unknown key"),
-    ("[render]\nfloor_grid = 1\n", "render.floor_grid: expected true or false"),
-    ("[render]\nnear = 1.0\nfar = 0.5\n", "render.far: expected a value above render.near"),
+    ("[client]\nstereo = 'holo'\n", "[client] stereo: expected one of mono"),
+    ("[client]\nsize = [640]\n", "[client] size: expected a list of 2 integers"),
+    ("[client]\neye_separation = 'wide'\n", "[client] eye_separation: expected a number"),
+    ("[client]\nserver = 'http://x'\n", "[client] server: expected a ws://HOST:PORT"),
+    ("[client]\ncolour = 1\n", "[client] colour: unknown key"),
+    ("[render]\nfloor_grid = 1\n", "[render] floor_grid: expected true or false"),
+    ("[render]\nnear = 1.0\nfar = 0.5\n", "[render] far: expected a value above [render] near"),
     ("[walls.front]\nlower_left = [0, 0, 0]\nlower_right = [1, 0, 0]\n",
-     "walls.front.upper_left: missing"),
+     "[walls.front] upper_left: missing"),
     ("[walls.front]\nlower_left = [0,0,0]\nlower_right = [1,0,0]\nupper_left = [1,1,0]\n",
-     "walls.front: wall 'front': the lower and left edges must be perpendicular"),
+     "[walls.front]: wall 'front': the lower and left edges must be perpendicular"),
     ("[walls.front]\nlower_left = [0,0,0]\nlower_right = [1,0,0]\nupper_left = [0,1,0]\n"
-     "monitr = 1\n", "walls.front.monitr: unknown key"),
+     "monitr = 1\n", "[walls.front] monitr: unknown key"),
     ("[client\n", "not valid TOML"),
 ])
 def test_errors_name_file_key_and_expectation(tmp_path, text, needle):

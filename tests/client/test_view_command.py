@@ -56,7 +56,7 @@ def test_bad_configuration_exits_2_with_the_reason(tmp_path, capsys):
     bad.write_text("[walls.front]\nlower_left = [0, 0]\n")
     assert main(["view", "--config", str(bad), "--headless", "--frames", "1"]) == 2
     err = capsys.readouterr().err
-    assert str(bad) in err and "walls.front.lower_left" in err and "3 numbers" in err
+    assert str(bad) in err and "[walls.front] lower_left" in err and "3 numbers" in err
 
 
 def test_headless_without_server_times_out_showing_waiting(tmp_path, capsys):
