@@ -369,7 +369,7 @@ WALL_KEYS = (
     Key("lower_right", Vector(3), doc="its lower-right corner", unit="m"),
     Key("upper_left", Vector(3), doc="its upper-left corner", unit="m"),
     Key("size", Vector(2, lo=16, integer=True), None, "its pixels, width and height",
-        unit="px", shown="[client] size"),
+        unit="px", shown="[client] size, else [1280, 720]"),
     Key("monitor", Number(0, 64, integer=True), None, "the viewer's monitor for this wall",
         shown="[client] monitor"),
     Key("fullscreen", Flag(), None, "the viewer's window fills the monitor",

@@ -3,7 +3,9 @@
 A file may have `[server]`, `[scene]` and `[mapping]` tables and one `[walls.NAME]` table per
 screen; `hypercave view`'s files (deploy/desk.toml, deploy/cave-4wall.toml) are accepted as they
 are, so one file can describe an installation for both ends (`[client]` gives the walls' default
-pixel size, `[render]` is the client's and ignored here).
+pixel size, `[render]` is the client's and ignored here). Each key is declared once, on the
+field it fills (`protocol.config.setting`), and read from that declaration; the table of every
+key is docs/configuration.md, written from the same declarations.
 
     [server]
     listen = "127.0.0.1:8765"

@@ -186,3 +186,22 @@ def test_bad_slice_normal_and_tracker_table_are_refused(tmp_path: Path) -> None:
         with pytest.raises(ConfigError) as info:
             load_server_config(path)
         assert str(path) in str(info.value) and key in str(info.value), str(info.value)
+
+
+def test_both_ends_read_the_walls_table_alike(tmp_path: Path) -> None:
+    # one declaration of [walls.NAME]: the server and the viewer refuse a mistake in one words
+    for text, message in (
+        ("[walls.front]\nlower_left = [0, 0]\n",
+         "[walls.front] lower_left: expected a list of 3 numbers, got [0, 0]"),
+        ("[walls.front]\nlower_left = [0, 0, 0]\nlower_right = [1, 0, 0]\n",
+         "[walls.front] upper_left: missing; expected a list of 3 numbers"),
+        ("walls = 3\n", "[walls]: expected a table, got 3"),
+        ("[walls.front]\nlower_left = [0, 0, 0]\nlower_right = [1, 0, 0]\n"
+         "upper_left = [0, 1, 0]\nsterio = 'mono'\n", "[walls.front] sterio: unknown key"),
+    ):
+        path = tmp_path / "walls.toml"
+        path.write_text(text)
+        for loader in (load_server_config, load_client_config):
+            with pytest.raises(ConfigError) as info:
+                loader(path)
+            assert str(info.value).startswith(f"{path} {message}"), str(info.value)
