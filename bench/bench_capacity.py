@@ -159,7 +159,7 @@ def run_lod(quick: bool) -> None:
     """Table: every smooth object at the scene's default cell cap, as the server runs it."""
     from bench.results import write_results
     from server.fourd.shapes import registry
-    from server.scene import SceneConfig
+    from server.scene_config import SceneConfig
 
     cap = SceneConfig().max_cells
     frames = 24 if quick else 120

@@ -14,8 +14,9 @@ from bench.bench_client import SIZE, time_interleaved
 from bench.results import write_results
 from bench.timing import best_of
 from server.fourd.view import View4
-from server.parts import Geometry, unique_faces
-from server.scene import FACING, Scene, SceneConfig
+from server.parts import FACING, Geometry, unique_faces
+from server.scene import Scene
+from server.scene_config import SceneConfig
 
 OBJECTS = (("superquadric", {"g": 3.0}), ("flat-torus", {}), ("knotted-sphere", {}))
 VIEW = View4(frame=np.linalg.qr(np.random.default_rng(3).normal(size=(4, 4)))[0],

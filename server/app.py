@@ -108,7 +108,7 @@ class StatusFigures:
     resolution: int
     error_px: float
     lod_bound: str = ""  # why the level is what it is: error, cells, budget, fixed
-    light: str = "diffuse"  # the light mode shown (server.scene.LIGHT_MODES)
+    light: str = "diffuse"  # the light mode shown (protocol.display.LIGHTING_MODES)
     building: bool = False  # a finer or coarser mesh is being built
     refused: int = 0  # control messages refused: no token, over the rate, an object refused
     controls_limited: int = 0  # control messages dropped over a client's rate

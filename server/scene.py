@@ -36,28 +36,9 @@ from server.fourd.shapes.base import Shape
 from server.fourd.view import View4
 from server.lod import QUICK_CELLS, LevelPolicy, Order
 from server.mapping.output import MappingOutput
-from server.parts import (
-    FACING,
-    PRESENTATION_TURN,
-    SHADOW_CLOUD_ALPHA,
-    SHADOW_FILM_ALPHA,
-    Geometry,
-    Level,
-    build_level,
-    for_mode,
-)
+from server.parts import Geometry, Level, build_level, for_mode
 from server.revisions import Revisions
-from server.scene_config import SCREEN_LIGHT, SceneConfig, SceneError
-
-__all__ = ["FACING", "LIGHT_MODES", "PRESENTATION_TURN", "QUICK_CELLS", "SCREEN_LIGHT",
-           "SHADOW_CLOUD_ALPHA", "SHADOW_FILM_ALPHA", "Scene", "SceneConfig", "SceneError",
-           "SceneStats", "SceneUpdate"]
-
-#: The light modes, as Hanson & Heng define them (the `L` key cycles them): none; diffuse 4D
-#: light (Eq. 3); diffuse + specular (Eq. 3 + 6); diffuse with the object's 4D shadow (Eq. 2)
-#: on a shadow hyperplane; and the comparison: two-sided 3D light on the projected surface,
-#: computed by the screens.
-LIGHT_MODES = LIGHTING_MODES
+from server.scene_config import SceneConfig, SceneError
 
 
 @dataclass
@@ -248,11 +229,12 @@ class Scene:
 
     @staticmethod
     def light_mode(lighting: str) -> str:
-        """One of LIGHT_MODES for the mapping's lighting value (older names too)."""
+        """One of the protocol's LIGHTING_MODES for the mapping's lighting value (older names
+        too)."""
         value = (lighting or "").lower()
         if value in ("off", "none", "flat"):
             return "off"
-        if value in LIGHT_MODES:
+        if value in LIGHTING_MODES:
             return value
         return "diffuse"  # "4d", "on", ...
 

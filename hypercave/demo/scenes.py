@@ -36,7 +36,7 @@ class TourScene:
     params: dict[str, Any] = field(default_factory=dict)
     slice_normal: tuple[float, float, float, float] | None = None
     slice_depth: tuple[float, float, float] | None = None  # (at_low, neutral, at_high)
-    lighting: str = "specular"  # a light mode of server.scene.LIGHT_MODES
+    lighting: str = "specular"  # a light mode of protocol.display.LIGHTING_MODES
     cue: str = "4D light, diffuse + specular"  # what the picture shows, after its figure
     tile_at_s: float = 1.0  # the moment of the walk the contact sheet shows
     steps: tuple[dict[str, Any], ...] = ()  # a parameter sweep: one server per step

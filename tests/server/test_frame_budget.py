@@ -8,7 +8,8 @@ import pytest
 
 from server.fourd.view import View4
 from server.lod import FrameBudget
-from server.scene import Scene, SceneConfig
+from server.scene import Scene
+from server.scene_config import SceneConfig
 from tests.display_probe import DisplayProbe
 from tests.server.test_scene import output
 from tests.tracked_server import tracked_server

@@ -12,7 +12,9 @@ from server.fourd.normals import lit_part
 from server.fourd.shapes import registry
 from server.fourd.view import View4
 from server.fourd.wbuffer import wbuffer_render
-from server.scene import FACING, Scene, SceneConfig
+from server.parts import FACING
+from server.scene import Scene
+from server.scene_config import SceneConfig
 from tests.server.test_scene import output, random_frame
 
 VOXELS = 48

@@ -15,8 +15,11 @@ from server.fourd.shapes import registry
 from server.fourd.slicing import slice_mesh
 from server.fourd.transforms import rotation
 from server.fourd.view import View4
+from server.lod import QUICK_CELLS
 from server.mapping.output import MappingOutput
-from server.scene import PRESENTATION_TURN, QUICK_CELLS, Scene, SceneConfig, SceneError
+from server.parts import PRESENTATION_TURN
+from server.scene import Scene
+from server.scene_config import SceneConfig, SceneError
 
 
 def random_frame(seed: int) -> np.ndarray:
@@ -549,7 +552,7 @@ def test_an_object_that_cannot_be_built_is_reported_once_and_the_last_one_stays(
 
 
 def test_a_thickened_surface_casts_its_bare_surfaces_shadow_as_one_film():
-    from server.scene import SHADOW_CLOUD_ALPHA, SHADOW_FILM_ALPHA
+    from server.parts import SHADOW_CLOUD_ALPHA, SHADOW_FILM_ALPHA
 
     scene = Scene(SceneConfig(object_name="steiner", resolution=12))
     view = View4(frame=random_frame(3), eye_distance=5.0)
