@@ -49,6 +49,8 @@ log = logging.getLogger(__name__)
 
 ERC_ADDRESS = 1
 FIRST_SENSOR_ADDRESS = 2
+#: When the motion script's t = 0 is: the simulator's start, or each start of the stream.
+SCRIPT_CLOCKS = ("start", "stream")
 _REQUESTS = {Msg.WAKE_UP, Msg.SHUT_DOWN, Msg.GET_STATUS, Msg.SEND_SETUP, Msg.SINGLE_SHOT,
              Msg.RUN_CONTINUOUS, Msg.STOP_DATA, Msg.SEND_DATA, Msg.SYNC_SEQUENCE}
 
@@ -73,7 +75,10 @@ class SimulatedChassis:
                  wireless: bool = False, answer_shutdown: bool = SIMULATOR_ANSWERS_SHUTDOWN,
                  spin_s: float = 0.0015, record_sends: bool = False,
                  transmitter_on: bool = True, illegal_wake_when_awake: bool = False,
-                 floor: Floor | None = None) -> None:
+                 floor: Floor | None = None, script_clock: str = "start") -> None:
+        if script_clock not in SCRIPT_CLOCKS:
+            raise ValueError(f"script_clock must be one of {', '.join(SCRIPT_CLOCKS)}, "
+                             f"got {script_clock!r}")
         self.script = make_script(script, sensors=sensors, seed=seed, floor=floor) \
             if isinstance(script, str) else script
         self.sensors = self.script.sensors
@@ -90,6 +95,9 @@ class SimulatedChassis:
         self.illegal_wake_when_awake = illegal_wake_when_awake
         self.awake = False
         self.data_sequence = 0
+        # "stream": every client that starts the stream meets the visitor at the script's
+        # start, as a server of its own in-process simulated tracker would
+        self.script_clock = script_clock
         self.started = time.monotonic()
         self.send_log: collections.deque[tuple[int, float, float]] = collections.deque(
             maxlen=1_000_000 if record_sends else 0)
@@ -114,7 +122,8 @@ class SimulatedChassis:
 
     @property
     def uptime(self) -> float:
-        """Seconds since the chassis was made (the motion script's clock)."""
+        """Seconds since the chassis was made, or since the stream last started with
+        script_clock "stream" (the clock of the motion script and the faults)."""
         return time.monotonic() - self.started
 
     @property
@@ -321,6 +330,8 @@ class _Session:
             self.send_data(seq, c.uptime)
         elif typ == Msg.RUN_CONTINUOUS:
             await self.stop_stream()
+            if c.script_clock == "stream":
+                c.started = time.monotonic()
             self.send(Msg.RSP_RUN_CONTINUOUS, seq, error=err)
             c.data_sequence = (seq + 1) & 0xFFFF
             self.stream_task = asyncio.create_task(self.stream())

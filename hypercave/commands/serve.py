@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from hypercave.commands._announce import add_announce_argument, announce
+
 HELP = "the tracking and geometry server (tracker -> 4D view -> geometry -> screens)"
 ORDER = 50
 
@@ -21,6 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="object to show: tesseract, 3-sphere, superquadric or file:PATH")
     parser.add_argument("--mode", choices=("projection", "slice"), default=None,
                         help="projection (default) or slice")
+    parser.add_argument("--light", default=None, metavar="MODE",
+                        help="the light it starts with: off, diffuse (default), specular, "
+                        "shadows or 3d (the L key and control messages change it)")
     parser.add_argument("--config", metavar="FILE",
                         help="server configuration (TOML; hypercave view's files work too)")
     parser.add_argument("--sync", action="store_true", default=None,
@@ -45,11 +50,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-json", action="store_true",
                         help="one JSON line of figures per second on stdout instead of the "
                         "status line")
+    add_announce_argument(parser)
 
 
 def build_config(args: argparse.Namespace):  # noqa: ANN201 - ServerConfig, imported lazily
     """The ServerConfig from the file (if any) and the options, options winning."""
-    from server.config import ServerConfig, load_config, parse_listen
+    from server.config import ConfigError, ServerConfig, load_config, parse_listen
 
     cfg = load_config(args.config) if args.config else ServerConfig()
     if args.tracker is not None:
@@ -61,6 +67,12 @@ def build_config(args: argparse.Namespace):  # noqa: ANN201 - ServerConfig, impo
         cfg.object_name = args.scene
     if args.mode is not None:
         cfg.mode = args.mode
+    if args.light is not None:
+        from server.scene import LIGHT_MODES
+
+        if args.light not in LIGHT_MODES:
+            raise ConfigError(f"--light {args.light!r}: use one of {', '.join(LIGHT_MODES)}")
+        cfg.mapping["lighting"] = args.light
     if args.sync:
         cfg.sync = True
     if args.control_token is not None:
@@ -101,7 +113,38 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--scene {cfg.object_name!r} unknown; known: "
                               f"{', '.join(registry.names())}, file:PATH")
         out = sys.stdout if cfg.log_json else sys.stderr
+        if args.announce:
+            return serve_announced(cfg, status_out=out)
         return run_server(cfg, status_out=out)
     except (ConfigError, BroadcastError, GeometryError, ValueError) as exc:
         print(f"hypercave serve: {exc}", file=sys.stderr)
         return 2
+
+
+def serve_announced(cfg, status_out) -> int:  # noqa: ANN001 - ServerConfig, a text stream
+    """Serve until SIGTERM, SIGINT or SIGHUP, announcing "listening" (with the URL) once the
+    screens can connect and "stopped" (frames published, tracker samples, seconds) at the end."""
+    import asyncio
+    import signal
+    import time
+
+    from server.app import ServerApp
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        stop = asyncio.Event()
+        for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+            loop.add_signal_handler(sig, stop.set)
+        started = time.monotonic()
+        app = ServerApp(cfg, status_out=status_out)
+        await app.start()
+        announce("listening", url=app.url)
+        try:
+            await stop.wait()
+        finally:
+            await app.stop()
+        announce("stopped", frames=app.counters.frames, samples=app.counters.samples,
+                 seconds=time.monotonic() - started)
+
+    asyncio.run(main())
+    return 0

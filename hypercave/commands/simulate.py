@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from hypercave.commands._announce import add_announce_argument, announce
 from hypercave.commands._transmitter import transmitter_transform
 
 HELP = "a simulated MotionStar chassis on TCP (scripted motion, noise, faults on demand)"
@@ -41,6 +42,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--transmitter", metavar="X,Y,Z",
                         help="transmitter position in the room, metres (default 0,1.5,-1); "
                              "give `track` the same")
+    parser.add_argument("--script-clock", choices=("start", "stream"), default="start",
+                        help="when the script's t = 0 is: the simulator's start (default), or "
+                             "each time a client starts the stream (every server meets the "
+                             "visitor at the start of the walk)")
+    add_announce_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -67,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     chassis = SimulatedChassis(script, rate_hz=args.rate, seed=args.seed, faults=faults,
                                transform=transform,
                                answer_shutdown=not args.no_shutdown_reply,
-                               wireless=args.wireless)
+                               wireless=args.wireless, script_clock=args.script_clock)
 
     async def serve() -> int:
         try:
@@ -81,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
               f"addresses 2..{chassis.sensors + 1}, script {args.script}, {chassis.rate_hz:g} Hz"
               f"; connect with: hypercave track --connect {args.host}:{port}", flush=True)
         print(f"room: {staging.why}", flush=True)
+        if args.announce:
+            announce("listening", host=args.host, port=port)
         loop = asyncio.get_running_loop()
         end = None if args.duration is None else loop.time() + args.duration
         tty = sys.stderr.isatty()

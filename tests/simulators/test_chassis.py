@@ -174,3 +174,28 @@ async def test_client_sequence_gaps_are_reported_in_error_code(chassis):
     d.seq -= 1  # the same number again
     assert (await d.ask(Msg.GET_STATUS)).header.error_code == 4
     await d.close()
+
+
+@pytest.mark.parametrize("clock", ["start", "stream"])
+async def test_script_clock_starts_with_the_simulator_or_with_each_stream(clock):
+    # "stream": every client that starts the stream meets the visitor at the script's start
+    # (the demo's servers, one per stop); "start": one clock since the simulator started.
+    c = SimulatedChassis("still", rate_hz=80, script_clock=clock)
+    await c.start()
+    try:
+        for _ in range(2):  # a second client (a new server) as well as the first
+            await asyncio.sleep(0.3)
+            d = await RawDriver.connect(c.port)
+            await d.ask(Msg.WAKE_UP)
+            await d.ask(Msg.RUN_CONTINUOUS, expect=Msg.RSP_RUN_CONTINUOUS)
+            await d.packet()
+            if clock == "stream":
+                assert c.uptime < 0.25
+            else:
+                assert c.uptime >= 0.3
+            await d.ask(Msg.SHUT_DOWN)
+            await d.close()
+    finally:
+        await c.close()
+    with pytest.raises(ValueError, match="script_clock"):
+        SimulatedChassis("still", script_clock="later")
