@@ -1,9 +1,11 @@
 """`hypercave demo`: the simulated walk, the server and a viewer touring both papers' scenes.
 
-Where there is a display (DISPLAY set and glfw opens a window) the tour runs in a window;
-elsewhere (or with --headless) offscreen through EGL, writing a labelled contact sheet and an
-animated GIF of the walk to --out. --tracker-only runs the simulated chassis and the tracker
-client alone, with a live status line.
+The chassis, each scene's server and the viewer run as processes of their own, as on an
+installation (`hypercave.demo.tour`, `hypercave.demo.processes`); Ctrl-C, the window closing
+or any of them dying stops them all. Where there is a display (DISPLAY set and glfw opens a
+window) the tour runs in a window; elsewhere (or with --headless) offscreen through EGL,
+writing a labelled contact sheet and an animated GIF of the walk to --out. --tracker-only
+runs the simulated chassis and the tracker client alone, with a live status line.
 """
 
 from __future__ import annotations
@@ -153,6 +155,10 @@ def run(args: argparse.Namespace) -> int:
     except DemoError as exc:
         print(f"hypercave demo: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("hypercave demo: interrupted; the chassis, the servers and the viewer were "
+              "stopped", file=sys.stderr)
+        return 130
     for line in result.summary_lines():
         print(line)
     blank = [s.stop.label for s in result.stops if s.tile is None]

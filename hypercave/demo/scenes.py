@@ -1,14 +1,16 @@
 """The demo's tour: the scenes of both papers, each a server configuration, and its timing.
 
-Every scene is a `ServerConfig` (object, mode, parameters, the slice normal, the slice-depth
-range the hands sweep), served by its own short-lived server on the simulated `walk` script,
-so every scene starts at the home point of the walk (the identity view) and the hands, the
-head and the 4D light do the rest. The superquadric's exponent g cannot change while a server
-runs, so its scene is a sweep of steps, one server per g.
+Every scene is a server file (object, mode, parameters, the slice normal, the slice-depth
+range the hands sweep) and a light mode, served by its own short-lived server process on the
+simulated chassis' `walk` script, which starts over for every server, so every scene starts at
+the home point of the walk (the identity view) and the hands, the head and the 4D light do
+the rest. The superquadric's exponent g cannot change while a server runs, so its scene is a
+sweep of steps, one server per g.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -97,32 +99,63 @@ def select(keys: list[str] | None) -> list[TourScene]:
     return [by_key[k] for k in keys]
 
 
-def server_config(scene: TourScene, params: dict[str, Any], *, listen: str = "127.0.0.1:0",
-                  size: tuple[int, int] = (1280, 720), rate_hz: float = 80.0,
-                  script: str = "walk") -> Any:
-    """The ServerConfig of one step of a scene, on the simulated walk and the demo wall."""
-    from server.config import ServerConfig
-    from server.mapping.hands import DistanceMap
-
-    mapping: dict[str, Any] = {
-        # The walk presses the mode button every 8 s: the tour chooses the mode per scene.
-        "mode_button_mask": 0,
-        "lighting": scene.lighting,
-    }
+def server_tables(scene: TourScene, params: dict[str, Any], *, tracker: str,
+                  listen: str = "127.0.0.1:0", size: tuple[int, int] = (1280, 720),
+                  rate_hz: float = 80.0, scene_keys: dict[str, Any] | None = None
+                  ) -> dict[str, Any]:
+    """The server file (as TOML tables) of one step of a scene, on the demo wall with the
+    tracker at `tracker` (the simulated chassis); `scene_keys` overrides [scene] keys (a
+    bench forces a level of detail with `resolution`). The light mode is no file key: it is
+    `serve --light` (`scene.lighting`)."""
+    mapping: dict[str, Any] = {"mode_button_mask": 0}  # the tour chooses the mode per scene
     if scene.slice_depth is not None:
         low, neutral, high = scene.slice_depth
-        mapping["slice_depth"] = DistanceMap(at_low=low, neutral=neutral, at_high=high)
-    return ServerConfig(
-        listen=listen, tracker=f"sim:{script}", rate_hz=rate_hz,
-        object_name=scene.object_name, mode=scene.mode, params=dict(params),
-        slice_normal=scene.slice_normal,
-        walls={"demo": {**DEMO_WALL, "size": [int(size[0]), int(size[1])]}},
-        mapping=mapping, status_interval_s=0.5,
-        # the tour draws on the CPU in this same process (llvmpipe, no GPU assumed): meshes of
-        # the server's default cap (400k cells) halve its frame rate and slow the tracker
-        # thread to ~67 Hz (measured), 120k keeps it at 80 Hz
-        max_cells=DEMO_MAX_CELLS,
-    )
+        mapping["slice_depth"] = {"at_low": low, "neutral": neutral, "at_high": high}
+    table: dict[str, Any] = {
+        "object": scene.object_name, "mode": scene.mode,
+        # the demo's viewer draws on the CPU (llvmpipe, no GPU assumed) on the cores the server
+        # uses: the server's default cap is more than it draws at the tracker rate
+        "max_cells": DEMO_MAX_CELLS,
+    }
+    if params:
+        table["params"] = dict(params)
+    if scene.slice_normal is not None:
+        table["slice_normal"] = list(scene.slice_normal)
+    table.update(scene_keys or {})
+    return {
+        "server": {"listen": listen, "tracker": tracker, "rate_hz": float(rate_hz),
+                   "status_interval_s": 0.5},
+        "scene": table,
+        "mapping": mapping,
+        "walls": {"demo": {**DEMO_WALL, "size": [int(size[0]), int(size[1])]}},
+    }
+
+
+def toml_text(tables: dict[str, Any]) -> str:
+    """Nested tables of strings, numbers, booleans and lists of them as TOML text."""
+    return "\n".join(_toml_lines(tables, "")) + "\n"
+
+
+def _toml_lines(tables: dict[str, Any], prefix: str) -> list[str]:
+    values = [f"{k} = {_toml_value(v)}" for k, v in tables.items() if not isinstance(v, dict)]
+    out = [f"[{prefix}]", *values] if prefix and (values or len(values) == len(tables)) \
+        else values
+    for key, value in tables.items():
+        if isinstance(value, dict):
+            out += _toml_lines(value, f"{prefix}.{key}" if prefix else key)
+    return out
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)  # a JSON string is a TOML basic string
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"no TOML form for {value!r}")
 
 
 @dataclass(frozen=True)

@@ -1,12 +1,17 @@
-"""Running the tour through the real pipeline: simulated walk -> server -> websocket -> viewer.
+"""Running the tour through the real pipeline, each part in a process of its own, as an
+installation runs it: the simulated chassis (`hypercave simulate`, TCP), one server per stop
+(`hypercave serve`, the tracker client, mapping, the 4D scene, the websocket), and the viewer
+(`hypercave.demo.screen`, a real client `Viewer` over a loopback websocket).
 
-Each stop of the plan (`hypercave.demo.scenes.plan`) is served by its own `ServerThread` (the
-server on its own event loop: the in-process simulated tracker on the `walk` script, mapping,
-the 4D scene, the broadcaster) and drawn by a real client `Viewer` that connects to it over a
-loopback websocket. Headless, the viewer renders into an EGL offscreen framebuffer and the tour
-keeps a picture per scene (the contact sheet) and frames for an animated GIF; in a window, the
-client's own glfw back end draws and the servers take turns on one port (the viewer reconnects
-by itself, as it does when a real server restarts).
+The chassis runs the whole tour on the `walk` script, which starts over each time a server
+starts its stream, so every stop begins at the walk's home point. Each stop of the plan
+(`hypercave.demo.scenes.plan`) is a server process of its own, configured by a TOML file the
+tour writes (a stop's object parameters, as the superquadric's g, are fixed while a server
+runs); the next stop's server starts as the previous one stops. Headless, the viewer draws
+offscreen (EGL) and keeps a picture per stop (the contact sheet) and frames for an animated
+GIF; in a window, the client's own glfw back end draws and the servers take turns on one port
+(the viewer reconnects by itself, as it does when a real server restarts). A child that dies
+ends the tour (`processes.ChildDied`): the others are stopped, none is left behind.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ from __future__ import annotations
 import json
 import math
 import sys
-import threading
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,27 +27,33 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from hypercave.demo.pictures import animated_gif, contact_sheet, coverage, label
-from hypercave.demo.scenes import DEMO_WALL, Stop, TourScene, plan, server_config
+from hypercave.demo.pictures import contact_sheet, label
+from hypercave.demo.processes import (
+    Child,
+    ChildDied,
+    DemoError,
+    Processes,
+    command_argv,
+    interrupted_by_signals,
+)
+from hypercave.demo.scenes import (
+    DEMO_WALL,
+    Stop,
+    TourScene,
+    plan,
+    server_tables,
+    toml_text,
+)
 
-#: The first picture of a stop must come within this (shape builds are well under it).
-FIRST_FRAME_TIMEOUT_S = 30.0
+__all__ = ["DemoError", "TourResult", "run_headless_tour", "run_window_tour"]
 
-
-#: How long a scene's title shows on the window as the scene starts (s).
-CAPTION_S = 4.0
-
-
-class DemoError(RuntimeError):
-    """The demo could not run (no EGL, a server that does not answer); says what to do."""
-
-
-def demo_wall() -> Any:
-    """The client Wall of the demo's virtual screen."""
-    from client.offaxis import Wall
-
-    return Wall("demo", DEMO_WALL["lower_left"], DEMO_WALL["lower_right"],
-                DEMO_WALL["upper_left"])
+#: A server must listen within this (its shapes are built after it listens).
+LISTEN_TIMEOUT_S = 60.0
+#: A stop's first picture must come within this (the screen gives up after 30 s itself).
+FIRST_FRAME_TIMEOUT_S = 40.0
+#: The viewer must have its GL context (or window) within this.
+READY_TIMEOUT_S = 30.0
+TRACKER_RATE_HZ = 80.0
 
 
 @dataclass
@@ -56,8 +67,27 @@ class StopResult:
     presented: int = 0
     server_frames: int = 0
     samples: int = 0
-    seconds: float = 0.0
+    seconds: float = 0.0  # the server's lifetime (tracker rate: samples / seconds)
     skipped_draws: int = 0
+    latencies_ms: list[float] = field(default_factory=list)  # sensor -> pixels, per frame
+    shown_s: float = 0.0  # from the stop's first picture to its end
+    resolution: int | None = None  # the server's level of detail at the end of the stop
+    error_px: float | None = None  # and its on-screen error
+    triangles: int = 0  # what the viewer held when it kept the tile
+    server_pid: int = 0
+
+    @property
+    def frames_per_s(self) -> float:
+        """Frames presented per second while the stop showed."""
+        return self.presented / self.shown_s if self.shown_s > 0 else 0.0
+
+    def latency(self, q: float) -> float:
+        """A percentile of this stop's sensor-to-pixels latency in ms (nan when none)."""
+        return _percentile(self.latencies_ms, q)
+
+
+def _percentile(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q)) if values else math.nan
 
 
 @dataclass
@@ -69,7 +99,12 @@ class TourResult:
     gif: Path | None
     stops: list[StopResult]
     elapsed_s: float
-    latencies_ms: list[float]
+    processes: dict[str, Any] = field(default_factory=dict)  # who ran, by pid
+
+    @property
+    def latencies_ms(self) -> list[float]:
+        """Every presented frame's sensor-to-pixels latency, all stops together."""
+        return [v for s in self.stops for v in s.latencies_ms]
 
     @property
     def presented(self) -> int:
@@ -89,7 +124,7 @@ class TourResult:
 
     def latency(self, q: float) -> float:
         """A percentile of the sensor-to-pixels latency in ms (nan when none)."""
-        return float(np.percentile(self.latencies_ms, q)) if self.latencies_ms else math.nan
+        return _percentile(self.latencies_ms, q)
 
     def summary_lines(self) -> list[str]:
         """The closing summary, for the terminal."""
@@ -118,12 +153,17 @@ class TourResult:
             "latency_p50_ms": self.latency(50), "latency_p99_ms": self.latency(99),
             "sheet": str(self.sheet) if self.sheet else None,
             "gif": str(self.gif) if self.gif else None,
+            "processes": self.processes,
             "stops": [{"scene": s.stop.scene.key, "label": s.stop.label,
                        "params": s.stop.params, "presented": s.presented,
                        "server_frames": s.server_frames, "tile_coverage": s.tile_coverage,
                        "min_coverage": min(s.coverages, default=0.0),
                        "max_coverage": max(s.coverages, default=0.0),
-                       "skipped_draws": s.skipped_draws} for s in self.stops],
+                       "skipped_draws": s.skipped_draws, "frames_per_s": s.frames_per_s,
+                       "latency_p50_ms": s.latency(50), "latency_p99_ms": s.latency(99),
+                       "resolution": s.resolution, "error_px": s.error_px,
+                       "triangles": s.triangles, "server_pid": s.server_pid}
+                      for s in self.stops],
         }
 
 
@@ -168,104 +208,6 @@ class Progress:
             self.out.flush()
 
 
-def _wait_first_frame(viewer: Any, off: Any, ctx: Any, server: Any) -> None:
-    start = time.monotonic()
-    while viewer.presented == 0 or not viewer.scene.objects:
-        if time.monotonic() - start > FIRST_FRAME_TIMEOUT_S:
-            problem = viewer.connection.last_problem or "no frames"
-            raise DemoError(f"no picture from the server at {server.url} within "
-                            f"{FIRST_FRAME_TIMEOUT_S:.0f} s ({problem})")
-        if viewer.update() and viewer.has_pending_frame:
-            _draw(viewer, off, ctx)
-        else:
-            time.sleep(0.002)
-
-
-def _draw(viewer: Any, off: Any, ctx: Any) -> tuple[bool, bool]:
-    """Draw and present one frame; (drawn, was a new server frame)."""
-    import moderngl
-
-    pending = viewer.has_pending_frame
-    try:
-        viewer.draw(off.fbo, off.size)
-    except moderngl.Error:
-        # The client cannot upload an empty mesh (a section that misses the object): skip it;
-        # the next frame brings a new mesh that replaces it.
-        return False, False
-    ctx.finish()
-    viewer.frame_presented()
-    return True, pending
-
-
-def run_stop(stop: Stop, ctx: Any, off: Any, *, index: int, progress: Progress,
-             gif_frames: list, gif_fps: float, gif_size: tuple[int, int],
-             latencies: list[float], max_fps: float = 30.0) -> StopResult:
-    """Serve one stop, draw it through a real viewer, keep its pictures."""
-    from PIL import Image
-
-    from client.app import Viewer, ViewerSettings
-    from server.app import ServerThread
-
-    result = StopResult(stop)
-    config = server_config(stop.scene, stop.params, size=off.size)
-    progress.stop_started(index, stop)
-    t_server = time.monotonic()
-    server = ServerThread(config).start()
-    viewer = None
-    try:
-        settings = ViewerSettings(server=server.url, wall=demo_wall(), size=off.size,
-                                  name=f"demo-{stop.scene.key}")
-        viewer = Viewer(ctx, settings).start()
-        _wait_first_frame(viewer, off, ctx, server)
-        start = time.monotonic()
-        last_draw = last_grab = -math.inf
-        best_dt = math.inf
-        # Every stop gets at least a few pictures, however short the tour.
-        while True:
-            now = time.monotonic()
-            t = now - start
-            if t >= stop.seconds and len(result.coverages) >= 2:
-                break
-            progress.update(index, stop, t)
-            if viewer.update() or now - last_draw > 0.1:
-                if now - last_draw < 1.0 / max_fps:
-                    time.sleep(max(0.0, 1.0 / max_fps - (now - last_draw)))
-                drawn, fresh = _draw(viewer, off, ctx)
-                last_draw = time.monotonic()
-                if not drawn:
-                    result.skipped_draws += 1
-                    continue
-                if fresh:
-                    latency = (time.time() - viewer.scene.sensor_time) * 1e3
-                    if 0 <= latency < 1e5:
-                        latencies.append(latency)
-                if last_draw - last_grab >= 1.0 / gif_fps:
-                    last_grab = last_draw
-                    pixels = off.read()
-                    result.coverages.append(coverage(pixels))
-                    picture = Image.fromarray(pixels)
-                    gif_frames.append(label(picture.resize(gif_size, Image.Resampling.LANCZOS),
-                                            stop.label, f"walk t = {t:4.1f} s"))
-                    dt = abs(t - stop.scene.tile_at_s)
-                    if dt < best_dt and result.coverages[-1] > 0.0:
-                        best_dt = dt
-                        result.tile, result.tile_coverage = picture, result.coverages[-1]
-            else:
-                time.sleep(0.001)
-        result.presented = viewer.presented
-    finally:
-        if viewer is not None:
-            viewer.close()
-        app = server.app
-        if app is not None:
-            result.server_frames = app.counters.frames
-            result.samples = app.counters.samples
-        server.stop()
-        result.seconds = time.monotonic() - t_server
-        progress.stop_done(stop)
-    return result
-
-
 def _tile_for_scene(results: list[StopResult], size: tuple[int, int]) -> tuple[Any, float]:
     """One contact-sheet tile per scene: its picture, or a 2 x 2 strip of a sweep's steps."""
     from PIL import Image
@@ -289,43 +231,159 @@ def _tile_for_scene(results: list[StopResult], size: tuple[int, int]) -> tuple[A
             float(np.mean([r.tile_coverage for r in results])))
 
 
+class Installation:
+    """The tour's processes: the chassis, the viewer, and one server per stop, with the files
+    that configure them in `folder`."""
+
+    def __init__(self, procs: Processes, folder: Path, size: tuple[int, int],
+                 scene_keys: dict[str, Any] | None = None) -> None:
+        self.procs, self.folder, self.size = procs, folder, size
+        self.scene_keys = scene_keys
+        room = folder / "room.toml"  # the walls the chassis' visitor walks in front of
+        room.write_text(toml_text({"walls": {"demo": {**DEMO_WALL, "size": list(size)}}}))
+        self.chassis = procs.start("chassis", command_argv(
+            "simulate", "--host", "127.0.0.1", "--port", "0", "--config", str(room),
+            "--script", "walk", "--script-clock", "stream", "--rate", f"{TRACKER_RATE_HZ:g}",
+            "--announce"))
+        ready = procs.wait_event(self.chassis, "listening", READY_TIMEOUT_S)
+        self.tracker = f"tcp://127.0.0.1:{ready['port']}"
+        # who ran, each by the pid it reports itself
+        self.pids: dict[str, Any] = {"chassis": ready["pid"], "servers": []}
+
+    def start_server(self, index: int, stop: Stop, listen: str = "127.0.0.1:0") -> Child:
+        """Start the server of one stop (it says when it listens: `listening`)."""
+        path = self.folder / f"stop-{index}.toml"
+        path.write_text(toml_text(server_tables(
+            stop.scene, stop.params, tracker=self.tracker, listen=listen, size=self.size,
+            rate_hz=TRACKER_RATE_HZ, scene_keys=self.scene_keys)))
+        return self.procs.start("server", command_argv(
+            "serve", "--config", str(path), "--light", stop.scene.lighting, "--log-json",
+            "--announce"))
+
+    def listening(self, server: Child) -> str:
+        """The server's ws:// address, once it listens."""
+        ready = self.procs.wait_event(server, "listening", LISTEN_TIMEOUT_S)
+        self.pids["servers"].append(ready["pid"])
+        return ready["url"]
+
+    def stop_server(self, server: Child, result: StopResult) -> None:
+        """Stop a stop's server and keep its figures (frames, samples, level of detail)."""
+        self.procs.stop(server)
+        for event in server.take_events():
+            if event.get("event") == "stopped":
+                result.server_frames = int(event["frames"])
+                result.samples = int(event["samples"])
+                result.seconds = float(event["seconds"])
+        figures = server.figures or {}
+        result.resolution = figures.get("resolution")
+        result.error_px = figures.get("error_px")
+        result.server_pid = server.pid
+
+    def viewer_ready(self, viewer: Child) -> None:
+        """Wait until the viewer has its GL context (or window)."""
+        self.pids["viewer"] = self.procs.wait_event(viewer, "ready", READY_TIMEOUT_S)["pid"]
+
+    def processes(self) -> dict[str, Any]:
+        """Who ran (the demo, the chassis, the viewer, every server), by pid."""
+        import os
+
+        return {"demo": os.getpid(), **self.pids}
+
+
 def run_headless_tour(scenes: list[TourScene], duration_s: float, out_dir: Path, *,
                       size: tuple[int, int] = (640, 360), gif_fps: float = 6.0,
                       gif_width: int = 320, progress_out: TextIO | None = sys.stderr,
                       sheet_name: str = "contact-sheet.png", gif_name: str = "walk.gif",
-                      tiles_dir: Path | None = None) -> TourResult:
+                      tiles_dir: Path | None = None, bare: bool = False,
+                      max_fps: float = 60.0,
+                      scene_keys: dict[str, Any] | None = None) -> TourResult:
     """Tour `scenes` for about `duration_s` (plus shape builds), offscreen; write the pictures.
 
     `tiles_dir`: also write each scene's tile there as SCENE.png (the documentation's pictures).
+    `bare`: the viewer takes every frame and draws none (no pictures): the pipeline alone.
+    `max_fps`: the viewer presents at most this often; `scene_keys`: [scene] keys for every
+    server (a bench forces a level of detail).
     """
-    from client.errors import ClientError
-    from client.headless import Offscreen, create_headless_context
-
     stops = plan(scenes, duration_s)
-    try:
-        ctx = create_headless_context()
-    except ClientError as exc:
-        raise DemoError(str(exc)) from exc
-    off = Offscreen(ctx, size, 4)
-    progress = Progress(duration_s, len(stops), progress_out)
-    gif_frames: list = []
-    latencies: list[float] = []
-    results: list[StopResult] = []
-    t0 = time.monotonic()
-    gif_size = (gif_width, int(round(gif_width * size[1] / size[0])))
-    try:
-        for i, stop in enumerate(stops):
-            results.append(run_stop(stop, ctx, off, index=i, progress=progress,
-                                    gif_frames=gif_frames, gif_fps=gif_fps, gif_size=gif_size,
-                                    latencies=latencies))
-            progress.update(i, stop, stop.seconds, force=True)
-    finally:
-        progress.finish()
-        off.release()
-        ctx.release()
-    elapsed = time.monotonic() - t0
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    progress = Progress(duration_s, len(stops), progress_out)
+    results: list[StopResult] = []
+    gif = None
+    with (tempfile.TemporaryDirectory(prefix="hypercave-demo-") as tmp,
+          interrupted_by_signals(), Processes(Path(tmp)) as procs):
+        folder = Path(tmp)
+        place = Installation(procs, folder, size, scene_keys)
+        argv = [sys.executable, "-m", "hypercave.demo.screen", "--headless",
+                "--size", f"{size[0]}x{size[1]}", "--out", str(folder), "--max-fps",
+                f"{max_fps:g}", "--gif-fps", f"{gif_fps:g}", "--gif-width", str(gif_width)]
+        screen = procs.start("viewer", argv + (["--bare"] if bare else []), stdin=True)
+        place.viewer_ready(screen)
+        t0 = time.monotonic()
+        try:
+            server = place.start_server(0, stops[0])
+            for i, stop in enumerate(stops):
+                result = StopResult(stop)
+                progress.stop_started(i, stop)
+                screen.send({"cmd": "stop", "index": i, "url": place.listening(server),
+                             "name": stop.scene.key, "label": stop.label,
+                             "seconds": stop.seconds, "tile_at_s": stop.scene.tile_at_s})
+                procs.wait_event(screen, "first_frame", FIRST_FRAME_TIMEOUT_S)
+                shown = time.monotonic()
+                done = None
+                while done is None:
+                    event = procs.next_event(screen, 0.1)
+                    if event is not None and event.get("event") == "stop_done":
+                        done = event
+                    progress.update(i, stop, time.monotonic() - shown)
+                # the next stop's server starts (imports, shapes) while this one stops
+                following = place.start_server(i + 1, stops[i + 1]) \
+                    if i + 1 < len(stops) else None
+                place.stop_server(server, result)
+                _viewer_figures(result, done)
+                results.append(result)
+                progress.stop_done(stop)
+                progress.update(i, stop, stop.seconds, force=True)
+                server = following
+        finally:
+            progress.finish()
+        elapsed = time.monotonic() - t0
+        screen.stopping = True  # it ends by itself once the GIF is written
+        screen.send({"cmd": "finish", "gif": None if bare else str(out_dir / gif_name)})
+        written = procs.wait_event(screen, "finished", 120.0)["gif"]
+        gif = Path(written) if written else None
+        processes = place.processes()
+        for r in results:  # the tiles live in the run's folder: read before it goes
+            if r.tile is not None:
+                with _open_image(r.tile) as picture:
+                    r.tile = picture.convert("RGB")
+    sheet = None if bare else _write_pictures(results, size, out_dir / sheet_name, tiles_dir)
+    result = TourResult(out_dir, sheet, gif, results, elapsed, processes)
+    (out_dir / "summary.json").write_text(json.dumps(result.as_dict(), indent=2) + "\n")
+    return result
+
+
+def _open_image(path: str) -> Any:
+    from PIL import Image
+
+    return Image.open(path)
+
+
+def _viewer_figures(result: StopResult, done: dict[str, Any]) -> None:
+    """What the viewer reported for the stop, onto its result."""
+    result.presented = int(done["presented"])
+    result.latencies_ms = [float(v) for v in done["latencies_ms"]]
+    result.coverages = [float(v) for v in done["coverages"]]
+    result.skipped_draws = int(done["skipped_draws"])
+    result.shown_s = float(done["seconds"])
+    result.tile = done["tile"]  # a path until the tour reads it
+    result.tile_coverage = float(done["tile_coverage"])
+    result.triangles = int(done["triangles"])
+
+
+def _write_pictures(results: list[StopResult], size: tuple[int, int], sheet_path: Path,
+                    tiles_dir: Path | None) -> Path:
+    """The contact sheet (a tile per scene), and each tile in `tiles_dir` when given."""
     tiles = []
     by_scene: dict[str, list[StopResult]] = {}
     for r in results:
@@ -336,13 +394,9 @@ def run_headless_tour(scenes: list[TourScene], duration_s: float, out_dir: Path,
         if tiles_dir is not None:
             Path(tiles_dir).mkdir(parents=True, exist_ok=True)
             tile.save(Path(tiles_dir) / f"{key}.png", optimize=True)
-    sheet = contact_sheet(tiles, out_dir / sheet_name, columns=3 if len(tiles) > 4 else 2,
-                          title="hypercave demo: the scenes of Murata & Hashimoto and "
-                                "Hanson & Heng, seen through the server and a viewer")
-    gif = animated_gif(gif_frames, out_dir / gif_name, gif_fps) if gif_frames else None
-    result = TourResult(out_dir, sheet, gif, results, elapsed, latencies)
-    (out_dir / "summary.json").write_text(json.dumps(result.as_dict(), indent=2) + "\n")
-    return result
+    return contact_sheet(tiles, sheet_path, columns=3 if len(tiles) > 4 else 2,
+                         title="hypercave demo: the scenes of Murata & Hashimoto and "
+                               "Hanson & Heng, seen through the server and a viewer")
 
 
 def run_window_tour(scenes: list[TourScene], duration_s: float | None, *,
@@ -350,52 +404,46 @@ def run_window_tour(scenes: list[TourScene], duration_s: float | None, *,
                     out: TextIO = sys.stdout) -> int:
     """The tour in a glfw window (the client's window back end, keys and mouse included):
     the scenes' servers take turns on one loopback port, round and round, until the window
-    closes (or `duration_s` passes). Returns the window's exit status."""
-    from client.app import ViewerSettings
-    from client.errors import ClientError
-    from client.window import run_window
-    from server.app import ServerThread
-
+    closes (or `duration_s` passes). Returns 0 once the window has closed."""
     per_scene = duration_s / len(scenes) if duration_s else seconds_per_scene
     stops = plan(scenes, per_scene * len(scenes))
-    first = ServerThread(server_config(stops[0].scene, stops[0].params, size=size)).start()
-    url = first.url
-    listen = url.removeprefix("ws://")
-    done = threading.Event()
-    started = threading.Event()
-    show: dict[str, Any] = {}  # the viewer's caption and the window's title, once it runs
+    with (tempfile.TemporaryDirectory(prefix="hypercave-demo-") as tmp,
+          interrupted_by_signals(), Processes(Path(tmp)) as procs):
+        place = Installation(procs, Path(tmp), size)
+        server = place.start_server(0, stops[0])
+        url = place.listening(server)
+        argv = [sys.executable, "-m", "hypercave.demo.screen", "--server", url,
+                "--size", f"{size[0]}x{size[1]}"]
+        screen = procs.start("viewer", argv + (["--timeout", f"{duration_s:g}"]
+                                               if duration_s else []), stdin=True)
 
-    def on_viewer(viewer: Any, set_title: Any) -> None:
-        show.update(viewer=viewer, set_title=set_title)
-        started.set()
+        def relay(seconds: float) -> None:
+            """Print what the window says for `seconds` (ChildDied when a child ends)."""
+            deadline = time.monotonic() + seconds
+            while (left := deadline - time.monotonic()) > 0:
+                event = procs.next_event(screen, left)
+                if event is not None and event.get("event") == "say":
+                    print(event["text"], file=out, flush=True)
 
-    def tour() -> None:
-        server = first
-        index = 0
-        while not started.wait(0.05) and not done.is_set():
-            pass  # the scenes' clock starts with the window
-        while True:
-            stop = stops[index % len(stops)]
-            print(f"demo: {stop.label} ({stop.scene.caption})", file=out, flush=True)
-            if show:  # the scene's title and its paper figure, as the contact sheet labels it
-                show["viewer"].show_caption([stop.label, stop.scene.caption], CAPTION_S)
-                show["set_title"](f"hypercave demo: {stop.label} ({stop.scene.source})")
-            if done.wait(stop.seconds):
-                break
-            index += 1
-            nxt = stops[index % len(stops)]
-            server.stop()
-            server = ServerThread(server_config(nxt.scene, nxt.params, listen=listen,
-                                                size=size)).start()
-        server.stop()
-
-    thread = threading.Thread(target=tour, name="hypercave-demo-tour", daemon=True)
-    thread.start()
-    settings = ViewerSettings(server=url, wall=demo_wall(), size=size, name="demo-window")
-    try:
-        return run_window(settings, timeout_s=duration_s, out=out, on_viewer=on_viewer)
-    except ClientError as exc:
-        raise DemoError(f"{exc}; run `hypercave demo --headless` for pictures instead") from exc
-    finally:
-        done.set()
-        thread.join(10.0)
+        try:
+            place.viewer_ready(screen)  # the scenes' clock starts with the window
+            index = 0
+            while True:
+                stop = stops[index % len(stops)]
+                print(f"demo: {stop.label} ({stop.scene.caption})", file=out, flush=True)
+                # the scene's title and its paper figure, as the contact sheet labels it
+                screen.send({"cmd": "caption", "lines": [stop.label, stop.scene.caption],
+                             "title": f"hypercave demo: {stop.label} ({stop.scene.source})"})
+                relay(stop.seconds)
+                index += 1
+                procs.stop(server)  # the port is free again before the next one listens
+                server = place.start_server(index, stops[index % len(stops)],
+                                            listen=url.removeprefix("ws://"))
+                place.listening(server)
+        except ChildDied as died:
+            if died.child is not screen or died.status != 0:
+                raise
+            for event in screen.take_events():  # its last words: the closing timing line
+                if event.get("event") == "say":
+                    print(event["text"], file=out, flush=True)
+            return 0
