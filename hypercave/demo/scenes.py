@@ -124,7 +124,7 @@ def server_tables(scene: TourScene, params: dict[str, Any], *, tracker: str,
     table.update(scene_keys or {})
     return {
         "server": {"listen": listen, "tracker": tracker, "rate_hz": float(rate_hz),
-                   "status_interval_s": 0.5},
+                   "status_interval_s": 0.25},
         "scene": table,
         "mapping": mapping,
         "walls": {"demo": {**DEMO_WALL, "size": [int(size[0]), int(size[1])]}},

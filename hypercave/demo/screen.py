@@ -78,12 +78,9 @@ def _draw(viewer: Any, off: Any, ctx: Any) -> tuple[bool, bool]:
     return True, pending
 
 
-def _wait_first_frames(viewer: Any, off: Any, ctx: Any, url: str) -> None:
-    """Until the server's second frame is drawn: its first one is computed while the new
-    process builds its shapes, from the walk's first sample; the stop's clock starts once
-    frames follow the walk."""
+def _wait_first_frame(viewer: Any, off: Any, ctx: Any, url: str) -> None:
     start = time.monotonic()
-    while viewer.presented < 2 or not viewer.scene.objects:
+    while viewer.presented == 0 or not viewer.scene.objects:
         if time.monotonic() - start > FIRST_FRAME_TIMEOUT_S:
             problem = viewer.connection.last_problem or "no frames"
             raise DemoError(f"no picture from the server at {url} within "
@@ -132,7 +129,7 @@ class HeadlessScreen:
         tile = None
         tile_coverage = 0.0
         try:
-            _wait_first_frames(viewer, self.off, self.ctx, stop["url"])
+            _wait_first_frame(viewer, self.off, self.ctx, stop["url"])
             emit("first_frame", index=index)
             start = time.monotonic()
             last_draw = last_grab = -math.inf

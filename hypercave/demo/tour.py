@@ -51,6 +51,8 @@ __all__ = ["DemoError", "TourResult", "run_headless_tour", "run_window_tour"]
 LISTEN_TIMEOUT_S = 60.0
 #: A stop's first picture must come within this (the screen gives up after 30 s itself).
 FIRST_FRAME_TIMEOUT_S = 40.0
+#: A stop's server must have its level of detail within this (else the stop starts anyway).
+LEVEL_TIMEOUT_S = 60.0
 #: The viewer must have its GL context (or window) within this.
 READY_TIMEOUT_S = 30.0
 TRACKER_RATE_HZ = 80.0
@@ -266,6 +268,18 @@ class Installation:
         self.pids["servers"].append(ready["pid"])
         return ready["url"]
 
+    def at_level(self, server: Child) -> None:
+        """Wait until the server has computed a frame after its first (that one comes from
+        the walk's first sample, while the new process builds its shapes) and is building no
+        level of detail: the stop then shows the scene as it is meant to be seen, and its
+        figures are of that level, not of a quick mesh."""
+        deadline = time.monotonic() + LEVEL_TIMEOUT_S
+        while time.monotonic() < deadline:
+            figures = server.figures or {}
+            if figures.get("frame_id", -1) >= 1 and not figures.get("building", True):
+                return
+            self.procs.next_event(server, 0.05)
+
     def stop_server(self, server: Child, result: StopResult) -> None:
         """Stop a stop's server and keep its figures (frames, samples, level of detail)."""
         self.procs.stop(server)
@@ -325,7 +339,9 @@ def run_headless_tour(scenes: list[TourScene], duration_s: float, out_dir: Path,
             for i, stop in enumerate(stops):
                 result = StopResult(stop)
                 progress.stop_started(i, stop)
-                screen.send({"cmd": "stop", "index": i, "url": place.listening(server),
+                url = place.listening(server)
+                place.at_level(server)
+                screen.send({"cmd": "stop", "index": i, "url": url,
                              "name": stop.scene.key, "label": stop.label,
                              "seconds": stop.seconds, "tile_at_s": stop.scene.tile_at_s})
                 procs.wait_event(screen, "first_frame", FIRST_FRAME_TIMEOUT_S)
