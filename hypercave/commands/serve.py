@@ -68,10 +68,10 @@ def build_config(args: argparse.Namespace):  # noqa: ANN201 - ServerConfig, impo
     if args.mode is not None:
         cfg.mode = args.mode
     if args.light is not None:
-        from server.scene import LIGHT_MODES
+        from protocol.display import LIGHTING_MODES
 
-        if args.light not in LIGHT_MODES:
-            raise ConfigError(f"--light {args.light!r}: use one of {', '.join(LIGHT_MODES)}")
+        if args.light not in LIGHTING_MODES:
+            raise ConfigError(f"--light {args.light!r}: use one of {', '.join(LIGHTING_MODES)}")
         cfg.mapping["lighting"] = args.light
     if args.sync:
         cfg.sync = True
