@@ -12,10 +12,11 @@ resolution (`registry.resolution_for_error`) and every build run on the scene's 
 
 The frame budget bounds it too (`FrameBudget`): displays report how long each frame took to
 draw (`stats.render_ms`) and the server knows how many cells that frame had, so the slowest
-display's cost per cell says how many cells it draws inside its frame period. A level that
-makes it fall behind (its cells past what fills the period) is replaced by one `headroom`
-under the period; a budget-bound level is refined only once the budget has grown `grow` times
-past it, and budget-driven changes are `settle_s` apart, so the level does not oscillate.
+display's cost (fixed, and per cell) says how many cells it draws inside its frame period. A
+level that makes it fall behind (its cells past what fills the period) is replaced by one
+`headroom` under the period; a budget-bound level is refined only once the budget has grown
+`grow` times past it, and budget-driven changes are `settle_s` apart, so the level does not
+oscillate.
 Such a level is "budget"-bound: a display that cannot show a finer mesh is never sent one.
 """
 
@@ -24,6 +25,8 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+
+import numpy as np
 
 from server.fourd.shapes import registry
 from server.fourd.view import View4
@@ -51,38 +54,56 @@ class Order:
 
 class FrameBudget:
     """How many cells the slowest display draws inside its frame period; see the module
-    docstring. Time is passed in (seconds, any monotonic clock)."""
+    docstring. Time is passed in (seconds, any monotonic clock).
+
+    A display's draw is modelled as a fixed cost plus a cost per cell, fitted to its reports
+    of the last `window_s` (its newest report is kept however old, so a display slower than
+    the window still counts), and forgotten after `forget_s` of silence. The fixed cost
+    (clearing, the legend, the swap) is not the mesh's to fix: the mesh gets what the period
+    leaves of it, and at least half the period.
+    """
 
     def __init__(self, period_ms: float, *, headroom: float = 0.75, grow: float = 2.0,
-                 window_s: float = 1.0, settle_s: float = 1.0) -> None:
+                 window_s: float = 1.0, settle_s: float = 1.0, forget_s: float = 5.0) -> None:
         self.period_ms = period_ms
         self.headroom = headroom
         self.grow = grow
         self.window_s = window_s
         self.settle_s = settle_s
-        self._costs: dict[int, deque[tuple[float, float]]] = {}  # display -> (time, ms per cell)
+        self.forget_s = forget_s
+        # display -> (time, cells, render ms) of its reports
+        self._reports: dict[int, deque[tuple[float, int, float]]] = {}
         self._changed_at = -math.inf
 
     def report(self, display: int, cells: int, render_ms: float, now: float) -> None:
         """A display drew a frame of `cells` cells in `render_ms`."""
         if cells <= 0 or not (math.isfinite(render_ms) and render_ms > 0):
             return
-        costs = self._costs.setdefault(display, deque(maxlen=256))
-        costs.append((now, render_ms / cells))
+        self._reports.setdefault(display, deque(maxlen=256)).append((now, cells, render_ms))
+
+    def _full(self, reports: deque[tuple[float, int, float]]) -> float:
+        """The cells one display draws in a period, from its reports (newest last)."""
+        cells = np.array([c for _, c, _ in reports], dtype=np.float64)
+        ms = np.array([m for _, _, m in reports], dtype=np.float64)
+        fixed, per_cell = 0.0, float(np.median(ms / cells))
+        if cells.max() >= 1.5 * cells.min():  # two sizes at least: fixed cost and slope apart
+            slope, intercept = np.polyfit(cells, ms, 1)
+            if slope > 0:
+                fixed, per_cell = max(float(intercept), 0.0), float(slope)
+        return max(self.period_ms - fixed, 0.5 * self.period_ms) / per_cell
 
     def full_cells(self, now: float) -> float | None:
-        """The cells that fill the slowest display's frame period, from its reports of the last
-        `window_s` (a display quiet that long is forgotten); None when none report."""
+        """The cells that fill the slowest display's frame period; None when none report."""
         slowest = None
-        for display, costs in list(self._costs.items()):
-            while costs and now - costs[0][0] > self.window_s:
-                costs.popleft()
-            if not costs:
-                del self._costs[display]
+        for display, reports in list(self._reports.items()):
+            if now - reports[-1][0] > self.forget_s:
+                del self._reports[display]
                 continue
-            cost = sorted(c for _, c in costs)[len(costs) // 2]  # the median: one slow frame
-            slowest = cost if slowest is None else max(slowest, cost)  # is not a trend
-        return None if slowest is None else self.period_ms / slowest
+            while len(reports) > 1 and now - reports[0][0] > self.window_s:
+                reports.popleft()
+            full = self._full(reports)
+            slowest = full if slowest is None else min(slowest, full)
+        return slowest
 
     def target_cells(self, now: float) -> int | None:
         """The cells a new level may have: `headroom` under the full period."""

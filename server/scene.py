@@ -360,10 +360,10 @@ class Scene:
         if level.name != name:
             return None  # the view asks for another object now
         same_object = shown is not None and shown.name == name
-        if same_object and not shown.quick and level.resolution != shown.resolution \
-                and self.policy.detailed(name) \
-                and self.policy.wanted(level, self._needed(level, view, translation), now):
-            return None  # built for a view that has moved on: the next order is for this one
+        if same_object and level.resolution != shown.resolution and self.policy.detailed(name) \
+                and (self.policy.over_budget(level, now) or not shown.quick and
+                     self.policy.wanted(level, self._needed(level, view, translation), now)):
+            return None  # built for a view (or displays) that moved on: the next order is
         if same_object and level.resolution != shown.resolution:
             self.stats.lod_builds += 1
         self._level = level

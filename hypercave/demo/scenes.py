@@ -24,6 +24,9 @@ DEMO_WALL = {
     "upper_left": [-2.0, 2.725, -6.0],
 }
 DEMO_MAX_CELLS = 120_000
+#: The frame rate the demo's viewer is to keep: the level of detail coarsens until it draws a
+#: frame inside 1 / DEMO_DISPLAY_HZ (`server.lod.FrameBudget`, from the viewer's render_ms).
+DEMO_DISPLAY_HZ = 30.0
 
 
 @dataclass(frozen=True)
@@ -115,7 +118,7 @@ def server_tables(scene: TourScene, params: dict[str, Any], *, tracker: str,
         "object": scene.object_name, "mode": scene.mode,
         # the demo's viewer draws on the CPU (llvmpipe, no GPU assumed) on the cores the server
         # uses: the server's default cap is more than it draws at the tracker rate
-        "max_cells": DEMO_MAX_CELLS,
+        "max_cells": DEMO_MAX_CELLS, "display_hz": DEMO_DISPLAY_HZ,
     }
     if params:
         table["params"] = dict(params)

@@ -60,16 +60,31 @@ def test_a_slow_display_gets_a_coarser_level_said_budget_bound_then_finer_again(
 
 
 def test_the_slowest_display_sets_the_budget_and_a_silent_one_is_forgotten():
-    budget = FrameBudget(12.5, window_s=1.0)
+    budget = FrameBudget(12.5, window_s=1.0, forget_s=5.0)
     budget.report(1, 1000, 1.0, now=0.0)
     budget.report(2, 1000, 10.0, now=0.0)
     assert budget.full_cells(0.5) == pytest.approx(1250)  # the slow one: 10 ms per 1000 cells
-    budget.report(1, 1000, 1.0, now=1.2)
-    assert budget.full_cells(1.5) == pytest.approx(12500)  # the slow one stopped reporting
-    assert budget.full_cells(5.0) is None
-    budget.report(1, 0, 1.0, now=5.0)  # nothing to learn from
-    budget.report(1, 10, float("nan"), now=5.0)
-    assert budget.full_cells(5.0) is None
+    budget.report(1, 1000, 1.0, now=3.0)
+    # slower than the window: its newest report still counts
+    assert budget.full_cells(3.0) == pytest.approx(1250)
+    assert budget.full_cells(5.5) == pytest.approx(12500)  # silent for 5 s: forgotten
+    assert budget.full_cells(9.0) is None
+    budget.report(1, 0, 1.0, now=9.0)  # nothing to learn from
+    budget.report(1, 10, float("nan"), now=9.0)
+    assert budget.full_cells(9.0) is None
+
+
+def test_a_display_s_fixed_cost_is_not_the_mesh_s():
+    """Two sizes of mesh tell the fixed cost from the cost per cell; the mesh gets what the
+    period leaves, and at least half of it."""
+    budget = FrameBudget(12.5)
+    for k, cells in enumerate((1000, 4000, 1000, 4000)):
+        budget.report(1, cells, 5.0 + 0.001 * cells, now=0.1 * k)
+    assert budget.full_cells(0.4) == pytest.approx((12.5 - 5.0) / 0.001)
+    slow = FrameBudget(12.5)  # a fixed cost past the period: half the period for the mesh
+    for k, cells in enumerate((1000, 4000)):
+        slow.report(1, cells, 20.0 + 0.001 * cells, now=0.1 * k)
+    assert slow.full_cells(0.2) == pytest.approx(6.25 / 0.001)
 
 
 async def until(predicate, timeout: float = 30.0) -> bool:
