@@ -208,6 +208,7 @@ class ServerApp:
             allowed_origins=tuple(cfg.allowed_origins),
             max_connections_per_address=cfg.max_connections_per_address,
             max_controls_per_s=cfg.max_controls_per_s, ssl=cfg.tls_context(),
+            http=self._web_client().respond,
         ))
         if cfg.exposed_in_clear():
             log.warning("the control token crosses the network in clear: give the server a "
@@ -257,6 +258,13 @@ class ServerApp:
         self._inline_limit_ms = 500.0 / self.config.rate_hz
         self._last_compute_ms = math.inf
 
+    @staticmethod
+    def _web_client() -> Any:
+        # the browser page on the display port (server/webclient.py)
+        from server.webclient import WebClient
+
+        return WebClient()
+
     def _open_source(self) -> Any:
         from server.tracking import open_source
 
@@ -291,6 +299,8 @@ class ServerApp:
         if self.status_out is not None and not self.config.log_json:
             # what the room chose, once, above the status lines
             self.status_out.write(f"room: {why}\n")
+            # ws -> http, wss -> https: the page on the same port
+            self.status_out.write(f"browser: http{self.url[2:]}/\n")
             self.status_out.flush()
 
     async def stop(self) -> None:

@@ -105,6 +105,8 @@ class BroadcastConfig:
     max_connections_per_address: int = 32
     max_controls_per_s: float = 100.0
     ssl: Any = None  # an ssl.SSLContext: serve wss://
+    # answers plain HTTP requests on the same port (the browser client: server.webclient)
+    http: Any = None
 
 
 @dataclass
@@ -266,8 +268,9 @@ class Broadcaster:
                 ping_interval=self.config.ping_interval_s,
                 ping_timeout=self.config.ping_timeout_s,
                 close_timeout=self.config.close_timeout_s,
-                # None: a client that sends no Origin (not a browser) is always accepted.
-                origins=[None, *self.config.allowed_origins],
+                # the Origin check is ours (_process_request): the page this server serves
+                # is an origin too, on a port known only once bound
+                process_request=self._process_request,
                 ssl=self.config.ssl,
             )
         except OSError as exc:
@@ -445,6 +448,37 @@ class Broadcaster:
         self._apply(self.barrier.tick(time.monotonic()))
 
     # ------------------------------------------------------------------ connections
+
+    def _process_request(self, connection: Any, request: Any) -> Any:
+        """Before the handshake: plain HTTP goes to the `http` hook (the page); an upgrade
+        with a browser Origin other than the configured ones or this server's own page is
+        refused with 403."""
+        headers = request.headers
+        if "websocket" not in headers.get("Upgrade", "").lower():
+            return self.config.http(connection, request) if self.config.http else None
+        origin = headers.get("Origin")
+        if origin is None or origin in self.config.allowed_origins or \
+                self._own_origin(origin, headers.get("Host", "")):
+            return None
+        return connection.respond(403, f"invalid Origin header: {origin[:200]}\n")
+
+    def _own_origin(self, origin: str, host: str) -> bool:
+        """Whether `origin` is the page this server served: same scheme and host:port, the
+        host an address or localhost (a DNS name could be rebound to this address by another
+        site: name it in allowed_origins)."""
+        if self.config.http is None:
+            return False
+        scheme = "https" if self.config.ssl is not None else "http"
+        if origin.lower() != f"{scheme}://{host}".lower():
+            return False
+        name = host[1:host.find("]")] if host.startswith("[") else host.rsplit(":", 1)[0]
+        if name.lower() == "localhost":
+            return True
+        try:
+            ipaddress.ip_address(name)
+        except ValueError:
+            return False
+        return True
 
     async def _handle(self, ws: Any) -> None:
         from websockets.exceptions import ConnectionClosed

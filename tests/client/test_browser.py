@@ -1,0 +1,88 @@
+"""The web client in a real browser: Debian's Chromium, headless with software WebGL, driven
+over the DevTools protocol (`hypercave.chromium`), against a whole server on 127.0.0.1 port 0.
+
+Skipped, with the reason, only where no Chromium is installed (`.ci/run` installs it) or the
+bundle was never built (`make venv` builds it).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import io
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from hypercave.chromium import Chromium, find_chromium
+from server.app import ServerApp
+from server.config import ServerConfig
+from server.webclient import is_built
+
+pytestmark = [
+    pytest.mark.skipif(find_chromium() is None,
+                       reason="no Chromium: apt-get install chromium (.ci/run does)"),
+    pytest.mark.skipif(not is_built(), reason="web client not built: run make venv"),
+]
+BACKGROUND = np.array([0.05, 0.05, 0.08]) * 255
+
+
+def picture(png: bytes) -> np.ndarray:
+    """The screenshot as an (H, W, 3) float array."""
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.float64)
+
+
+def drawn(img: np.ndarray) -> np.ndarray:
+    """Pixels that are neither background nor grey overlay (the object's own colours)."""
+    off = np.abs(img - BACKGROUND).max(axis=2) > 30
+    saturated = img.max(axis=2) - img.min(axis=2) > 60
+    return off & saturated
+
+
+async def key(page, code: str, text: str) -> None:
+    """One key press as the browser delivers it to the page."""
+    for kind in ("keyDown", "keyUp"):
+        await page.send("Input.dispatchKeyEvent", type=kind, code=code, key=text)
+
+
+async def test_the_page_draws_the_scene_reports_stats_and_follows_the_view():
+    app = ServerApp(ServerConfig(tracker="sim:still", listen="127.0.0.1:0",
+                                 status_interval_s=0.25))
+    await app.start()
+    browser = await Chromium.launch(size=(480, 320))
+    try:
+        page = await browser.new_page(f"http://127.0.0.1:{app.port}/?name=test-browser")
+        await page.wait_for("window.hypercave && window.hypercave.state.presented >= 3", 60)
+        state = await page.evaluate("window.hypercave.state")
+        assert state["connected"] and state["errors"] == []
+        img = picture(await page.screenshot())
+        mask = drawn(img)
+        assert mask.mean() > 0.03, f"only {mask.mean():.1%} of the picture is the object"
+        # the default colouring is the hue of 4D depth: blue at one end, green to red on
+        # the way (protocol/display/colormaps.py), so both hue families show
+        colours = img[mask]
+        blue = (colours[:, 2] > colours[:, 0] + 60).mean()
+        warm = (colours[:, 1] > colours[:, 2] + 60).mean() + (colours[:, 0] > colours[:, 2] +
+                                                             60).mean()
+        assert blue > 0.05 and warm > 0.05, (blue, warm)
+
+        # one more display: in the status figures, and its stats (render_ms too) arrive
+        await asyncio.sleep(0.5)
+        browsers = [c for c in app.broadcaster.client_states()
+                    if c.hello and c.hello.client == "test-browser"]
+        assert len(browsers) == 1 and browsers[0].role == "display"
+        assert app.read_figures().displays == 1
+        assert app.broadcaster.counters.stats_received >= 3
+        assert state["statsSent"] >= 3 and min(state["renderMs"]) >= 0
+
+        # a key of the Python viewer, forwarded as the same control: M toggles the 4D view
+        assert state["mode"] == "projection"
+        await key(page, "KeyM", "m")
+        await page.wait_for("window.hypercave.state.mode === 'slice'", 30)
+        after = picture(await page.screenshot())
+        changed = (np.abs(after - img).max(axis=2) > 30).mean()
+        assert changed > 0.01, f"the picture hardly changed ({changed:.2%})"
+        assert app.broadcaster.counters.controls_accepted >= 1
+    finally:
+        await browser.close()
+        await app.stop()
