@@ -4,7 +4,16 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench lint venv clean
+# The browser client (client/web): npm ci when the lockfile changes, the bundle when a source
+# changes, the Python viewer's tables (client.webassets) when the viewer's modules change.
+WEB        := client/web
+WEB_STAMP  := $(WEB)/node_modules/.installed
+WEB_BUNDLE := $(WEB)/dist/hypercave.js
+WEB_ASSETS := $(WEB)/dist/client.json
+WEB_PYTHON := $(addprefix client/,webassets.py controls.py renderer.py messages.py scene.py \
+                colormap.py config.py)
+
+.PHONY: demo test bench lint venv web clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -12,19 +21,33 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[dev]'
 	touch $(STAMP)
 
-venv: $(STAMP)
+$(WEB_STAMP): $(WEB)/package-lock.json
+	@command -v npm >/dev/null || { echo "make: the web client needs Node.js 18+ and npm" \
+	    "(Debian: apt-get install nodejs npm)" >&2; exit 1; }
+	cd $(WEB) && npm ci --no-audit --no-fund --loglevel=error
+	touch $@
 
-demo: $(STAMP)
+$(WEB_BUNDLE): $(WEB_STAMP) $(WEB)/package.json $(wildcard $(WEB)/src/*.js)
+	cd $(WEB) && npm run --silent build
+
+$(WEB_ASSETS): $(STAMP) $(WEB_PYTHON)
+	$(BIN)/python -m client.webassets $@
+
+web: $(WEB_BUNDLE) $(WEB_ASSETS)
+
+venv: $(STAMP) web
+
+demo: $(STAMP) web
 	$(BIN)/hypercave demo $(ARGS)
 
-test: $(STAMP)
+test: $(STAMP) web
 	$(BIN)/python -m pytest $(ARGS)
 
-bench: $(STAMP)
+bench: $(STAMP) web
 	$(BIN)/hypercave bench $(ARGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
 clean:
-	rm -rf $(VENV) build *.egg-info bench/results
+	rm -rf $(VENV) build *.egg-info bench/results $(WEB)/node_modules $(WEB)/dist
