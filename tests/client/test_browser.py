@@ -86,3 +86,28 @@ async def test_the_page_draws_the_scene_reports_stats_and_follows_the_view():
     finally:
         await browser.close()
         await app.stop()
+
+
+async def test_over_https_the_page_connects_with_wss(tmp_path):
+    import trustme
+
+    ca = trustme.CA()
+    cert = ca.issue_cert("127.0.0.1", "localhost")
+    cert.private_key_pem.write_to_path(str(tmp_path / "key.pem"))
+    cert.cert_chain_pems[0].write_to_path(str(tmp_path / "cert.pem"))
+    app = ServerApp(ServerConfig(tracker="sim:still", listen="127.0.0.1:0",
+                                 tls_cert=str(tmp_path / "cert.pem"),
+                                 tls_key=str(tmp_path / "key.pem")))
+    await app.start()
+    # the test's throw-away CA is not in the browser's store: a headset needs a certificate it
+    # trusts (docs/operator-guide.md), this browser is told to take any
+    browser = await Chromium.launch(size=(320, 240), extra_flags=("--ignore-certificate-errors",))
+    try:
+        page = await browser.new_page(f"https://127.0.0.1:{app.port}/")
+        await page.wait_for("window.hypercave && window.hypercave.state.presented >= 1", 60)
+        assert await page.evaluate("window.isSecureContext && window.hypercave.ws.url") == \
+            f"wss://127.0.0.1:{app.port}/"
+        assert app.broadcaster.clients("display") == 1
+    finally:
+        await browser.close()
+        await app.stop()
