@@ -183,7 +183,8 @@ class Chromium:
 
     async def new_page(self, url: str, *, init_script: str | None = None) -> Page:
         """Open `url` in a new tab (running `init_script` before any of the page's own)."""
-        target = await self.send("Target.createTarget", url="about:blank")
+        # a window each: a background tab gets no animation frames
+        target = await self.send("Target.createTarget", url="about:blank", newWindow=True)
         attached = await self.send("Target.attachToTarget", targetId=target["targetId"],
                                    flatten=True)
         page = Page(self, attached["sessionId"], target["targetId"])

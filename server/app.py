@@ -209,6 +209,7 @@ class ServerApp:
             max_connections_per_address=cfg.max_connections_per_address,
             max_controls_per_s=cfg.max_controls_per_s, ssl=cfg.tls_context(),
             http=self._web_client().respond,
+            poses=getattr(self.source, "offer_pose", None),  # --tracker browser
         ))
         if cfg.exposed_in_clear():
             log.warning("the control token crosses the network in clear: give the server a "

@@ -59,6 +59,7 @@ from protocol.display import (
     Error,
     ErrorCode,
     Hello,
+    Pose,
     Session,
     Stats,
     Swap,
@@ -107,6 +108,9 @@ class BroadcastConfig:
     ssl: Any = None  # an ssl.SSLContext: serve wss://
     # answers plain HTTP requests on the same port (the browser client: server.webclient)
     http: Any = None
+    # takes an authorised client's `pose` (client id, Pose, monotonic now) -> None, or why
+    # not: the browser tracker source (server/tracking/browser.py); None refuses every pose
+    poses: Any = None
 
 
 @dataclass
@@ -126,6 +130,8 @@ class BroadcastCounters:
     controls_refused: int = 0
     controls_dropped: int = 0  # accepted but the queue was full: the oldest went
     controls_limited: int = 0  # over a client's control rate: dropped
+    poses_accepted: int = 0  # headset poses handed to the browser tracker
+    poses_refused: int = 0  # poses of a client that may not drive (or no browser tracker)
     flood_disconnects: int = 0  # clients closed for flooding control messages
     barrier_timeouts: int = 0
     barrier_rejoins: int = 0
@@ -575,6 +581,8 @@ class Broadcaster:
             self._on_stats(client, message)
         elif isinstance(message, Control):
             self._on_control(client, message)
+        elif isinstance(message, Pose):
+            self._on_pose(client, message)
         elif isinstance(message, Error):
             log.info("client %d reports error %s: %s", client.id, message.code, message.message)
 
@@ -643,6 +651,27 @@ class Broadcaster:
             self._controls.popleft()
             self.counters.controls_dropped += 1
         self._controls.append((client.id, control))
+
+    def _on_pose(self, client: ClientState, pose: Pose) -> None:
+        """A headset's poses drive the view only from an authorised client (the hello's token,
+        or loopback without one) and only through a browser tracker; others watch."""
+        why = None
+        if self.config.poses is None:
+            why = (ErrorCode.UNEXPECTED, "this server's tracker is not the browser (hypercave "
+                   "serve --tracker browser): poses are not taken")
+        elif not client.authorized:
+            why = (ErrorCode.UNAUTHORIZED, "poses drive the view: they need the control token "
+                   "in hello" if self.config.control_token else "poses are taken only from "
+                   "loopback when no token is set")
+        else:
+            busy = self.config.poses(client.id, pose, time.monotonic())
+            if busy:
+                why = (ErrorCode.UNEXPECTED, busy)
+        if why is None:
+            self.counters.poses_accepted += 1
+            return
+        self.counters.poses_refused += 1
+        raise DisplayProtocolError(*why)
 
     def _admit_control(self, client: ClientState) -> bool:
         """The control rate limit (see the module docstring): whether to take this message;

@@ -150,8 +150,9 @@ class ServerConfig(SceneSettings):
     source: str = "<defaults>"
     listen: str = setting(Rule("HOST:PORT (e.g. 127.0.0.1:8765)", _listen), "127.0.0.1:8765",
                           "where the screens connect", table="server")
-    tracker: str = setting(Text(what="sim, sim:SCRIPT or tcp://HOST:PORT"), "sim",
-                           "the tracker: simulated, or a MotionStar chassis", table="server")
+    tracker: str = setting(Text(what="sim, sim:SCRIPT, tcp://HOST:PORT or browser"), "sim",
+                           "the tracker: simulated, a MotionStar chassis or a headset",
+                           table="server")
     rate_hz: float = setting(_POSITIVE, 80.0, "the tracker's measurement rate", table="server",
                              unit="Hz")
     sync: bool = setting(Flag(), False, "swap barrier: every wall (and eye) presents together",

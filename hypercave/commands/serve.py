@@ -11,9 +11,10 @@ ORDER = 50
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the serve options."""
-    parser.add_argument("--tracker", default=None, metavar="sim|tcp://HOST:PORT",
+    parser.add_argument("--tracker", default=None, metavar="sim|tcp://HOST:PORT|browser",
                         help="tracker source: sim (in-process simulated, the default), "
-                        "sim:SCRIPT, or a MotionStar chassis at tcp://HOST:PORT")
+                        "sim:SCRIPT, a MotionStar chassis at tcp://HOST:PORT, or browser (an "
+                        "authorised headset's page in VR)")
     parser.add_argument("--listen", default=None, metavar="HOST:PORT",
                         help="where screens connect (default 127.0.0.1:8765; loopback unless "
                         "told otherwise)")
@@ -92,9 +93,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         cfg = build_config(args)
         cfg.secure()
-        if not (cfg.tracker == "sim" or cfg.tracker.startswith(("sim:", "tcp://"))):
-            raise ConfigError(f"--tracker {cfg.tracker!r}: use sim, sim:SCRIPT or "
-                              "tcp://HOST:PORT")
+        if not (cfg.tracker in ("sim", "browser") or cfg.tracker.startswith(("sim:", "tcp://"))):
+            raise ConfigError(f"--tracker {cfg.tracker!r}: use sim, sim:SCRIPT, "
+                              "tcp://HOST:PORT or browser")
         from server.fourd.shapes import registry
 
         if not cfg.object_name.startswith("file:") and cfg.object_name not in registry.SPECS:

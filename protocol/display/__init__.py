@@ -29,6 +29,8 @@ control    C -> S      token?, mode?, object? (a name, next or previous), rotati
                        rad, in the xy xz xw yz yw zw planes), translation? vec4 increment,
                        scale? (absolute), draw_mode?, lighting?, occlusion? (on|off|toggle)
                        (absent = unchanged)
+pose       C -> S      (a headset as the tracker) time, head {position_m vec3, quaternion_wxyz vec4,
+                       buttons}, left?, right? (the controllers, the same fields)
 status     S -> C      (to monitors, ~1 Hz) time, frame_id, tracking, tracker_rate_hz,
                        lost_packets, frames_per_s, clients, latency_p50_ms?, latency_p99_ms?, extra
 error      both        code, message, ref_type?
@@ -72,6 +74,7 @@ from protocol.display.messages import (
     SWITCHES,
     TRACKING_STATES,
     Control,
+    DevicePose,
     Error,
     Frame,
     Head,
@@ -79,6 +82,7 @@ from protocol.display.messages import (
     Mesh,
     Message,
     ObjectUpdate,
+    Pose,
     Stats,
     Status,
     Swap,
@@ -112,6 +116,7 @@ __all__ = [
     "TRACKING_STATES",
     "Control",
     "DecodeStats",
+    "DevicePose",
     "DisplayProtocolError",
     "Error",
     "ErrorCode",
@@ -121,6 +126,7 @@ __all__ = [
     "Mesh",
     "Message",
     "ObjectUpdate",
+    "Pose",
     "Session",
     "Stats",
     "Status",

@@ -204,6 +204,52 @@ class Control(Record):
     }
 
 
+#: Farthest a tracked pose may be from the room's origin: beyond it a pose is a client's bug.
+MAX_POSE_DISTANCE_M = 1000.0
+
+
+@dataclass(eq=False)
+class DevicePose(Record):
+    """One tracked device of a headset (the head, a controller) in the room frame."""
+
+    position_m: np.ndarray  # (3,)
+    quaternion_wxyz: np.ndarray  # (4,) rotation device -> room, unit
+    buttons: int = 0  # bit i: the device's button i is pressed (WebXR xr-standard order)
+
+    FIELDS: ClassVar[dict[str, Kind]] = {
+        "position_m": Matrix(3),
+        "quaternion_wxyz": Matrix(4),
+        "buttons": Int(0, 0xFFFF),
+    }
+
+    def validate(self, path: str = "pose") -> None:
+        """A position within the room's reach and a quaternion of about unit length."""
+        if float(np.linalg.norm(self.position_m)) > MAX_POSE_DISTANCE_M:
+            raise bad(f"{path}.position_m", f"farther than {MAX_POSE_DISTANCE_M:g} m from the "
+                      "room's origin")
+        norm = float(np.linalg.norm(self.quaternion_wxyz))
+        if not 0.5 <= norm <= 2.0:
+            raise bad(f"{path}.quaternion_wxyz", f"not a unit quaternion (length {norm:.3g})")
+
+
+@dataclass(eq=False)
+class Pose(Record):
+    """A headset's tracking (the headset as the tracker): the head and both controllers."""
+
+    TYPE: ClassVar[str] = "pose"
+    time: float  # wall clock (epoch s) of the XR frame the poses are from
+    head: DevicePose
+    left: DevicePose | None = None  # None: that controller is not tracked now
+    right: DevicePose | None = None
+
+    FIELDS: ClassVar[dict[str, Kind]] = {
+        "time": _TIME,
+        "head": Nested(DevicePose),
+        "left": Optional(Nested(DevicePose)),
+        "right": Optional(Nested(DevicePose)),
+    }
+
+
 # ----------------------------------------------------------------------------- server -> client
 
 
@@ -454,10 +500,11 @@ class Error(Record):
 
 
 MESSAGE_TYPES: dict[str, type[Record]] = {
-    cls.TYPE: cls for cls in (Hello, Welcome, Mesh, Frame, Stats, Swap, Control, Status, Error)
+    cls.TYPE: cls
+    for cls in (Hello, Welcome, Mesh, Frame, Stats, Swap, Control, Status, Error, Pose)
 }
 #: Message types by sender, for a receiver that checks direction.
-CLIENT_TYPES = frozenset({"hello", "stats", "control", "error"})
+CLIENT_TYPES = frozenset({"hello", "stats", "control", "pose", "error"})
 SERVER_TYPES = frozenset({"welcome", "mesh", "frame", "swap", "status", "error"})
 
-Message = Hello | Welcome | Mesh | Frame | Stats | Swap | Control | Status | Error
+Message = Hello | Welcome | Mesh | Frame | Stats | Swap | Control | Status | Error | Pose

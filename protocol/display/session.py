@@ -12,7 +12,7 @@ The handshake::
     "new"     hello  -> "greeted" error
     "greeted" (nothing more)      welcome -> "open", or error
     "open"    stats, control,     mesh, frame, swap, status, error
-              error
+              pose, error
 
 Before the client's `hello` the client may send nothing else (`unexpected`: "send hello
 before stats"), and `hello` comes once. The server answers it with one `welcome` and sends
@@ -36,8 +36,9 @@ Side = Literal["client", "server"]
 STATES = ("new", "greeted", "open")
 #: What each side may send in each state (besides "error" from the server, always allowed).
 MAY_SEND: dict[Side, dict[str, frozenset[str]]] = {
-    "client": {"new": frozenset({"hello"}), "greeted": frozenset({"stats", "control", "error"}),
-               "open": frozenset({"stats", "control", "error"})},
+    "client": {"new": frozenset({"hello"}),
+               "greeted": frozenset({"stats", "control", "pose", "error"}),
+               "open": frozenset({"stats", "control", "pose", "error"})},
     "server": {"new": frozenset({"error"}), "greeted": frozenset({"welcome", "error"}),
                "open": frozenset({"mesh", "frame", "swap", "status", "error"})},
 }

@@ -1,4 +1,4 @@
-"""Pick a tracker source from a spec string: `sim[:SCRIPT]` or `tcp://HOST[:PORT]`."""
+"""Pick a tracker source from a spec string: `sim[:SCRIPT]`, `tcp://HOST[:PORT]` or `browser`."""
 
 from __future__ import annotations
 
@@ -44,7 +44,8 @@ def open_source(spec: str, *, rate_hz: float = 80.0, sensors: int = 3, seed: int
                 noise_m: float = 0.0, transform: TrackerToRoom | None = None,
                 floor: Floor | None = None) -> TrackerSource:
     """`sim`, `sim:walk|still|orbit|seated|FILE.csv` -> SimulatedSource moving on `floor`
-    (plain `sim`: `seated` at a desk, else `walk`); `tcp://HOST:PORT` -> client."""
+    (plain `sim`: `seated` at a desk, else `walk`); `tcp://HOST:PORT` -> client; `browser` ->
+    the poses of an authorised headset's page (`BrowserSource`)."""
     if spec == "sim" or spec.startswith("sim:"):
         from server.tracking.simulated import SimulatedSource
 
@@ -56,4 +57,9 @@ def open_source(spec: str, *, rate_hz: float = 80.0, sensors: int = 3, seed: int
 
         host, port = parse_host_port(spec)
         return TrackerClient(host, port, rate_hz=rate_hz, transform=transform)
-    raise ValueError(f"unknown tracker {spec!r}: use sim, sim:SCRIPT or tcp://HOST:PORT")
+    if spec == "browser":
+        from server.tracking.browser import BrowserSource
+
+        return BrowserSource()
+    raise ValueError(f"unknown tracker {spec!r}: use sim, sim:SCRIPT, tcp://HOST:PORT or "
+                     "browser")

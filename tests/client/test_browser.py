@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import io
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -108,6 +109,53 @@ async def test_over_https_the_page_connects_with_wss(tmp_path):
         assert await page.evaluate("window.isSecureContext && window.hypercave.ws.url") == \
             f"wss://127.0.0.1:{app.port}/"
         assert app.broadcaster.clients("display") == 1
+    finally:
+        await browser.close()
+        await app.stop()
+
+
+FAKE_XR = (Path(__file__).with_name("fake_xr.js")).read_text()
+
+
+def server_eye(app: ServerApp) -> np.ndarray:
+    """The 4D eye of the server's newest frame."""
+    return np.asarray(app._last_out.view.eye_4d, dtype=np.float64)
+
+
+async def test_in_vr_the_headset_walks_the_4d_eye_and_both_eyes_are_drawn():
+    app = ServerApp(ServerConfig(tracker="browser", listen="127.0.0.1:0"))
+    await app.start()
+    browser = await Chromium.launch(size=(480, 240))
+    try:
+        watcher = await browser.new_page(f"http://127.0.0.1:{app.port}/?name=watcher")
+        page = await browser.new_page(f"http://127.0.0.1:{app.port}/?name=headset",
+                                      init_script=FAKE_XR)
+        await page.wait_for("window.hypercave && window.hypercave.state.controlAllowed && "
+                            "!document.getElementById('enter-vr').hidden", 60)
+        await page.evaluate("document.getElementById('enter-vr').click()")
+        await page.wait_for("window.hypercave.state.posesSent >= 10 && "
+                            "window.hypercave.state.presented >= 3", 60)
+        await asyncio.sleep(0.5)
+        start = server_eye(app)
+        assert app.broadcaster.counters.poses_accepted >= 10
+        assert app.source.driver is not None
+        # walk the scripted headset sideways for a while: the 4D eye moves on S^3
+        await page.evaluate("window.__fakeXr.velocity = [0.25, 0, 0]")
+        await asyncio.sleep(1.5)
+        await page.evaluate("window.__fakeXr.velocity = [0, 0, 0]")
+        await asyncio.sleep(0.5)
+        moved = float(np.linalg.norm(server_eye(app) - start))
+        assert moved > 0.05 * float(np.linalg.norm(start)), (start, server_eye(app))
+        state = await page.evaluate("window.hypercave.state")
+        assert state["xrEyes"] == ["left", "right"]
+        assert state["errors"] == []
+        # both eyes drawn: the object is on each half of the canvas
+        img = picture(await page.screenshot())
+        half = img.shape[1] // 2
+        for side in (img[:, :half], img[:, half:]):
+            assert drawn(side).mean() > 0.01
+        # the page that did not enter VR watches the same view
+        await watcher.wait_for("window.hypercave.state.presented >= 3", 30)
     finally:
         await browser.close()
         await app.stop()

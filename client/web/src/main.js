@@ -133,6 +133,7 @@ class App {
         this.swapId = Math.max(this.swapId, msg.frame_id);
         break;
       case "error":
+        if (msg.ref_type === "pose") this.xr.refused();
         this.state.errors.push(`${msg.code}: ${msg.message}`);
         console.warn(`server error ${msg.code}: ${msg.message}`);
         break;

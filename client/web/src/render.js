@@ -247,6 +247,13 @@ export class Renderer {
     cam.matrixWorldInverse.copy(view);
     cam.matrixWorld.copy(view).invert();
     const [x, y, w, h] = viewport;
+    const target = this.gl.getRenderTarget();
+    if (target) {
+      // a headset's framebuffer: three.js takes a render target's own viewport and scissor
+      target.viewport.set(x, y, w, h);
+      target.scissor.set(x, y, w, h);
+      target.scissorTest = true;
+    }
     this.gl.setViewport(x, y, w, h);
     this.gl.setScissor(x, y, w, h);
     this.gl.setScissorTest(true);
