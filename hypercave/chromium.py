@@ -191,6 +191,9 @@ class Chromium:
         self._pages[page.session_id] = page
         await page.send("Page.enable")
         await page.send("Runtime.enable")
+        # a tab in front with focus: headless Chromium paces a background one's animation frames
+        await page.send("Page.bringToFront")
+        await page.send("Emulation.setFocusEmulationEnabled", enabled=True)
         if init_script:
             await page.send("Page.addScriptToEvaluateOnNewDocument", source=init_script)
         await page.send("Page.navigate", url=url)

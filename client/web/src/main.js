@@ -21,7 +21,9 @@ class App {
     this.params = params;
     this.scene = new ClientScene(vocabulary.color_maps);
     this.canvas = el("view");
-    this.renderer = new Renderer(this.canvas, vocabulary.color_maps);
+    // ?antialias=0: no multisampling (a software rasteriser's cost; the bench compares alike)
+    this.renderer = new Renderer(this.canvas, vocabulary.color_maps,
+      { antialias: params.get("antialias") !== "0" });
     this.controls = new ControlState(assets.controls, vocabulary.rotation6_planes,
       params.get("token"));
     this.stereo = params.get("stereo") === "anaglyph" ? "anaglyph" : "mono";
