@@ -59,6 +59,7 @@ from protocol.display import (
     Error,
     ErrorCode,
     Hello,
+    Pose,
     Session,
     Stats,
     Swap,
@@ -105,6 +106,11 @@ class BroadcastConfig:
     max_connections_per_address: int = 32
     max_controls_per_s: float = 100.0
     ssl: Any = None  # an ssl.SSLContext: serve wss://
+    # answers plain HTTP requests on the same port (the browser client: server.webclient)
+    http: Any = None
+    # takes an authorised client's `pose` (client id, Pose, monotonic now) -> None, or why
+    # not: the browser tracker source (server/tracking/browser.py); None refuses every pose
+    poses: Any = None
 
 
 @dataclass
@@ -124,6 +130,8 @@ class BroadcastCounters:
     controls_refused: int = 0
     controls_dropped: int = 0  # accepted but the queue was full: the oldest went
     controls_limited: int = 0  # over a client's control rate: dropped
+    poses_accepted: int = 0  # headset poses handed to the browser tracker
+    poses_refused: int = 0  # poses of a client that may not drive (or no browser tracker)
     flood_disconnects: int = 0  # clients closed for flooding control messages
     barrier_timeouts: int = 0
     barrier_rejoins: int = 0
@@ -266,8 +274,9 @@ class Broadcaster:
                 ping_interval=self.config.ping_interval_s,
                 ping_timeout=self.config.ping_timeout_s,
                 close_timeout=self.config.close_timeout_s,
-                # None: a client that sends no Origin (not a browser) is always accepted.
-                origins=[None, *self.config.allowed_origins],
+                # the Origin check is ours (_process_request): the page this server serves
+                # is an origin too, on a port known only once bound
+                process_request=self._process_request,
                 ssl=self.config.ssl,
             )
         except OSError as exc:
@@ -446,6 +455,37 @@ class Broadcaster:
 
     # ------------------------------------------------------------------ connections
 
+    def _process_request(self, connection: Any, request: Any) -> Any:
+        """Before the handshake: plain HTTP goes to the `http` hook (the page); an upgrade
+        with a browser Origin other than the configured ones or this server's own page is
+        refused with 403."""
+        headers = request.headers
+        if "websocket" not in headers.get("Upgrade", "").lower():
+            return self.config.http(connection, request) if self.config.http else None
+        origin = headers.get("Origin")
+        if origin is None or origin in self.config.allowed_origins or \
+                self._own_origin(origin, headers.get("Host", "")):
+            return None
+        return connection.respond(403, f"invalid Origin header: {origin[:200]}\n")
+
+    def _own_origin(self, origin: str, host: str) -> bool:
+        """Whether `origin` is the page this server served: same scheme and host:port, the
+        host an address or localhost (a DNS name could be rebound to this address by another
+        site: name it in allowed_origins)."""
+        if self.config.http is None:
+            return False
+        scheme = "https" if self.config.ssl is not None else "http"
+        if origin.lower() != f"{scheme}://{host}".lower():
+            return False
+        name = host[1:host.find("]")] if host.startswith("[") else host.rsplit(":", 1)[0]
+        if name.lower() == "localhost":
+            return True
+        try:
+            ipaddress.ip_address(name)
+        except ValueError:
+            return False
+        return True
+
     async def _handle(self, ws: Any) -> None:
         from websockets.exceptions import ConnectionClosed
 
@@ -541,6 +581,8 @@ class Broadcaster:
             self._on_stats(client, message)
         elif isinstance(message, Control):
             self._on_control(client, message)
+        elif isinstance(message, Pose):
+            self._on_pose(client, message)
         elif isinstance(message, Error):
             log.info("client %d reports error %s: %s", client.id, message.code, message.message)
 
@@ -609,6 +651,27 @@ class Broadcaster:
             self._controls.popleft()
             self.counters.controls_dropped += 1
         self._controls.append((client.id, control))
+
+    def _on_pose(self, client: ClientState, pose: Pose) -> None:
+        """A headset's poses drive the view only from an authorised client (the hello's token,
+        or loopback without one) and only through a browser tracker; others watch."""
+        why = None
+        if self.config.poses is None:
+            why = (ErrorCode.UNEXPECTED, "this server's tracker is not the browser (hypercave "
+                   "serve --tracker browser): poses are not taken")
+        elif not client.authorized:
+            why = (ErrorCode.UNAUTHORIZED, "poses drive the view: they need the control token "
+                   "in hello" if self.config.control_token else "poses are taken only from "
+                   "loopback when no token is set")
+        else:
+            busy = self.config.poses(client.id, pose, time.monotonic())
+            if busy:
+                why = (ErrorCode.UNEXPECTED, busy)
+        if why is None:
+            self.counters.poses_accepted += 1
+            return
+        self.counters.poses_refused += 1
+        raise DisplayProtocolError(*why)
 
     def _admit_control(self, client: ClientState) -> bool:
         """The control rate limit (see the module docstring): whether to take this message;
