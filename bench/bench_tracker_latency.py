@@ -134,36 +134,62 @@ def _chart(lat_ms: np.ndarray, name: str) -> str | None:
     return str(path)
 
 
+TARGET_RATIO = 1.5  # p99 against the bare peer's, in the same run (issue 19)
+
+
+def _latencies(got: list[tuple[int, float]], sends: list[tuple[int, float, float]]) -> list:
+    """ms from each number's first send to its receipt."""
+    sent: dict[int, float] = {}
+    for seq, t_send, _due in sends:
+        sent.setdefault(seq, t_send)  # first send of a number (the stream starts once)
+    return [(t - sent[s]) * 1e3 for s, t in got if s in sent]
+
+
 def run(quick: bool) -> None:
-    """Measure write -> Sample latency on loopback with the chassis in its own process."""
+    """Measure write -> Sample latency on loopback with the chassis in its own process,
+    alternating with the bare peer in rounds so that both see the same load."""
     from bench.results import write_results
 
-    seconds = 3.0 if quick else 20.0
+    rounds = 2 if quick else 5
+    seconds = (3.0 if quick else 20.0) / rounds
+    paths = [("MotionStar chassis -> TrackerClient Sample", False),
+             ("peer: bare asyncio 64-byte write -> read", True)]
+    pooled: dict[str, list[float]] = {label: [] for label, _ in paths}
+    round_p99: dict[str, list[float]] = {label: [] for label, _ in paths}
+    for _ in range(rounds):
+        for label, bare in paths:
+            lat = _latencies(*run_against_child(seconds, bare=bare))
+            pooled[label] += lat
+            round_p99[label].append(float(np.percentile(lat, 99)))
     rows = []
     stats = {}
-    for label, bare in [("MotionStar chassis -> TrackerClient Sample", False),
-                        ("peer: bare asyncio 64-byte write -> read", True)]:
-        got, sends = run_against_child(seconds, bare=bare)
-        sent = {}
-        for seq, t_send, _due in sends:
-            sent.setdefault(seq, t_send)  # first send of a number (the stream starts once)
-        lat = np.array([(t - sent[s]) * 1e3 for s, t in got if s in sent])
+    ratios = [a / b for a, b in zip(*round_p99.values(), strict=True)]
+    for label, _ in paths:
+        lat = np.array(pooled[label])
         p50, p90, p99 = np.percentile(lat, [50, 90, 99])
+        ratio = p99 / np.percentile(pooled[paths[1][0]], 99)
         rows.append([label, len(lat), round(p50, 4), round(p90, 4), round(p99, 4),
-                     round(lat.max(), 4), f"{100 * np.mean(lat > 1.0):.1f} %"])
+                     round(lat.max(), 4), f"{100 * np.mean(lat > 1.0):.1f} %", round(ratio, 2)])
         stats[label] = (lat, p50, p99)
     lat, p50, p99 = stats[rows[0][0]]
     chart = _chart(lat, "tracker_latency")
     verdict = "PASS" if p99 < TARGET_P99_MS else "FAIL"
+    ratio = rows[0][-1]
     write_results(
         "tracker_latency",
-        ["path", "samples", "p50 ms", "p90 ms", "p99 ms", "max ms", "over 1 ms"], rows,
+        ["path", "samples", "p50 ms", "p90 ms", "p99 ms", "max ms", "over 1 ms", "p99 / peer"],
+        rows,
         title="Tracker latency, simulator write -> client Sample, loopback, 80 Hz, 3 sensors",
         notes=[f"target p99 < {TARGET_P99_MS} ms: {verdict}",
+               f"target p99 within {TARGET_RATIO}x of the peer's: "
+               f"{'met' if ratio <= TARGET_RATIO else 'NOT met'} ({ratio:.2f}x; per round "
+               f"{', '.join(f'{r:.2f}' for r in ratios)})",
                "the peer row is the same harness with no protocol at all: what this machine's "
                "scheduler and loopback allow",
+               f"{rounds} rounds of {seconds:g} s, each ours then the peer's, pooled",
                "writer in a separate process (spawn), both on time.monotonic()",
                f"load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores",
                *([f"chart: {chart}"] if chart else [])],
         extra={"p50_ms": p50, "p99_ms": p99, "target_p99_ms": TARGET_P99_MS,
-               "peer_p99_ms": stats[rows[1][0]][2]})
+               "peer_p99_ms": stats[rows[1][0]][2], "p99_ratio": ratio,
+               "target_ratio": TARGET_RATIO})
