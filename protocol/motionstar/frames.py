@@ -192,6 +192,11 @@ class TrackerToRoom:
         object.__setattr__(self, "_to_room", to_room)
         object.__setattr__(self, "_from_room", to_room.T)  # orthogonal: inverse = transpose
         object.__setattr__(self, "wire_quat_to_room_matrix", to_room @ WIRE_TO_SENSOR_QUAT)
+        # The same maps as Python floats, for the few poses of one packet (`room_poses`):
+        # a dozen numpy calls on 3-row arrays cost more than the arithmetic itself.
+        object.__setattr__(self, "_scalar_maps", (
+            tuple(map(tuple, (self.rotation * self.metres_per_unit).tolist())),
+            tuple(t.tolist()), tuple(map(tuple, self.wire_quat_to_room_matrix.tolist()))))
 
     @classmethod
     def from_config(cls, config: dict, source: str = "tracker-to-room") -> TrackerToRoom:

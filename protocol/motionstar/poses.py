@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -56,6 +57,8 @@ def room_poses(records: Sequence[Record], transform: TrackerToRoom,
     fmt = records[0].format
     if any(r.format != fmt for r in records):
         raise ValueError("room_poses needs records of one format; split them first")
+    if fmt == Format.POS_QUAT:
+        return _pos_quat_poses(records, transform, full_scale)
     words = np.array([r.words for r in records], dtype=np.float64).reshape(n, -1)
     if fmt in _HAS_POS:
         if isinstance(full_scale, dict | Mapping):
@@ -66,10 +69,9 @@ def room_poses(records: Sequence[Record], transform: TrackerToRoom,
         pos = transform.position_to_room(words[:, :3] * (fs / WORD_DIVISOR))
     else:
         pos = np.full((n, 3), np.nan)
-    if fmt == Format.POS_QUAT or fmt == Format.QUATERNION:
-        # The hot path: wire words -> room quaternion is one 4x4 matrix and a normalisation.
-        start = 3 if fmt == Format.POS_QUAT else 0
-        raw = words[:, start:start + 4]
+    if fmt == Format.QUATERNION:
+        # wire words -> room quaternion is one 4x4 matrix and a normalisation
+        raw = words[:, 0:4]
         quat = quat_normalise(raw @ transform.wire_quat_to_room_matrix.T)
         # A chassis sends unit quaternions (|q| = 1 within the words' rounding); one far from
         # unit length (all zero words: a record of nothing) is no orientation at all: NaN, so
@@ -84,6 +86,36 @@ def room_poses(records: Sequence[Record], transform: TrackerToRoom,
     else:
         quat = transform.quat_to_room(q)
     return pos, quat
+
+
+def _pos_quat_poses(records: Sequence[Record], transform: TrackerToRoom,
+                    full_scale: Mapping[int, float] | float) -> tuple[np.ndarray, np.ndarray]:
+    """`room_poses` of POS_QUAT records, the format every packet carries, in plain floats:
+    the same maps as the numpy path (position: R (s p) + t; quaternion: one 4x4 matrix, unit
+    length, w >= 0, NaN for a record of near-zero words) without a numpy call per step."""
+    (r0, r1, r2), (t0, t1, t2), (m0, m1, m2, m3) = transform._scalar_maps
+    per_map = isinstance(full_scale, dict | Mapping)
+    short = (0.5 * WORD_DIVISOR) ** 2
+    rows = []
+    for rec in records:
+        x, y, z, a, b, c, d = rec.words
+        fs = (full_scale.get(rec.address, DEFAULT_FULL_SCALE_INCHES)  # type: ignore[union-attr]
+              if per_map else float(full_scale)) / WORD_DIVISOR
+        x, y, z = x * fs, y * fs, z * fs
+        pose = [r0[0] * x + r0[1] * y + r0[2] * z + t0, r1[0] * x + r1[1] * y + r1[2] * z + t1,
+                r2[0] * x + r2[1] * y + r2[2] * z + t2]
+        if a * a + b * b + c * c + d * d < short:
+            # far from unit length (all zero words: a record of nothing) is no orientation at
+            # all: NaN, so the mapping rejects and counts it
+            pose += [math.nan] * 4
+        else:
+            q = [m[0] * a + m[1] * b + m[2] * c + m[3] * d for m in (m0, m1, m2, m3)]
+            scale = (-1.0 if q[0] < 0 else 1.0) / math.sqrt(q[0] * q[0] + q[1] * q[1]
+                                                         + q[2] * q[2] + q[3] * q[3])
+            pose += [v * scale for v in q]
+        rows.append(pose)
+    out = np.array(rows, dtype=np.float64).reshape(len(rows), 7)
+    return out[:, :3], out[:, 3:]
 
 
 def _to_words(values: np.ndarray, per_word: np.ndarray | float) -> np.ndarray:
