@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from websockets.protocol import State
 
 from protocol.display import (
     MAX_CLIENT_MESSAGE_BYTES,
@@ -155,6 +156,7 @@ class ClientState:
     swap: bytes | None = None
     status: bytes | None = None
     wake: asyncio.Event = field(default_factory=asyncio.Event)
+    writing: bool = False  # its writer task is sending (maybe waiting on the socket)
     frames_sent: int = 0
     frames_replaced: int = 0
     errors: int = 0
@@ -403,7 +405,26 @@ class Broadcaster:
                 self.counters.frames_replaced += 1
             client.frame = data
             client.frame_id = frame_id
+            self._write_now(client)
+
+    def _write_now(self, client: ClientState) -> None:
+        """Write what waits for `client` at once when its socket takes it without waiting;
+        else (a write buffer over `write_limit`, a send in progress) wake its writer task,
+        which waits on the socket while newer frames replace the slot."""
+        ws = client.ws
+        transport = getattr(ws, "transport", None)
+        if client.writing or transport is None or ws.protocol.state is not State.OPEN:
             client.wake.set()
+            return
+        # The same bytes through the connection's sans-I/O protocol, no task and no await per
+        # client: the loop over N screens costs N socket writes, like a bare server's.
+        while transport.get_write_buffer_size() < self.config.write_limit:
+            data = client.next_message()
+            if data is None:
+                return
+            ws.protocol.send_binary(data)
+            ws.send_data()
+        client.wake.set()
 
     def _apply(self, actions: list[Action]) -> None:
         """--sync: carry out what the barrier decided, then wake it at its next deadline."""
@@ -418,7 +439,7 @@ class Broadcaster:
                 for client in self._clients.values():
                     if client.wants_frames and client.role == "display":
                         client.swap = data
-                        client.wake.set()
+                        self._write_now(client)
                 self.counters.swaps_sent += 1
             elif isinstance(action, Left):
                 self.counters.barrier_timeouts += 1
@@ -496,8 +517,10 @@ class Broadcaster:
             while True:
                 await client.wake.wait()
                 client.wake.clear()
+                client.writing = True
                 while (data := client.next_message()) is not None:
                     await client.ws.send(data)
+                client.writing = False
         except ConnectionClosed:
             pass
 
