@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import time
 from collections.abc import Sequence
@@ -63,6 +64,7 @@ def write_results(
         "when": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "machine": platform.machine(),
         "python": platform.python_version(),
+        "load": os.getloadavg()[0],  # the 1-minute load average: what the figures ran beside
         "columns": list(columns),
         "rows": [list(r) for r in rows],
         "notes": list(notes),
