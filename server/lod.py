@@ -35,6 +35,10 @@ from server.scene_config import SceneConfig
 
 #: Cells of the mesh a new object shows first while its level of detail is built beside it.
 QUICK_CELLS = 30_000
+#: How long a quick mesh waits for the displays' first report of drawing it before its level
+#: is ordered (with a builder beside the frames): a level ordered in the dark may be one no
+#: display can draw, and would hold its screens for seconds a frame until the budget catches up.
+QUICK_WAIT_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -56,9 +60,10 @@ class FrameBudget:
     """How many cells the slowest display draws inside its frame period; see the module
     docstring. Time is passed in (seconds, any monotonic clock).
 
-    A display's draw is modelled as a fixed cost plus a cost per cell, fitted to its reports
-    of the last `window_s` (its newest report is kept however old, so a display slower than
-    the window still counts), and forgotten after `forget_s` of silence. The fixed cost
+    A display's draw is modelled as a fixed cost plus a cost per cell, through the median draw
+    of its smallest and largest mesh among its reports of the last `window_s` (its newest
+    report is kept however old, so a display slower than the window still counts); a display
+    is forgotten after `forget_s` of silence. The fixed cost
     (clearing, the legend, the swap) is not the mesh's to fix: the mesh gets what the period
     leaves of it, and at least half the period.
     """
@@ -83,13 +88,17 @@ class FrameBudget:
 
     def _full(self, reports: deque[tuple[float, int, float]]) -> float:
         """The cells one display draws in a period, from its reports (newest last)."""
-        cells = np.array([c for _, c, _ in reports], dtype=np.float64)
-        ms = np.array([m for _, _, m in reports], dtype=np.float64)
-        fixed, per_cell = 0.0, float(np.median(ms / cells))
-        if cells.max() >= 1.5 * cells.min():  # two sizes at least: fixed cost and slope apart
-            slope, intercept = np.polyfit(cells, ms, 1)
-            if slope > 0:
-                fixed, per_cell = max(float(intercept), 0.0), float(slope)
+        by_size: dict[int, list[float]] = {}
+        for _, cells, ms in reports:
+            by_size.setdefault(cells, []).append(ms)
+        # the median draw per mesh size: a frame slowed by the machine is not the mesh's cost
+        sizes = sorted(by_size)
+        small, big = sizes[0], sizes[-1]
+        ms_small, ms_big = (float(np.median(by_size[n])) for n in (small, big))
+        fixed, per_cell = 0.0, ms_big / big
+        if big >= 1.5 * small and ms_big > ms_small:  # two sizes tell fixed and per cell apart
+            per_cell = (ms_big - ms_small) / (big - small)
+            fixed = max(ms_small - per_cell * small, 0.0)
         return max(self.period_ms - fixed, 0.5 * self.period_ms) / per_cell
 
     def full_cells(self, now: float) -> float | None:

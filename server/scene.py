@@ -34,7 +34,7 @@ from server.fourd.mesh import GeometryError, Mesh3
 from server.fourd.shapes import registry
 from server.fourd.shapes.base import Shape
 from server.fourd.view import View4
-from server.lod import QUICK_CELLS, LevelPolicy, Order
+from server.lod import QUICK_CELLS, QUICK_WAIT_S, LevelPolicy, Order
 from server.mapping.output import MappingOutput
 from server.parts import Geometry, Level, build_level, for_mode
 from server.revisions import Revisions
@@ -104,6 +104,7 @@ class Scene:
         self.revisions = Revisions(self.config.positions_dtype)
         self.stats = SceneStats()
         self._level: Level | None = None
+        self._installed_at = 0.0  # when the level in use was swapped in
         self._job: _Job | None = None
         self._refused: set[str] = set()  # objects that could not be built: the last one stays
         self._lod_failed: set[str] = set()  # objects whose level of detail failed to build
@@ -301,6 +302,9 @@ class Scene:
         policy = self.policy
         if level is None or level.name != name:
             return policy.first(name, view.mode, quick=True)
+        if level.quick and not self._inline and policy.budget.full_cells(now) is None \
+                and now - self._installed_at < QUICK_WAIT_S:
+            return None  # its level waits for the displays to say what they can draw
         if policy.detailed(name) and name not in self._lod_failed:
             needed = self._needed(level, view, translation)
             if policy.wanted(level, needed, now):
@@ -366,7 +370,7 @@ class Scene:
             return None  # built for a view (or displays) that moved on: the next order is
         if same_object and level.resolution != shown.resolution:
             self.stats.lod_builds += 1
-        self._level = level
+        self._level, self._installed_at = level, now
         return None
 
     def _stats(self, view: View4, translation: np.ndarray) -> None:

@@ -31,6 +31,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenes", default=None, metavar="A,B,...",
                         help="only these scenes, in this order (default: all; see --list)")
     parser.add_argument("--list", action="store_true", help="list the scenes and exit")
+    parser.add_argument("--display-hz", type=float, default=None, metavar="HZ",
+                        help="the frame rate the viewer is to keep: each server coarsens its "
+                        "level of detail until the viewer draws inside 1/HZ (default 30, what "
+                        "a CPU-drawn viewer holds; a GPU holds the tracker's 80)")
     parser.add_argument("--size", default=None, metavar="WxH",
                         help="picture size (headless default 640x360, window 1280x720)")
     parser.add_argument("--docs", metavar="DIR", default=None,
@@ -133,6 +137,8 @@ def run(args: argparse.Namespace) -> int:
         scenes = select(args.scenes.split(",") if args.scenes else None)
         if args.duration is not None and not args.duration > 0:
             raise ValueError(f"--duration must be > 0, got {args.duration}")
+        if args.display_hz is not None and not args.display_hz > 0:
+            raise ValueError(f"--display-hz must be > 0, got {args.display_hz}")
         windowed = not args.headless and window_available()
         size = parse_size(args.size, (1280, 720) if windowed else (640, 360))
     except ValueError as exc:
@@ -141,17 +147,20 @@ def run(args: argparse.Namespace) -> int:
 
     from hypercave.demo.tour import DemoError, run_headless_tour, run_window_tour
 
+    scene_keys = {} if args.display_hz is None else {"display_hz": args.display_hz}
+
     try:
         if windowed:
             print("demo: a window on this display (close it or press Esc to end; "
                   "--headless for pictures instead)", flush=True)
-            return run_window_tour(scenes, args.duration, size=size)
+            return run_window_tour(scenes, args.duration, size=size, scene_keys=scene_keys)
         duration = args.duration if args.duration is not None else DEFAULT_HEADLESS_S
         out_dir = Path(args.out)
         print(f"demo: headless tour of {len(scenes)} scenes, about {duration:g} s "
               f"(plus shape builds); pictures go to {out_dir}/", flush=True)
         result = run_headless_tour(scenes, duration, out_dir, size=size,
-                                   tiles_dir=Path(args.docs) if args.docs else None)
+                                   tiles_dir=Path(args.docs) if args.docs else None,
+                                   scene_keys=scene_keys)
     except DemoError as exc:
         print(f"hypercave demo: {exc}", file=sys.stderr)
         return 1

@@ -51,8 +51,6 @@ __all__ = ["DemoError", "TourResult", "run_headless_tour", "run_window_tour"]
 LISTEN_TIMEOUT_S = 60.0
 #: A stop's first picture must come within this (the screen gives up after 30 s itself).
 FIRST_FRAME_TIMEOUT_S = 40.0
-#: A stop's server must have its level of detail within this (else the stop starts anyway).
-LEVEL_TIMEOUT_S = 60.0
 #: The viewer must have its GL context (or window) within this.
 READY_TIMEOUT_S = 30.0
 TRACKER_RATE_HZ = 80.0
@@ -75,6 +73,7 @@ class StopResult:
     shown_s: float = 0.0  # from the stop's first picture to its end
     resolution: int | None = None  # the server's level of detail at the end of the stop
     error_px: float | None = None  # and its on-screen error
+    lod_bound: str | None = None  # and why that level (server.lod.LevelPolicy.bound)
     triangles: int = 0  # what the viewer held when it kept the tile
     server_pid: int = 0
 
@@ -164,6 +163,7 @@ class TourResult:
                        "skipped_draws": s.skipped_draws, "frames_per_s": s.frames_per_s,
                        "latency_p50_ms": s.latency(50), "latency_p99_ms": s.latency(99),
                        "resolution": s.resolution, "error_px": s.error_px,
+                       "lod_bound": s.lod_bound,
                        "triangles": s.triangles, "server_pid": s.server_pid}
                       for s in self.stops],
         }
@@ -215,12 +215,13 @@ def _tile_for_scene(results: list[StopResult], size: tuple[int, int]) -> tuple[A
     from PIL import Image
 
     scene: TourScene = results[0].stop.scene
+    caption = scene.caption + _level_note(results)
     pictures = [r.tile for r in results if r.tile is not None]
     if not pictures:
         return label(Image.new("RGB", size, (40, 0, 0)), scene.label, "no picture"), 0.0
     if len(results) == 1:
         r = results[0]
-        return label(r.tile.resize(size), scene.label, scene.caption), r.tile_coverage
+        return label(r.tile.resize(size), scene.label, caption), r.tile_coverage
     w, h = size[0] // 2, size[1] // 2
     tile = Image.new("RGB", size)
     for i, r in enumerate(results[:4]):
@@ -229,8 +230,20 @@ def _tile_for_scene(results: list[StopResult], size: tuple[int, int]) -> tuple[A
         step = ", ".join(f"{k} = {v:g}" for k, v in scene.steps[r.stop.step].items())
         mini = label(r.tile.resize((w, h)), "", step)
         tile.paste(mini, ((i % 2) * w, (i // 2) * h))
-    return (label(tile, scene.label, scene.caption),
+    return (label(tile, scene.label, caption),
             float(np.mean([r.tile_coverage for r in results])))
+
+
+def _level_note(results: list[StopResult]) -> str:
+    """What the caption adds when a stop's mesh is coarser than the error bound asks: why
+    (the viewer's frame budget, or max_cells) and the worst on-screen error."""
+    bounds = {r.lod_bound for r in results}
+    worst = max((r.error_px or 0.0 for r in results), default=0.0)
+    if "budget" in bounds:
+        return f"; mesh budget-bound (this viewer's frame rate), up to {worst:.0f} px"
+    if "cells" in bounds:
+        return f"; mesh capped by max_cells, up to {worst:.0f} px"
+    return ""
 
 
 class Installation:
@@ -268,18 +281,6 @@ class Installation:
         self.pids["servers"].append(ready["pid"])
         return ready["url"]
 
-    def at_level(self, server: Child) -> None:
-        """Wait until the server has computed a frame after its first (that one comes from
-        the walk's first sample, while the new process builds its shapes) and is building no
-        level of detail: the stop then shows the scene as it is meant to be seen, and its
-        figures are of that level, not of a quick mesh."""
-        deadline = time.monotonic() + LEVEL_TIMEOUT_S
-        while time.monotonic() < deadline:
-            figures = server.figures or {}
-            if figures.get("frame_id", -1) >= 1 and not figures.get("building", True):
-                return
-            self.procs.next_event(server, 0.05)
-
     def stop_server(self, server: Child, result: StopResult) -> None:
         """Stop a stop's server and keep its figures (frames, samples, level of detail)."""
         self.procs.stop(server)
@@ -291,6 +292,7 @@ class Installation:
         figures = server.figures or {}
         result.resolution = figures.get("resolution")
         result.error_px = figures.get("error_px")
+        result.lod_bound = figures.get("lod_bound")
         result.server_pid = server.pid
 
     def viewer_ready(self, viewer: Child) -> None:
@@ -340,7 +342,6 @@ def run_headless_tour(scenes: list[TourScene], duration_s: float, out_dir: Path,
                 result = StopResult(stop)
                 progress.stop_started(i, stop)
                 url = place.listening(server)
-                place.at_level(server)
                 screen.send({"cmd": "stop", "index": i, "url": url,
                              "name": stop.scene.key, "label": stop.label,
                              "seconds": stop.seconds, "tile_at_s": stop.scene.tile_at_s})
@@ -417,15 +418,16 @@ def _write_pictures(results: list[StopResult], size: tuple[int, int], sheet_path
 
 def run_window_tour(scenes: list[TourScene], duration_s: float | None, *,
                     size: tuple[int, int] = (1280, 720), seconds_per_scene: float = 12.0,
-                    out: TextIO = sys.stdout) -> int:
+                    out: TextIO = sys.stdout, scene_keys: dict[str, Any] | None = None) -> int:
     """The tour in a glfw window (the client's window back end, keys and mouse included):
     the scenes' servers take turns on one loopback port, round and round, until the window
-    closes (or `duration_s` passes). Returns 0 once the window has closed."""
+    closes (or `duration_s` passes); `scene_keys`: [scene] keys for every server. Returns 0
+    once the window has closed."""
     per_scene = duration_s / len(scenes) if duration_s else seconds_per_scene
     stops = plan(scenes, per_scene * len(scenes))
     with (tempfile.TemporaryDirectory(prefix="hypercave-demo-") as tmp,
           interrupted_by_signals(), Processes(Path(tmp)) as procs):
-        place = Installation(procs, Path(tmp), size)
+        place = Installation(procs, Path(tmp), size, scene_keys)
         server = place.start_server(0, stops[0])
         url = place.listening(server)
         argv = [sys.executable, "-m", "hypercave.demo.screen", "--server", url,

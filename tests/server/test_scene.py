@@ -15,7 +15,7 @@ from server.fourd.shapes import registry
 from server.fourd.slicing import slice_mesh
 from server.fourd.transforms import rotation
 from server.fourd.view import View4
-from server.lod import QUICK_CELLS
+from server.lod import QUICK_CELLS, QUICK_WAIT_S
 from server.mapping.output import MappingOutput
 from server.parts import PRESENTATION_TURN
 from server.scene import Scene
@@ -196,6 +196,12 @@ def test_level_of_detail_is_the_coarsest_under_the_pixel_bound(margin):
     assert scene.stats.resolution == finer
 
 
+@pytest.fixture
+def no_quick_wait(monkeypatch):
+    """A quick mesh's level is ordered at once (no display to wait for)."""
+    monkeypatch.setattr("server.scene.QUICK_WAIT_S", 0.0)
+
+
 class HeldExecutor(Executor):
     """Runs what is submitted only when told to: a build that takes as long as a test wants."""
 
@@ -232,6 +238,7 @@ def settle(scene: Scene, builder: HeldExecutor, out: MappingOutput) -> None:
         scene.update(out)
 
 
+@pytest.mark.usefixtures("no_quick_wait")
 def test_a_new_object_shows_a_quick_mesh_first_then_its_level_of_detail():
     """Every build runs on the builder: no frame waits for one."""
     cfg = SceneConfig(object_name="3-sphere", px_per_m=500.0, size_m=0.1, max_error_px=0.5)
@@ -252,11 +259,38 @@ def test_a_new_object_shows_a_quick_mesh_first_then_its_level_of_detail():
     assert scene.stats.cells > QUICK_CELLS and not scene.stats.building
 
 
+def test_a_quick_mesh_s_level_waits_for_the_displays_first_report():
+    """With a builder beside the frames, the level of a new object is ordered once a display
+    has said what it can draw (or after QUICK_WAIT_S with none): never in the dark."""
+    cfg = SceneConfig(object_name="3-sphere", px_per_m=500.0, size_m=0.1, max_error_px=0.5)
+    builder = HeldExecutor()
+    scene = Scene(cfg, builder=builder)
+    scene.update(at_scale(1.0), now=0.0)
+    builder.finish()
+    scene.update(at_scale(1.0), now=0.1)  # the quick mesh is shown: no level ordered yet
+    quick_cells = scene.stats.cells
+    assert not builder.jobs and scene.level.quick
+    scene.report_render(1, quick_cells, 12.5 * 4, now=0.2)  # a display four periods behind
+    scene.update(at_scale(1.0), now=0.2)
+    assert len(builder.jobs) == 1
+    builder.finish()
+    scene.update(at_scale(1.0), now=0.3)
+    assert scene.stats.bound == "budget" and scene.stats.cells < quick_cells
+    other = Scene(cfg, builder=(held := HeldExecutor()))
+    other.update(at_scale(1.0), now=0.0)
+    held.finish()
+    other.update(at_scale(1.0), now=0.5)
+    assert not held.jobs
+    other.update(at_scale(1.0), now=0.5 + QUICK_WAIT_S)  # no display said anything: go on
+    assert len(held.jobs) == 1
+
+
 def at_scale(scale: float) -> MappingOutput:
     """The 3-sphere seen from eye distance 4 at a 3D scale (bigger on screen: finer needed)."""
     return output(View4(frame=np.eye(4), eye_distance=4.0, scale=scale), name="3-sphere")
 
 
+@pytest.mark.usefixtures("no_quick_wait")
 def test_a_new_level_of_detail_is_built_beside_the_mesh_in_use():
     scene, builder, n = held_sphere_scene()
     assert not builder.jobs and not scene.stats.building
@@ -280,6 +314,7 @@ def test_a_new_level_of_detail_is_built_beside_the_mesh_in_use():
     np.testing.assert_allclose(scene.geometry["solid"].vertices, direct.vertices, atol=1e-12)
 
 
+@pytest.mark.usefixtures("no_quick_wait")
 def test_a_level_of_detail_built_for_a_view_that_moved_on_is_not_used():
     scene, builder, n = held_sphere_scene(max_error_px=8.0)
     builds = scene.stats.lod_builds
@@ -294,6 +329,7 @@ def test_a_level_of_detail_built_for_a_view_that_moved_on_is_not_used():
     assert scene.stats.resolution > n and scene.stats.lod_builds == builds + 1
 
 
+@pytest.mark.usefixtures("no_quick_wait")
 def test_a_failed_background_build_keeps_the_mesh_in_use():
     scene, builder, n = held_sphere_scene()
     near = at_scale(2.0)
@@ -308,6 +344,7 @@ def test_a_failed_background_build_keeps_the_mesh_in_use():
     assert not builder.jobs
 
 
+@pytest.mark.usefixtures("no_quick_wait")
 def test_level_of_detail_on_a_real_builder_thread():
     cfg = SceneConfig(object_name="3-sphere", px_per_m=500.0, size_m=0.1, max_error_px=2.0)
     with ThreadPoolExecutor(1) as pool:
