@@ -17,7 +17,7 @@ Zero-volume input cells are dropped when the index is built (counted, logged onc
 Orientation. A tetrahedron (p0, p1, p2, p3) faces along cross4(p1-p0, p2-p0, p3-p0) (see
 `transforms.cross4`); its section triangles are wound so that their 3D normal points along the
 projection of that 4D normal onto the hyperplane, i.e. outward for an outward 3-manifold. The
-winding depends only on the sign pattern, so it comes from a table built once.
+winding depends only on the sign pattern, so it comes from a table (`slice_tables`).
 
 Cost. `SliceIndex` keeps cells and vertices in Morton order (nearby cells in nearby memory),
 the mesh's unique edges, the cells of each vertex and each vertex's reach (its longest edge).
@@ -41,7 +41,6 @@ unique edge list and a scatter table, not a sort.
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
 import weakref
@@ -51,12 +50,12 @@ import numpy as np
 
 from server.fourd.mesh import GeometryError, Mesh3, Mesh4
 from server.fourd.products import dot_columns, matmul_columns, matmul_rows
-from server.fourd.transforms import check_orthonormal, cross4, frame_from_normal
+from server.fourd.slice_tables import CASES, LOCAL_EDGES
+from server.fourd.transforms import check_orthonormal, frame_from_normal
 from server.fourd.view import View4
 
 log = logging.getLogger(__name__)
 
-LOCAL_EDGES = {k: list(itertools.combinations(range(k), 2)) for k in (2, 3, 4)}
 BLOCK = 32  # cells per block (Morton-consecutive), the unit a thick band is gathered in
 SUPER = 32  # blocks per super-block
 _CHUNK = 1 << 20
@@ -71,69 +70,14 @@ _SNAP = 64 * np.finfo(np.float64).eps
 _LOOSE = 2.0
 
 
-def _edge_id(k: int, a: int, b: int) -> int:
-    return LOCAL_EDGES[k].index((min(a, b), max(a, b)))
-
-
-def _tet_table() -> tuple[np.ndarray, np.ndarray]:
-    """Per sign pattern (bit i: vertex i on the positive side): up to two triangles as local
-    edge ids, wound outward, and how many there are."""
-    table = np.full((16, 2, 3), -1, dtype=np.int64)
-    count = np.zeros(16, dtype=np.int64)
-    ref = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
-    for case in range(1, 15):
-        pos = [(case >> i) & 1 for i in range(4)]
-        s = np.where(pos, 1.0, -1.0)
-        p4 = np.column_stack([ref, s])
-        m = cross4(p4[1] - p4[0], p4[2] - p4[0], p4[3] - p4[0])[:3]
-        inside = [i for i in range(4) if pos[i]]
-        outside = [i for i in range(4) if not pos[i]]
-        if len(inside) in (1, 3):
-            lone = inside[0] if len(inside) == 1 else outside[0]
-            others = [i for i in range(4) if i != lone]
-            tris = [[(lone, o) for o in others]]
-        else:
-            (i, j), (k, l) = inside, outside
-            quad = [(i, k), (i, l), (j, l), (j, k)]
-            tris = [[quad[0], quad[1], quad[2]], [quad[0], quad[2], quad[3]]]
-        for t, tri in enumerate(tris):
-            pts = []
-            for a, b in tri:
-                u = s[a] / (s[a] - s[b])
-                pts.append(ref[a] + u * (ref[b] - ref[a]))
-            normal = np.cross(pts[1] - pts[0], pts[2] - pts[0])
-            if normal @ m < 0:
-                tri = [tri[0], tri[2], tri[1]]
-            table[case, t] = [_edge_id(4, a, b) for a, b in tri]
-        count[case] = len(tris)
-    return table, count
-
-
-def _tri_table() -> np.ndarray:
-    """Per sign pattern of a triangle: the two local edges its section segment joins."""
-    table = np.full((8, 2), -1, dtype=np.int64)
-    for case in range(1, 7):
-        pos = [(case >> i) & 1 for i in range(3)]
-        lone = next(i for i in range(3) if pos.count(pos[i]) == 1)
-        others = [i for i in range(3) if i != lone]
-        table[case] = [_edge_id(3, lone, o) for o in others]
-    return table
-
-
-TET_TABLE, TET_COUNT = _tet_table()
-TET_TABLE6 = np.where(TET_TABLE < 0, 0, TET_TABLE).reshape(16, 6)
-TET_PRESENT = np.stack([TET_COUNT >= 1, TET_COUNT == 2], axis=1)
-TRI_TABLE = _tri_table()
-TET_COUNT_U8 = TET_COUNT.astype(np.uint8)
-# the fast path's tables, per winding (0: as built, 1: mirrored for a left-handed frame): the
-# local edges of a two-triangle case as one row of 6, of a one-triangle case as a row of 3
-_FLIP = [0, 2, 1, 3, 5, 4]
-TET_PAIR6 = np.stack([TET_TABLE6, TET_TABLE6[:, _FLIP]])
+TET_PAIR6 = CASES[4].corners  # per winding, a case's two triangles as one row of 6
+TET_TABLE6 = TET_PAIR6[0]
+TET_PRESENT = CASES[4].present
+TET_COUNT_U8 = CASES[4].count
+TRI_TABLE = CASES[3].corners[0]
 _PAIR6_BY_FLIP = (TET_PAIR6[0], TET_PAIR6[1])
-# four 0/1 sign bytes read as one little-endian uint32: the multiply gathers bit i of the sign
-# pattern into bit 24 + i without carries, the shift brings it down
+TET_ONE3 = TET_PAIR6[:, :, :3]
 _GATHER, _SHIFT = np.uint32(0x01020408), np.uint32(24)
-TET_ONE3 = np.stack([TET_TABLE6[:, :3], TET_TABLE6[:, [0, 2, 1]]])
 
 
 def _spread_table(bits: int) -> np.ndarray:
