@@ -11,7 +11,7 @@ generic position: the result is the limit of nearby generic slices, so it has no
 A cut point that falls on such a vertex is the vertex itself (t == 0 exactly) and is welded by
 vertex, not by edge; the triangles this collapses are dropped, and coplanar duplicates (a face
 lying in the hyperplane, reached from two cells) cancel by orientation. "Exactly on" means
-|s| within the rounding error of the dot product (64 ulp of |e| + max |p|), snapped to 0.
+|s| within the rounding error of the dot product (`Tolerance`), snapped to 0.
 Zero-volume input cells are dropped when the index is built (counted, logged once).
 
 Orientation. A tetrahedron (p0, p1, p2, p3) faces along cross4(p1-p0, p2-p0, p3-p0) (see
@@ -44,6 +44,7 @@ from __future__ import annotations
 import logging
 import math
 import weakref
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -56,13 +57,49 @@ from server.fourd.view import View4
 
 log = logging.getLogger(__name__)
 
+
+@dataclass(frozen=True)
+class Tolerance:
+    """How near the hyperplane a vertex counts as on it, and each margin derived from that.
+
+    The snap threshold is `ulps` ulp of |e| + max |p| (`snap`): n . p - e is a short sum of
+    products of such magnitudes, whose rounding error is a few ulp of them; 64 also covers
+    inputs that were rounded themselves (a vertex built to lie on a hyperplane).
+    """
+
+    ulps: float = 64.0
+    #: Distances within `recheck` snaps are recomputed by the exact product and make a slice
+    #: take the exact path: the fast (blocked BLAS) product and the exact one (einsum's fixed
+    #: loop) differ by far less than that, so beyond it the fast product's sign is the exact one.
+    recheck: float = 4.0
+    #: Relative margin (of |e| + max |p|) of bounds that compare n . p with stored extents (the
+    #: interval table's window, the boxes' support intervals): normals are unit only to ~1e-9.
+    window: float = 1e-9
+    #: Relative and absolute (of max |p|) margins of each vertex's reach, its longest edge,
+    #: for the rounding of n . p and of the lengths.
+    reach_rel: float = 1e-6
+    reach_abs: float = 1e-12
+    #: A cell whose Gram determinant is below (flat_cell * the mesh's extent^2)^(k-1) has
+    #: zero volume: rounding alone gives determinants this small.
+    flat_cell: float = 1e-13
+
+    def snap(self, depth: float, scale: float) -> float:
+        """|s| at or below which a vertex is on the hyperplane n . x = depth (scale: max |p|)."""
+        return self.ulps * np.finfo(np.float64).eps * (abs(depth) + scale)
+
+    def near(self, depth: float, scale: float) -> float:
+        """|s| within which a vertex may be on the hyperplane (`recheck` snaps)."""
+        return self.recheck * self.snap(depth, scale)
+
+
+TOL = Tolerance()
+
 BLOCK = 32  # cells per block (Morton-consecutive), the unit a thick band is gathered in
 SUPER = 32  # blocks per super-block
 _CHUNK = 1 << 20
 # cells up to which a mesh's large-share slices still take the candidates' path (cheaper per
 # call than the full pass's, which pays off only for many cells)
 _SMALL = 4096
-_SNAP = 64 * np.finfo(np.float64).eps
 # a widened window (see `SliceIndex.interval_rows`) is used while it spans at most this many
 # times the cells of the unwidened one (plus a few): beyond that the band costs less (chosen
 # on a 1 % cut of a 10^6-cell 3-sphere under a turning normal: a tighter bound rebuilt the
@@ -171,7 +208,7 @@ class SliceIndex:
             if k >= 2:
                 srt = np.sort(part, axis=1)
                 good = np.all(srt[:, 1:] != srt[:, :-1], axis=1)
-                good &= _cell_measure_sq(p) > (1e-13 * scale2) ** (k - 1)
+                good &= _cell_measure_sq(p) > (TOL.flat_cell * scale2) ** (k - 1)
                 ok[c0:c0 + len(part)] = good
         self.dropped = int((~ok).sum())
         if self.dropped:
@@ -253,8 +290,7 @@ class SliceIndex:
         reach = np.zeros(n_vert)
         np.maximum.at(reach, self.edges[:, 0], length)
         np.maximum.at(reach, self.edges[:, 1], length)
-        # a margin for the rounding of n . p (|n| = 1 to 1e-9) and of the lengths
-        self.reach = reach * (1 + 1e-6) + 1e-12 * self.scale
+        self.reach = reach * (1 + TOL.reach_rel) + TOL.reach_abs * self.scale
         self.centre = (self.verts.min(axis=0) + self.verts.max(axis=0)) / 2 if n_vert \
             else np.zeros(4)
         off = self.verts - self.centre
@@ -276,15 +312,15 @@ class SliceIndex:
         """
         dots = dot_columns(normal, self.verts_t)
         s = dots - depth
-        snap = 8 * _SNAP * (abs(depth) + self.scale)  # beyond the snap threshold
+        near = TOL.near(depth, self.scale)
         # the side away from the centre: a cap's band holds the cap, not the bulk beyond it
         if depth < float(normal @ self.centre):
             np.negative(s, out=s)
-        near = s >= -snap
-        near &= s <= self.reach
-        band = _nonzero(near)
+        in_band = s >= -near
+        in_band &= s <= self.reach
+        band = _nonzero(in_band)
         # a vertex near the hyperplane (either side) is in the band, which starts below it
-        on_plane = bool(np.abs(s.take(band, mode="clip")).min(initial=np.inf) <= snap / 2)
+        on_plane = bool(np.abs(s.take(band, mode="clip")).min(initial=np.inf) <= near)
         start = self.vertex_start.take(band, mode="clip")
         count = self.vertex_start.take(band + 1, mode="clip")
         count -= start
@@ -344,9 +380,9 @@ class SliceIndex:
             table = self._intervals = self._interval_table(normal, key)
         dots, lo, hi, order, extent = table.dots, table.lo, table.hi, table.order, table.extent
         scale = abs(depth) + self.scale
-        tol = 1e-9 * scale
-        # any vertex within the snap threshold (5 snaps: a superset, the general path decides)
-        near = 5 * _SNAP * scale
+        tol = TOL.window * scale
+        # any vertex that may lie on the hyperplane (a superset, the general path decides)
+        near = TOL.near(depth, self.scale)
         j0, j1 = table.sorted_dots.searchsorted((depth - near, depth + near))
         # a cell reaches depth iff lo <= depth <= hi, and hi <= lo + extent
         i0, i1 = lo.searchsorted((depth - extent - tol, depth + tol))
@@ -368,11 +404,11 @@ class SliceIndex:
         if cos < 0.5:
             return None
         u = turned - cos * n0
-        sin = float(np.sqrt(u @ u)) * (1 + 1e-9)
+        sin = float(np.sqrt(u @ u)) * (1 + TOL.window)
         scale = abs(depth) + self.scale
         c0 = float(n0 @ self.centre)
         d = sign * depth - float(turned @ self.centre)  # the depth of n . p' = d
-        tol = 1e-9 * scale
+        tol = TOL.window * scale
         slack = sin * self.radius + tol
         if 2 * slack > (_LOOSE - 1) * extent:  # wider than _LOOSE unwidened ones: loose
             return None
@@ -387,14 +423,14 @@ class SliceIndex:
         # a vertex within the snap threshold of the hyperplane has n0 . p within the window
         # widened by the same slack: those few are then read exactly (a window as wide as the
         # tilt catches a vertex an ulp off the hyperplane's depth far more often than one on it)
-        near = 5 * _SNAP * scale + slack
+        near = TOL.near(depth, self.scale) + slack
         v0, v1 = table.sorted_dots.searchsorted(((d - near) / cos + c0, (d + near) / cos + c0))
         # the window's cells whose widened interval reaches d (hi0 >= its lowest end); every
         # vertex's n . p by one product, for the exact test the candidates then take
         keep = hi[i0:i1] >= (d - slack) / cos + c0
         dots = dot_columns(normal, self.verts_t)
         on_plane = v1 > v0 and bool(
-            np.abs(dots.take(table.by_dot[v0:v1]) - depth).min() <= 4 * _SNAP * scale)
+            np.abs(dots.take(table.by_dot[v0:v1]) - depth).min() <= TOL.near(depth, self.scale))
         self.last_finder = "drifted table"
         return order[i0:i1].compress(keep), dots, on_plane
 
@@ -422,7 +458,7 @@ class SliceIndex:
         """
         if not len(self.cells):
             return np.zeros(0, dtype=np.int64)
-        tol = 1e-9 * (abs(depth) + self.scale)
+        tol = TOL.window * (abs(depth) + self.scale)
         n_blocks = self.blocks.count
         # very few blocks: test them all at once, skipping the super-block level
         supers = self.supers.reached(normal, depth, tol) if n_blocks > 2 * SUPER else None
@@ -617,7 +653,7 @@ def _signed_distance(points: np.ndarray, normal: np.ndarray, depth: float, snap:
     flat = points.reshape(-1, 4)
     s = np.einsum("ij,j->i", flat, normal)
     s -= depth
-    close = np.flatnonzero(np.abs(s) < 4 * snap)
+    close = np.flatnonzero(np.abs(s) < TOL.recheck * snap)
     if len(close):
         exact = np.einsum("ij,j->i", flat[close], normal) - depth
         exact[np.abs(exact) <= snap] = 0.0
@@ -636,8 +672,8 @@ def _signed_distance_all(index: SliceIndex, normal: np.ndarray, depth: float, sn
     else:
         s = dots - depth
     # one reduction says whether any value is near the threshold (rarely): only then find them
-    if np.abs(s).min(initial=np.inf) <= 4 * snap:
-        close = np.flatnonzero(np.abs(s) <= 4 * snap)
+    if np.abs(s).min(initial=np.inf) <= TOL.recheck * snap:
+        close = np.flatnonzero(np.abs(s) <= TOL.recheck * snap)
         exact = np.einsum("ij,j->i", np.take(index.verts, close, axis=0), normal) - depth
         exact[np.abs(exact) <= snap] = 0.0
         s[close] = exact
@@ -687,7 +723,7 @@ def slice_hyperplane(mesh: Mesh4, normal: np.ndarray, depth: float,
     else:
         f = check_orthonormal(frame)
         length = float(np.linalg.norm(n))
-        if length < 1e-12 or abs(f[3] @ (n / length) - 1) > 1e-9:
+        if length < 1e-12 or abs(f[3] @ (n / length) - 1) > TOL.window:
             raise GeometryError("frame[3] must be the (normalised) slicing normal")
     depth = float(depth)
     if not math.isfinite(depth):
@@ -727,7 +763,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
     verts = mesh.vertices
     if k == 1:
         s = _signed_distance(verts, normal, depth,
-                             _SNAP * (abs(depth) + float(np.abs(verts).max(initial=0))))
+                             TOL.snap(depth, float(np.abs(verts).max(initial=0))))
         keep = np.flatnonzero(s[mesh.cells[:, 0]] == 0)
         ids = np.unique(mesh.cells[keep, 0])
         return Mesh3(verts[ids] @ frame[:3].T, np.arange(len(ids)).reshape(-1, 1),
@@ -756,7 +792,7 @@ def _slice(mesh: Mesh4, frame: np.ndarray, depth: float, index: SliceIndex | Non
         index.last_finder = "every cell"
     # |s| below the rounding error of the dot product means "on the hyperplane": snapping it
     # to 0 welds the cut at the vertex instead of leaving a cut point an ulp away from it
-    snap = _SNAP * (abs(depth) + index.scale)
+    snap = TOL.snap(depth, index.scale)
     if k == 4:
         if rows is None and blocks is None:
             fast = _slice_tets(mesh, index, frame, depth, snap, int(left_handed), dots)
