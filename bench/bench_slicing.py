@@ -190,7 +190,8 @@ def run(quick: bool) -> None:
          "triangles out", "index build s", "x faster than full cut"],
         rows,
         title="Slicing throughput (tetrahedra per second of mesh size, one process)",
-        notes=["target: >= 1e7 tets/s on one core for the full cut; the 1 % cut >= 20x faster",
+        notes=["what a visitor sees: a slice inside one 80 Hz frame (12.5 ms); the 1 % cut's "
+               "ratio to the full cut is retired as a target (issue 21)",
                "'cut' = fraction of cells the hyperplane crosses; 'examined' = fraction of cells "
                "whose corners the slice reads (the rest are never visited): with a depth "
                "slider's interval table (built the second time in a row a normal is used) "
