@@ -181,10 +181,14 @@ class Chromium:
             raise ChromiumError(f"{method}: {reply['error'].get('message')}")
         return reply.get("result", {})
 
-    async def new_page(self, url: str, *, init_script: str | None = None) -> Page:
-        """Open `url` in a new tab (running `init_script` before any of the page's own)."""
+    async def new_page(self, url: str, *, init_script: str | None = None,
+                       size: tuple[int, int] | None = None) -> Page:
+        """Open `url` in a new tab (running `init_script` before any of the page's own), in a
+        window of `size` (CSS pixels; the launch's window size when None)."""
         # a window each: a background tab gets no animation frames
-        target = await self.send("Target.createTarget", url="about:blank", newWindow=True)
+        window = {"width": size[0], "height": size[1]} if size else {}
+        target = await self.send("Target.createTarget", url="about:blank", newWindow=True,
+                                 **window)
         attached = await self.send("Target.attachToTarget", targetId=target["targetId"],
                                    flatten=True)
         page = Page(self, attached["sessionId"], target["targetId"])

@@ -1,6 +1,7 @@
 """The web client in a real browser: Debian's Chromium, headless with software WebGL, driven
 over the DevTools protocol (`hypercave.chromium`), against a whole server on 127.0.0.1 port 0.
 
+One browser serves the whole module (each test opens its own windows and server).
 Skipped, with the reason, only where no Chromium is installed (`.ci/run` installs it) or the
 bundle was never built (`make venv` builds it).
 """
@@ -9,13 +10,15 @@ from __future__ import annotations
 
 import asyncio
 import io
+from collections.abc import AsyncIterator, Awaitable, Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+import pytest_asyncio
 from PIL import Image
 
-from hypercave.chromium import Chromium, find_chromium
+from hypercave.chromium import Chromium, Page, find_chromium
 from server.app import ServerApp
 from server.config import ServerConfig
 from server.webclient import is_built
@@ -24,8 +27,52 @@ pytestmark = [
     pytest.mark.skipif(find_chromium() is None,
                        reason="no Chromium: apt-get install chromium (.ci/run does)"),
     pytest.mark.skipif(not is_built(), reason="web client not built: run make venv"),
+    pytest.mark.asyncio(loop_scope="module"),
 ]
 BACKGROUND = np.array([0.05, 0.05, 0.08]) * 255
+OpenPage = Callable[..., Awaitable[Page]]
+Serve = Callable[..., Awaitable[ServerApp]]
+
+
+@pytest_asyncio.fixture(scope="module", loop_scope="module")
+async def browser() -> AsyncIterator[Chromium]:
+    """One headless Chromium for the module's tests."""
+    # the https test's throw-away CA is in no store: a headset needs a certificate it trusts
+    # (docs/operator-guide.md), this browser is told to take any
+    chromium = await Chromium.launch(extra_flags=("--ignore-certificate-errors",))
+    yield chromium
+    await chromium.close()
+
+
+@pytest_asyncio.fixture(loop_scope="module")
+async def open_page(browser: Chromium) -> AsyncIterator[OpenPage]:
+    """Opens windows in the shared browser; closes them after the test."""
+    opened: list[Page] = []
+
+    async def open_(url: str, **options) -> Page:
+        page = await browser.new_page(url, **options)
+        opened.append(page)
+        return page
+
+    yield open_
+    for page in opened:
+        await page.close()
+
+
+@pytest_asyncio.fixture(loop_scope="module")
+async def serve() -> AsyncIterator[Serve]:
+    """Starts servers on 127.0.0.1 port 0; stops them after the test."""
+    started: list[ServerApp] = []
+
+    async def serve_(**settings) -> ServerApp:
+        app = ServerApp(ServerConfig(listen="127.0.0.1:0", **settings))
+        await app.start()
+        started.append(app)
+        return app
+
+    yield serve_
+    for app in started:
+        await app.stop()
 
 
 def picture(png: bytes) -> np.ndarray:
@@ -40,78 +87,68 @@ def drawn(img: np.ndarray) -> np.ndarray:
     return off & saturated
 
 
-async def key(page, code: str, text: str) -> None:
+async def key(page: Page, code: str, text: str) -> None:
     """One key press as the browser delivers it to the page."""
     for kind in ("keyDown", "keyUp"):
         await page.send("Input.dispatchKeyEvent", type=kind, code=code, key=text)
 
 
-async def test_the_page_draws_the_scene_reports_stats_and_follows_the_view():
-    app = ServerApp(ServerConfig(tracker="sim:still", listen="127.0.0.1:0",
-                                 status_interval_s=0.25))
-    await app.start()
-    browser = await Chromium.launch(size=(480, 320))
-    try:
-        page = await browser.new_page(f"http://127.0.0.1:{app.port}/?name=test-browser")
-        await page.wait_for("window.hypercave && window.hypercave.state.presented >= 3", 60)
-        state = await page.evaluate("window.hypercave.state")
-        assert state["connected"] and state["errors"] == []
-        img = picture(await page.screenshot())
-        mask = drawn(img)
-        assert mask.mean() > 0.03, f"only {mask.mean():.1%} of the picture is the object"
-        # the default colouring is the hue of 4D depth: blue at one end, green to red on
-        # the way (protocol/display/colormaps.py), so both hue families show
-        colours = img[mask]
-        blue = (colours[:, 2] > colours[:, 0] + 60).mean()
-        warm = (colours[:, 1] > colours[:, 2] + 60).mean() + (colours[:, 0] > colours[:, 2] +
-                                                             60).mean()
-        assert blue > 0.05 and warm > 0.05, (blue, warm)
-
-        # one more display: in the status figures, and its stats (render_ms too) arrive
-        await asyncio.sleep(0.5)
-        browsers = [c for c in app.broadcaster.client_states()
-                    if c.hello and c.hello.client == "test-browser"]
-        assert len(browsers) == 1 and browsers[0].role == "display"
-        assert app.read_figures().displays == 1
-        assert app.broadcaster.counters.stats_received >= 3
-        assert state["statsSent"] >= 3 and min(state["renderMs"]) >= 0
-
-        # a key of the Python viewer, forwarded as the same control: M toggles the 4D view
-        assert state["mode"] == "projection"
-        await key(page, "KeyM", "m")
-        await page.wait_for("window.hypercave.state.mode === 'slice'", 30)
-        after = picture(await page.screenshot())
-        changed = (np.abs(after - img).max(axis=2) > 30).mean()
-        assert changed > 0.01, f"the picture hardly changed ({changed:.2%})"
-        assert app.broadcaster.counters.controls_accepted >= 1
-    finally:
-        await browser.close()
-        await app.stop()
+async def shown(page: Page, frames: int = 3, timeout: float = 60) -> None:
+    """Wait until the page has presented `frames` server frames."""
+    await page.wait_for(f"window.hypercave && window.hypercave.state.presented >= {frames}",
+                        timeout)
 
 
-async def test_over_https_the_page_connects_with_wss(tmp_path):
+async def test_the_page_draws_the_scene_reports_stats_and_follows_the_view(serve, open_page):
+    app = await serve(tracker="sim:still", status_interval_s=0.25)
+    page = await open_page(f"http://127.0.0.1:{app.port}/?name=test-browser", size=(480, 320))
+    await shown(page)
+    state = await page.evaluate("window.hypercave.state")
+    assert state["connected"] and state["errors"] == []
+    img = picture(await page.screenshot())
+    mask = drawn(img)
+    assert mask.mean() > 0.03, f"only {mask.mean():.1%} of the picture is the object"
+    # the default colouring is the hue of 4D depth: blue at one end, green to red on
+    # the way (protocol/display/colormaps.py), so both hue families show
+    colours = img[mask]
+    blue = (colours[:, 2] > colours[:, 0] + 60).mean()
+    warm = (colours[:, 1] > colours[:, 2] + 60).mean() + (colours[:, 0] > colours[:, 2] +
+                                                         60).mean()
+    assert blue > 0.05 and warm > 0.05, (blue, warm)
+
+    # one more display: in the status figures, and its stats (render_ms too) arrive
+    await asyncio.sleep(0.5)
+    browsers = [c for c in app.broadcaster.client_states()
+                if c.hello and c.hello.client == "test-browser"]
+    assert len(browsers) == 1 and browsers[0].role == "display"
+    assert app.read_figures().displays == 1
+    assert app.broadcaster.counters.stats_received >= 3
+    assert state["statsSent"] >= 3 and min(state["renderMs"]) >= 0
+
+    # a key of the Python viewer, forwarded as the same control: M toggles the 4D view
+    assert state["mode"] == "projection"
+    await key(page, "KeyM", "m")
+    await page.wait_for("window.hypercave.state.mode === 'slice'", 30)
+    after = picture(await page.screenshot())
+    changed = (np.abs(after - img).max(axis=2) > 30).mean()
+    assert changed > 0.01, f"the picture hardly changed ({changed:.2%})"
+    assert app.broadcaster.counters.controls_accepted >= 1
+
+
+async def test_over_https_the_page_connects_with_wss(tmp_path, serve, open_page):
     import trustme
 
     ca = trustme.CA()
     cert = ca.issue_cert("127.0.0.1", "localhost")
     cert.private_key_pem.write_to_path(str(tmp_path / "key.pem"))
     cert.cert_chain_pems[0].write_to_path(str(tmp_path / "cert.pem"))
-    app = ServerApp(ServerConfig(tracker="sim:still", listen="127.0.0.1:0",
-                                 tls_cert=str(tmp_path / "cert.pem"),
-                                 tls_key=str(tmp_path / "key.pem")))
-    await app.start()
-    # the test's throw-away CA is not in the browser's store: a headset needs a certificate it
-    # trusts (docs/operator-guide.md), this browser is told to take any
-    browser = await Chromium.launch(size=(320, 240), extra_flags=("--ignore-certificate-errors",))
-    try:
-        page = await browser.new_page(f"https://127.0.0.1:{app.port}/")
-        await page.wait_for("window.hypercave && window.hypercave.state.presented >= 1", 60)
-        assert await page.evaluate("window.isSecureContext && window.hypercave.ws.url") == \
-            f"wss://127.0.0.1:{app.port}/"
-        assert app.broadcaster.clients("display") == 1
-    finally:
-        await browser.close()
-        await app.stop()
+    app = await serve(tracker="sim:still", tls_cert=str(tmp_path / "cert.pem"),
+                      tls_key=str(tmp_path / "key.pem"))
+    page = await open_page(f"https://127.0.0.1:{app.port}/", size=(320, 240))
+    await shown(page, 1)
+    assert await page.evaluate("window.isSecureContext && window.hypercave.ws.url") == \
+        f"wss://127.0.0.1:{app.port}/"
+    assert app.broadcaster.clients("display") == 1
 
 
 FAKE_XR = (Path(__file__).with_name("fake_xr.js")).read_text()
@@ -122,40 +159,41 @@ def server_eye(app: ServerApp) -> np.ndarray:
     return np.asarray(app._last_out.view.eye_4d, dtype=np.float64)
 
 
-async def test_in_vr_the_headset_walks_the_4d_eye_and_both_eyes_are_drawn():
-    app = ServerApp(ServerConfig(tracker="browser", listen="127.0.0.1:0"))
-    await app.start()
-    browser = await Chromium.launch(size=(480, 240))
-    try:
-        watcher = await browser.new_page(f"http://127.0.0.1:{app.port}/?name=watcher")
-        page = await browser.new_page(f"http://127.0.0.1:{app.port}/?name=headset",
-                                      init_script=FAKE_XR)
-        await page.wait_for("window.hypercave && window.hypercave.state.controlAllowed && "
-                            "!document.getElementById('enter-vr').hidden", 60)
-        await page.evaluate("document.getElementById('enter-vr').click()")
-        await page.wait_for("window.hypercave.state.posesSent >= 10 && "
-                            "window.hypercave.state.presented >= 3", 60)
-        await asyncio.sleep(0.5)
-        start = server_eye(app)
-        assert app.broadcaster.counters.poses_accepted >= 10
-        assert app.source.driver is not None
-        # walk the scripted headset sideways for a while: the 4D eye moves on S^3
-        await page.evaluate("window.__fakeXr.velocity = [0.25, 0, 0]")
-        await asyncio.sleep(1.5)
-        await page.evaluate("window.__fakeXr.velocity = [0, 0, 0]")
-        await asyncio.sleep(0.5)
-        moved = float(np.linalg.norm(server_eye(app) - start))
-        assert moved > 0.05 * float(np.linalg.norm(start)), (start, server_eye(app))
-        state = await page.evaluate("window.hypercave.state")
-        assert state["xrEyes"] == ["left", "right"]
-        assert state["errors"] == []
-        # both eyes drawn: the object is on each half of the canvas
-        img = picture(await page.screenshot())
-        half = img.shape[1] // 2
-        for side in (img[:, :half], img[:, half:]):
-            assert drawn(side).mean() > 0.01
-        # the page that did not enter VR watches the same view
-        await watcher.wait_for("window.hypercave.state.presented >= 3", 30)
-    finally:
-        await browser.close()
-        await app.stop()
+async def enter_vr(open_page: OpenPage, app: ServerApp, size: tuple[int, int]) -> Page:
+    """A page with the scripted XR device, in VR, its poses reaching the server."""
+    page = await open_page(f"http://127.0.0.1:{app.port}/?name=headset", init_script=FAKE_XR,
+                           size=size)
+    await page.wait_for("window.hypercave && window.hypercave.state.controlAllowed && "
+                        "!document.getElementById('enter-vr').hidden", 60)
+    await page.evaluate("document.getElementById('enter-vr').click()")
+    await page.wait_for("window.hypercave.state.posesSent >= 10 && "
+                        "window.hypercave.state.presented >= 3", 60)
+    await asyncio.sleep(0.5)
+    assert app.broadcaster.counters.poses_accepted >= 10
+    assert app.source.driver is not None
+    return page
+
+
+async def test_in_vr_the_headset_walks_the_4d_eye_and_both_eyes_are_drawn(serve, open_page):
+    app = await serve(tracker="browser")
+    watcher = await open_page(f"http://127.0.0.1:{app.port}/?name=watcher", size=(320, 240))
+    page = await enter_vr(open_page, app, (480, 240))
+    state = await page.evaluate("window.hypercave.state")
+    assert state["xrEyes"] == ["left", "right"]
+    assert state["errors"] == []
+    # both eyes drawn (before the walk takes the object aside): on each half of the canvas
+    img = picture(await page.screenshot())
+    half = img.shape[1] // 2
+    for side in (img[:, :half], img[:, half:]):
+        assert drawn(side).mean() > 0.01
+    start = server_eye(app)
+    # walk the scripted headset sideways for a while: the 4D eye moves on S^3
+    await page.evaluate("window.__fakeXr.velocity = [0.25, 0, 0]")
+    await asyncio.sleep(1.5)
+    await page.evaluate("window.__fakeXr.velocity = [0, 0, 0]")
+    await asyncio.sleep(0.5)
+    moved = float(np.linalg.norm(server_eye(app) - start))
+    assert moved > 0.05 * float(np.linalg.norm(start)), (start, server_eye(app))
+    # the page that did not enter VR watches the same view
+    await shown(watcher)
+
