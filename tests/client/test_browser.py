@@ -197,3 +197,168 @@ async def test_in_vr_the_headset_walks_the_4d_eye_and_both_eyes_are_drawn(serve,
     # the page that did not enter VR watches the same view
     await shown(watcher)
 
+
+# A left drag sideways, a right drag up and a Shift + left drag up, in moves of (dx, dy) pixels:
+# each stays in one plane (or only scales), so the sum does not depend on how the browser
+# coalesces the moves into pointer events.
+DRAGS = (("left", False, ((24, 0),) * 3), ("right", False, ((0, -16),) * 3),
+         ("left", True, ((0, -30),) * 2))
+NOTCHES = (1, 1, -1)  # the wheel: up, up, down
+BUTTON_BITS = {"left": 1, "right": 2}
+SHIFT = 8  # DevTools' modifier bit
+
+
+def viewer_controls() -> list:
+    """What `hypercave view` sends for DRAGS and NOTCHES (client.window's mouse callbacks)."""
+    from client.controls import ControlState
+
+    viewer = ControlState()
+    sent = [viewer.drag(dx, dy, four_d=button == "right", shift=shift)
+            for button, shift, moves in DRAGS for dx, dy in moves]
+    return sent + [viewer.wheel(n) for n in NOTCHES]
+
+
+async def mouse(page: Page, kind: str, x: float, y: float, **fields) -> None:
+    """One mouse event as the browser delivers it to the page."""
+    await page.send("Input.dispatchMouseEvent", type=kind, x=x, y=y, **fields)
+
+
+async def test_mouse_drags_and_the_wheel_send_the_python_viewers_controls(serve, open_page):
+    from server.app import mapping_config
+    from server.mapping import Mapper, controls_from_display
+
+    app = await serve(tracker="sim:still")
+    page = await open_page(f"http://127.0.0.1:{app.port}/", size=(320, 240))
+    await page.wait_for("window.hypercave && window.hypercave.state.controlAllowed", 60)
+    await shown(page, 1)
+    x0, y0 = 160, 80
+    for button, shift, moves in DRAGS:
+        held = {"button": button, "buttons": BUTTON_BITS[button],
+                "modifiers": SHIFT if shift else 0}
+        x, y = x0, y0
+        await mouse(page, "mousePressed", x, y, clickCount=1, **held)
+        for dx, dy in moves:
+            x, y = x + dx, y + dy
+            await mouse(page, "mouseMoved", x, y, **held)
+        await mouse(page, "mouseReleased", x, y, clickCount=1, button=button)
+    for notches in NOTCHES:
+        # a notch up is a negative deltaY in a browser, a positive offset in glfw
+        await mouse(page, "mouseWheel", x0, y0, deltaX=0, deltaY=-100 * notches)
+
+    expected = Mapper(mapping_config(app.config))
+    for control in viewer_controls():
+        for command in controls_from_display(control):
+            expected.apply(command)
+    want = expected.object
+    assert not np.allclose(want.rotation, np.eye(4)) and want.scale != 1.0
+
+    def same() -> bool:
+        got = app.mapper.object
+        return bool(np.allclose(got.rotation, want.rotation, atol=1e-9) and
+                    np.isclose(got.scale, want.scale, rtol=1e-9))
+
+    for _ in range(100):
+        if same():
+            break
+        await asyncio.sleep(0.05)
+    got = app.mapper.object
+    assert same(), (got.rotation, got.scale, want.rotation, want.scale)
+    assert app.counters.control_errors == 0
+
+
+def column_shift(image: np.ndarray, reference: np.ndarray, most: int = 30) -> int:
+    """The horizontal shift (pixels, + right) that best lays `reference` over `image`."""
+    inner = slice(most, -most)
+    error = {s: np.abs(image[:, inner] - np.roll(reference, s, axis=1)[:, inner]).mean()
+             for s in range(-most, most + 1)}
+    return min(error, key=error.get)
+
+
+async def test_anaglyph_draws_the_left_eye_red_and_the_right_eye_cyan(serve, open_page):
+    # the object's centre behind the desk wall, so each eye sees it apart from the other (at
+    # the wall's own depth the two images would coincide)
+    app = await serve(tracker="sim:still", center_m=(0.0, 1.17, -1.2))
+    url = f"http://127.0.0.1:{app.port}/"
+    pages = [await open_page(url + query, size=(320, 320))
+             for query in ("?name=mono", "?name=anaglyph&stereo=anaglyph")]
+    for page in pages:
+        await shown(page)
+        await key(page, "KeyC", "c")  # no legend: its colour bar is red and cyan too
+    await asyncio.sleep(0.3)
+    mono, anaglyph = [picture(await page.screenshot()) for page in pages]
+
+    off = anaglyph - BACKGROUND
+    red_only = (off[..., 0] > 60) & (off[..., 1:] < 25).all(axis=2)
+    cyan_only = (off[..., 1:] > 60).any(axis=2) & (off[..., 0] < 25)
+    assert red_only.mean() > 0.0005 and cyan_only.mean() > 0.0005, \
+        (red_only.mean(), cyan_only.mean())
+    # each eye's channels are the mono picture moved sideways, in opposite senses: the left eye
+    # (red) sees an object behind the wall to the left, the right eye (green, blue) to the right
+    red = column_shift(anaglyph[..., 0], mono[..., 0])
+    cyan = column_shift(anaglyph[..., 1:].sum(axis=2), mono[..., 1:].sum(axis=2))
+    assert red < 0 < cyan, (red, cyan)
+    assert column_shift(mono[..., 0], mono[..., 0]) == 0
+
+
+async def test_with_sync_the_page_joins_the_barrier_and_presents_on_swap(serve, open_page):
+    from tests.display_probe import DisplayProbe
+
+    # a software renderer on a loaded machine may take a while: the test is about taking part,
+    # so the timeout is long enough that neither display leaves the barrier
+    app = await serve(tracker="sim:still", sync=True, sync_timeout_s=2.0)
+    page = await open_page(f"http://127.0.0.1:{app.port}/?name=synced", size=(320, 240))
+    await shown(page)
+    probe = DisplayProbe(f"ws://127.0.0.1:{app.port}/", name="probe", report=True)
+    await probe.connect()
+    try:
+        assert probe.state.welcome.sync
+        assert await probe.wait_for(lambda s: any(w.members == 2 for w in s.swaps), 20)
+        ids = [await page.evaluate("window.hypercave.state.clientId"),
+               probe.state.welcome.client_id]
+        before = (await page.evaluate("window.hypercave.state.presented"),
+                  len(probe.state.frame_ids))
+        await asyncio.sleep(1.5)
+        state = await page.evaluate("window.hypercave.state")
+        barrier = app.broadcaster.barrier
+        assert all(barrier.members[i].in_barrier for i in ids), barrier.members
+        assert app.broadcaster.counters.barrier_timeouts == 0
+        # both keep getting frames, and the page shows none its swap has not released
+        assert state["presented"] >= before[0] + 3, (before, state["presented"])
+        assert len(probe.state.frame_ids) >= before[1] + 3
+        assert state["frameId"] <= await page.evaluate("window.hypercave.swapId")
+        assert barrier.members[ids[0]].presented_id >= state["frameId"] - 1
+    finally:
+        await probe.close()
+
+
+async def test_in_vr_the_controllers_mode_and_freeze_buttons_switch_the_server(serve,
+                                                                              open_page):
+    app = await serve(tracker="browser")
+    page = await enter_vr(open_page, app, (320, 240))
+    fake_xr = "window.__fakeXr"
+
+    async def press(bits: int) -> None:
+        # held for a few XR frames: the mapping toggles on the press, not while held
+        await page.evaluate(f"{fake_xr}.buttons = {bits}")
+        await page.wait_for(f"{fake_xr}.frames > {await page.evaluate(fake_xr + '.frames')} + 5")
+        await page.evaluate(f"{fake_xr}.buttons = 0")
+        await asyncio.sleep(0.3)
+
+    mode_bit, freeze_bit = app.mapper.config.mode_button_mask, \
+        app.mapper.config.freeze_button_mask
+    assert app.mapper.mode == "projection"
+    await press(mode_bit)  # the trigger: xr-standard button 0
+    assert app.mapper.mode == "slice"
+    await page.wait_for("window.hypercave.state.mode === 'slice'", 30)
+    await press(mode_bit)
+    assert app.mapper.mode == "projection"
+
+    await press(freeze_bit)  # the squeeze: button 1
+    assert app.mapper.frozen
+    held = server_eye(app)
+    await page.evaluate(f"{fake_xr}.velocity = [0.25, 0, 0]")
+    await asyncio.sleep(0.8)
+    await page.evaluate(f"{fake_xr}.velocity = [0, 0, 0]")
+    assert np.allclose(server_eye(app), held), "a frozen view moved with the headset"
+    await press(freeze_bit)
+    assert not app.mapper.frozen
