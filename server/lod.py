@@ -17,7 +17,9 @@ level that makes it fall behind (its cells past what fills the period) is replac
 `headroom` under the period; a budget-bound level is refined only once the budget has grown
 `grow` times past it, and budget-driven changes are `settle_s` apart, so the level does not
 oscillate.
-Such a level is "budget"-bound: a display that cannot show a finer mesh is never sent one.
+The server's own geometry counts as one more display (its compute time per recomputed frame),
+so a level the server cannot compute inside the period is not chosen either. Such a level is
+"budget"-bound: a display that cannot show a finer mesh is never sent one.
 """
 
 from __future__ import annotations
@@ -34,11 +36,13 @@ from server.parts import Level
 from server.scene_config import SceneConfig
 
 #: Cells of the mesh a new object shows first while its level of detail is built beside it.
-QUICK_CELLS = 30_000
+QUICK_CELLS = 10_000
 #: How long a quick mesh waits for the displays' first report of drawing it before its level
 #: is ordered (with a builder beside the frames): a level ordered in the dark may be one no
 #: display can draw, and would hold its screens for seconds a frame until the budget catches up.
 QUICK_WAIT_S = 1.0
+#: The budget's reporter id for the server's own geometry (displays' are client ids, >= 0).
+SERVER_DISPLAY = -1
 
 
 @dataclass(frozen=True)
@@ -113,6 +117,11 @@ class FrameBudget:
             full = self._full(reports)
             slowest = full if slowest is None else min(slowest, full)
         return slowest
+
+    def displays_reported(self, now: float) -> bool:
+        """Whether a display (not the server itself) has reported lately."""
+        return any(d != SERVER_DISPLAY and now - r[-1][0] <= self.forget_s
+                   for d, r in self._reports.items())
 
     def target_cells(self, now: float) -> int | None:
         """The cells a new level may have: `headroom` under the full period."""

@@ -34,7 +34,7 @@ from server.fourd.mesh import GeometryError, Mesh3
 from server.fourd.shapes import registry
 from server.fourd.shapes.base import Shape
 from server.fourd.view import View4
-from server.lod import QUICK_CELLS, QUICK_WAIT_S, LevelPolicy, Order
+from server.lod import QUICK_CELLS, QUICK_WAIT_S, SERVER_DISPLAY, LevelPolicy, Order
 from server.mapping.output import MappingOutput
 from server.parts import Geometry, Level, build_level, for_mode
 from server.revisions import Revisions
@@ -165,6 +165,7 @@ class Scene:
                    else None)
             recomputed = key != self._key
             if recomputed:
+                t_geometry = time.perf_counter()
                 self._geometry = self.drawing.compute(level, view, rotation, translation, light,
                                                       out.occlusion)
                 looks = {oid: self.drawing.look(level, m, view, light, out.draw_mode)
@@ -172,6 +173,11 @@ class Scene:
                 meshes = self.revisions.publish(self._geometry, looks)
                 self.stats.topology_sent = self.revisions.topology_sent
                 self._key, self._shown_mode = key, view.mode
+                if not self._inline:
+                    # the server's own frame is drawn to the same budget as the displays': a
+                    # level it cannot compute inside the period holds every screen back
+                    self.policy.budget.report(SERVER_DISPLAY, level.cells,
+                                              (time.perf_counter() - t_geometry) * 1e3, now)
         if recomputed:
             self.stats.recomputed += 1
         else:
@@ -302,7 +308,7 @@ class Scene:
         policy = self.policy
         if level is None or level.name != name:
             return policy.first(name, view.mode, quick=True)
-        if level.quick and not self._inline and policy.budget.full_cells(now) is None \
+        if level.quick and not self._inline and not policy.budget.displays_reported(now) \
                 and now - self._installed_at < QUICK_WAIT_S:
             return None  # its level waits for the displays to say what they can draw
         if policy.detailed(name) and name not in self._lod_failed:

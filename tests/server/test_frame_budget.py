@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from server.fourd.view import View4
-from server.lod import FrameBudget
+from server.lod import SERVER_DISPLAY, FrameBudget
 from server.scene import Scene
 from server.scene_config import SceneConfig
 from tests.display_probe import DisplayProbe
-from tests.server.test_scene import output
+from tests.server.test_scene import HeldExecutor, output
 from tests.tracked_server import tracked_server
 
 NEAR = output(View4(frame=np.eye(4), eye_distance=4.0, scale=2.0), name="3-sphere")
@@ -109,3 +109,23 @@ async def test_a_slow_display_on_a_real_server_is_sent_a_coarser_mesh():
             assert coarse < 30_000  # a quick mesh's size: 400 ms a frame is far behind 80 Hz
             slow.render_ms = 0.01  # the display caught up
             assert await until(lambda: app.scene.stats.cells > coarse)
+
+
+def test_the_server_s_own_geometry_counts_in_the_budget_but_is_no_display():
+    budget = FrameBudget(12.5)
+    budget.report(SERVER_DISPLAY, 1000, 25.0, now=0.0)  # the server computes 1000 cells in 25 ms
+    assert budget.full_cells(0.0) == pytest.approx(500) and not budget.displays_reported(0.0)
+    budget.report(3, 1000, 1.0, now=0.0)
+    assert budget.full_cells(0.0) == pytest.approx(500) and budget.displays_reported(0.0)
+
+
+def test_a_server_scene_reports_its_own_compute_time():
+    scene = Scene(SceneConfig(object_name="tesseract"), builder=(held := HeldExecutor()))
+    home = output(View4(frame=np.eye(4), eye_distance=4.0))
+    scene.update(home, now=0.0)
+    held.finish()
+    scene.update(home, now=0.1)
+    assert scene.geometry and scene.policy.budget.full_cells(0.1) is not None
+    inline = Scene(SceneConfig(object_name="tesseract"))  # a scene with no builder: no server
+    inline.update(home, now=0.0)
+    assert inline.geometry and inline.policy.budget.full_cells(0.0) is None

@@ -196,6 +196,10 @@ def test_level_of_detail_is_the_coarsest_under_the_pixel_bound(margin):
     assert scene.stats.resolution == finer
 
 
+#: A display rate no frame budget binds at: tests of the order of builds, not of the budget.
+UNBOUND_HZ = 0.01
+
+
 @pytest.fixture
 def no_quick_wait(monkeypatch):
     """A quick mesh's level is ordered at once (no display to wait for)."""
@@ -222,7 +226,7 @@ class HeldExecutor(Executor):
 def held_sphere_scene(max_error_px: float = 2.0) -> tuple[Scene, HeldExecutor, int]:
     """A 3-sphere scene whose levels of detail build on a held executor, settled at its level
     for the view at scale 1; and that level's resolution."""
-    cfg = SceneConfig(object_name="3-sphere", px_per_m=500.0, size_m=0.1,
+    cfg = SceneConfig(object_name="3-sphere", px_per_m=500.0, size_m=0.1, display_hz=UNBOUND_HZ,
                       max_error_px=max_error_px)
     builder = HeldExecutor()
     scene = Scene(cfg, builder=builder)
@@ -241,7 +245,8 @@ def settle(scene: Scene, builder: HeldExecutor, out: MappingOutput) -> None:
 @pytest.mark.usefixtures("no_quick_wait")
 def test_a_new_object_shows_a_quick_mesh_first_then_its_level_of_detail():
     """Every build runs on the builder: no frame waits for one."""
-    cfg = SceneConfig(object_name="3-sphere", px_per_m=500.0, size_m=0.1, max_error_px=0.5)
+    cfg = SceneConfig(object_name="3-sphere", px_per_m=500.0, size_m=0.1, display_hz=UNBOUND_HZ,
+                      max_error_px=0.5)
     builder = HeldExecutor()
     scene = Scene(cfg, builder=builder)
     update = scene.update(at_scale(1.0))  # nothing built yet: nothing drawn, one build ordered
@@ -346,7 +351,8 @@ def test_a_failed_background_build_keeps_the_mesh_in_use():
 
 @pytest.mark.usefixtures("no_quick_wait")
 def test_level_of_detail_on_a_real_builder_thread():
-    cfg = SceneConfig(object_name="3-sphere", px_per_m=500.0, size_m=0.1, max_error_px=2.0)
+    cfg = SceneConfig(object_name="3-sphere", px_per_m=500.0, size_m=0.1, display_hz=UNBOUND_HZ,
+                      max_error_px=2.0)
     with ThreadPoolExecutor(1) as pool:
         scene = Scene(cfg, builder=pool)
         view = View4(frame=np.eye(4), eye_distance=4.0)
