@@ -163,12 +163,10 @@ class LevelPolicy:
         """An object-unit error in pixels, for a view whose bound is `needed` object units."""
         return error * self.config.max_error_px / needed
 
-    def first(self, name: str, mode: str, quick: bool) -> Order:
-        """The order for an object not shown yet: quick (when the builder runs beside the
-        frames), else its level for the view straight away (`aim` filled in by `wanted`)."""
-        if not self.detailed(name):
-            return Order(name, mode)
-        return Order(name, mode, quick=quick)
+    def first(self, name: str, mode: str) -> Order:
+        """The order for an object not shown yet: a quick mesh when its resolution follows the
+        view (its level comes next, for the view and the budget), else its one resolution."""
+        return Order(name, mode, quick=self.detailed(name))
 
     def too_coarse(self, level: Level, needed: float) -> bool:
         """Its error past the bound / sqrt(lod_margin), so that the finer mesh is under way

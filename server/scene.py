@@ -307,7 +307,7 @@ class Scene:
         level = self._level
         policy = self.policy
         if level is None or level.name != name:
-            return policy.first(name, view.mode, quick=True)
+            return policy.first(name, view.mode)
         if level.quick and not self._inline and not policy.budget.displays_reported(now) \
                 and now - self._installed_at < QUICK_WAIT_S:
             return None  # its level waits for the displays to say what they can draw
