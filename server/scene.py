@@ -381,7 +381,8 @@ class Scene:
 
     def _stats(self, view: View4, translation: np.ndarray) -> None:
         level = self._level
-        self.stats.building = self._job is not None
+        # a quick mesh is provisional too: its level is on the way (or waits for a display)
+        self.stats.building = self._job is not None or (level is not None and level.quick)
         if level is None:
             return
         needed = self._needed(level, view, translation)

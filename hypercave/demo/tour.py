@@ -51,6 +51,9 @@ __all__ = ["DemoError", "TourResult", "run_headless_tour", "run_window_tour"]
 LISTEN_TIMEOUT_S = 60.0
 #: A stop's first picture must come within this (the screen gives up after 30 s itself).
 FIRST_FRAME_TIMEOUT_S = 40.0
+#: With `level_first`, a stop's server must have its level of detail within this (else the
+#: stop starts anyway).
+LEVEL_TIMEOUT_S = 60.0
 #: The viewer must have its GL context (or window) within this.
 READY_TIMEOUT_S = 30.0
 TRACKER_RATE_HZ = 80.0
@@ -240,9 +243,9 @@ def _level_note(results: list[StopResult]) -> str:
     bounds = {r.lod_bound for r in results}
     worst = max((r.error_px or 0.0 for r in results), default=0.0)
     if "budget" in bounds:
-        return f"; mesh budget-bound (this viewer's frame rate), up to {worst:.0f} px"
+        return f"; budget-bound, {worst:.0f} px"
     if "cells" in bounds:
-        return f"; mesh capped by max_cells, up to {worst:.0f} px"
+        return f"; max_cells-bound, {worst:.0f} px"
     return ""
 
 
@@ -281,6 +284,17 @@ class Installation:
         self.pids["servers"].append(ready["pid"])
         return ready["url"]
 
+    def at_level(self, server: Child) -> None:
+        """Wait until the server has computed a frame after its first (that one comes from
+        the walk's first sample, while the new process builds its shapes) and is building no
+        level of detail (a quick mesh counts as building: its level is on the way)."""
+        deadline = time.monotonic() + LEVEL_TIMEOUT_S
+        while time.monotonic() < deadline:
+            figures = server.figures or {}
+            if figures.get("frame_id", -1) >= 1 and not figures.get("building", True):
+                return
+            self.procs.next_event(server, 0.05)
+
     def stop_server(self, server: Child, result: StopResult) -> None:
         """Stop a stop's server and keep its figures (frames, samples, level of detail)."""
         self.procs.stop(server)
@@ -311,14 +325,16 @@ def run_headless_tour(scenes: list[TourScene], duration_s: float, out_dir: Path,
                       gif_width: int = 320, progress_out: TextIO | None = sys.stderr,
                       sheet_name: str = "contact-sheet.png", gif_name: str = "walk.gif",
                       tiles_dir: Path | None = None, bare: bool = False,
-                      max_fps: float = 60.0,
+                      max_fps: float = 60.0, level_first: bool = False,
                       scene_keys: dict[str, Any] | None = None) -> TourResult:
     """Tour `scenes` for about `duration_s` (plus shape builds), offscreen; write the pictures.
 
     `tiles_dir`: also write each scene's tile there as SCENE.png (the documentation's pictures).
     `bare`: the viewer takes every frame and draws none (no pictures): the pipeline alone.
     `max_fps`: the viewer presents at most this often; `scene_keys`: [scene] keys for every
-    server (a bench forces a level of detail).
+    server (a bench forces a level of detail). `level_first`: each stop waits for its server's
+    level of detail before the viewer comes (the documentation's pictures, of the level and
+    not of the quick mesh; a demo does not wait: the viewer's reports choose the level).
     """
     stops = plan(scenes, duration_s)
     out_dir = Path(out_dir)
@@ -342,6 +358,8 @@ def run_headless_tour(scenes: list[TourScene], duration_s: float, out_dir: Path,
                 result = StopResult(stop)
                 progress.stop_started(i, stop)
                 url = place.listening(server)
+                if level_first:
+                    place.at_level(server)
                 screen.send({"cmd": "stop", "index": i, "url": url,
                              "name": stop.scene.key, "label": stop.label,
                              "seconds": stop.seconds, "tile_at_s": stop.scene.tile_at_s})
