@@ -83,14 +83,16 @@ class FrameBudget:
         # display -> (time, cells, render ms) of its reports
         self._reports: dict[int, deque[tuple[float, int, float]]] = {}
         self._changed_at = -math.inf
+        self._full: tuple[float, float | None] | None = None  # (now, full_cells) since a report
 
     def report(self, display: int, cells: int, render_ms: float, now: float) -> None:
         """A display drew a frame of `cells` cells in `render_ms`."""
         if cells <= 0 or not (math.isfinite(render_ms) and render_ms > 0):
             return
         self._reports.setdefault(display, deque(maxlen=256)).append((now, cells, render_ms))
+        self._full = None
 
-    def _full(self, reports: deque[tuple[float, int, float]]) -> float:
+    def _fit(self, reports: deque[tuple[float, int, float]]) -> float:
         """The cells one display draws in a period, from its reports (newest last)."""
         by_size: dict[int, list[float]] = {}
         for _, cells, ms in reports:
@@ -106,7 +108,10 @@ class FrameBudget:
         return max(self.period_ms - fixed, 0.5 * self.period_ms) / per_cell
 
     def full_cells(self, now: float) -> float | None:
-        """The cells that fill the slowest display's frame period; None when none report."""
+        """The cells that fill the slowest display's frame period; None when none report.
+        A frame asks several times (over, under, target): the fits run once per `now`."""
+        if self._full is not None and self._full[0] == now:
+            return self._full[1]
         slowest = None
         for display, reports in list(self._reports.items()):
             if now - reports[-1][0] > self.forget_s:
@@ -114,8 +119,9 @@ class FrameBudget:
                 continue
             while len(reports) > 1 and now - reports[0][0] > self.window_s:
                 reports.popleft()
-            full = self._full(reports)
+            full = self._fit(reports)
             slowest = full if slowest is None else min(slowest, full)
+        self._full = (now, slowest)
         return slowest
 
     def displays_reported(self, now: float) -> bool:
@@ -194,12 +200,17 @@ class LevelPolicy:
         return (target is None or target >= self.budget.grow * level.cells) \
             and self.budget.settled(now)
 
-    def wanted(self, level: Level, needed: float, now: float = 0.0) -> bool:
-        """Whether the level shown should be replaced by one nearer the bound or the budget (a
-        quick first mesh always is)."""
-        return level.quick or self.over_budget(level, now) \
-            or self.under_budget(level, needed, now) \
-            or self.too_coarse(level, needed) or self.too_fine(level, needed)
+    def wanted(self, level: Level, needed: float, now: float = 0.0) -> str | None:
+        """Why the level shown should be replaced, or None: "quick" (a quick first mesh always
+        is), "budget" (the displays fall behind, or could now draw a finer one), "error" (too
+        coarse or too fine for the bound)."""
+        if level.quick:
+            return "quick"
+        if self.over_budget(level, now) or self.under_budget(level, needed, now):
+            return "budget"
+        if self.too_coarse(level, needed) or self.too_fine(level, needed):
+            return "error"
+        return None
 
     def max_cells(self, now: float) -> tuple[int, bool]:
         """The cells a new level may have, and whether the displays' budget (not the

@@ -313,8 +313,9 @@ class Scene:
             return None  # its level waits for the displays to say what they can draw
         if policy.detailed(name) and name not in self._lod_failed:
             needed = self._needed(level, view, translation)
-            if policy.wanted(level, needed, now):
-                if policy.over_budget(level, now) or policy.under_budget(level, needed, now):
+            why = policy.wanted(level, needed, now)
+            if why is not None:
+                if why == "budget":
                     policy.budget.changed(now)
                 cells, by_budget = policy.max_cells(now)
                 return Order(name, view.mode, aim=policy.aim(needed), base=level,
@@ -369,12 +370,17 @@ class Scene:
         shown = self._level
         if level.name != name:
             return None  # the view asks for another object now
-        same_object = shown is not None and shown.name == name
-        if same_object and level.resolution != shown.resolution and self.policy.detailed(name) \
-                and (self.policy.over_budget(level, now) or not shown.quick and
-                     self.policy.wanted(level, self._needed(level, view, translation), now)):
-            return None  # built for a view (or displays) that moved on: the next order is
-        if same_object and level.resolution != shown.resolution:
+        other_level = shown is not None and shown.name == name \
+            and level.resolution != shown.resolution
+        if other_level and self.policy.detailed(name):
+            # built for a view (or displays) that moved on: the next order is for this one; a
+            # quick mesh gives way to any level but one the displays cannot draw
+            if self.policy.over_budget(level, now):
+                return None
+            if not shown.quick and self.policy.wanted(
+                    level, self._needed(level, view, translation), now) is not None:
+                return None
+        if other_level:
             self.stats.lod_builds += 1
         self._level, self._installed_at = level, now
         return None

@@ -106,7 +106,7 @@ async def test_a_slow_display_on_a_real_server_is_sent_a_coarser_mesh():
             assert await monitor.wait_for(lambda s: any(
                 m.extra.get("lod_bound") == "budget" for m in s.statuses), timeout=5.0)
             coarse = app.scene.stats.cells
-            assert coarse < 30_000  # a quick mesh's size: 400 ms a frame is far behind 80 Hz
+            assert coarse < 30_000  # far under the error bound's level: 400 ms is far behind
             slow.render_ms = 0.01  # the display caught up
             assert await until(lambda: app.scene.stats.cells > coarse)
 
