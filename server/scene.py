@@ -291,9 +291,10 @@ class Scene:
         """Why `name` cannot be built at all (checked before ordering it), or None."""
         if name.startswith("file:"):
             return None if name in self._files else f"object {name!r} was not read"
-        if name not in registry.SPECS:
-            return (f"unknown object {name!r}; known: {', '.join(registry.SPECS)}, "
-                    "file:PATH")
+        try:
+            registry.parse_params(name, {})  # the registry's own word on an unknown name
+        except GeometryError as exc:
+            return str(exc)
         return None
 
     def _needed(self, level: Level, view: View4, translation: np.ndarray) -> float:
