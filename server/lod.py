@@ -183,12 +183,12 @@ class LevelPolicy:
     def too_fine(self, level: Level, needed: float) -> bool:
         """Hysteresis times under what a new level would aim for."""
         return (level.shape.error * self.config.hysteresis * self.config.lod_margin < needed
-                and level.resolution > 1)
+                and _coarser_exists(level))
 
     def over_budget(self, level: Level, now: float) -> bool:
         """Whether the slowest display falls behind drawing it (and the budget has settled)."""
         full = self.budget.full_cells(now)
-        return full is not None and level.cells > full and level.resolution > 1 \
+        return full is not None and level.cells > full and _coarser_exists(level) \
             and self.budget.settled(now)
 
     def under_budget(self, level: Level, needed: float, now: float) -> bool:
@@ -233,6 +233,12 @@ class LevelPolicy:
         if level.shape.error > needed and _capped(level):
             return "cells" if level.budget_cells is None else "budget"
         return "error"
+
+
+def _coarser_exists(level: Level) -> bool:
+    """Whether the object has a resolution coarser than the level's."""
+    spec = registry.SPECS.get(level.name)
+    return spec is not None and level.resolution > spec.min_resolution
 
 
 def _capped(level: Level) -> bool:

@@ -173,7 +173,7 @@ def build_level(name: str, shape: Shape, mode: str, finest: int | None = None,
     level = Level(name, shape, parts, radius=float(r.max(initial=0.0)),
                   size_radius=float(np.percentile(r, 90)),
                   cue_range=cue_range(shape, cue) if cue is not None else None,
-                  cells=sum(len(m.cells) for m in shape.meshes.values()), finest=finest,
+                  cells=shape.cells, finest=finest,
                   quick=quick, budget_cells=budget_cells)
     return for_mode(level, mode)
 

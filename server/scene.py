@@ -336,20 +336,23 @@ class Scene:
             if name.startswith("file:"):
                 return build_level(name, self._files[name], order.mode)
             params = cfg.params if name == cfg.object_name else {}
-            finest = None
-            resolution = cfg.resolution
-            if self.policy.detailed(name):
-                finest = registry.finest_within(name, order.budget_cells or cfg.max_cells,
-                                                **params)
-                if order.quick:
-                    resolution = min(finest, registry.finest_within(name, QUICK_CELLS, **params))
-                elif order.aim is not None:
-                    resolution = registry.resolution_for_error(name, order.aim, finest=finest,
-                                                               **params)
-            if base is not None and resolution == base.resolution:
+            if not self.policy.detailed(name):
+                shape = registry.build_cached(name, cfg.resolution, **params)
+                return build_level(name, shape, order.mode)
+            cap = order.budget_cells or cfg.max_cells
+            finest = registry.finest_within(name, cap, **params)
+            if order.quick:
+                resolution = min(finest, registry.finest_within(name, QUICK_CELLS, **params))
+                cap = min(cap, QUICK_CELLS)
+            else:
+                resolution = finest if order.aim is None else registry.resolution_for_error(
+                    name, order.aim, finest=finest, **params)
+            if base is not None and resolution == base.resolution and base.cells <= cap:
                 return for_mode(replace(base, quick=False, finest=finest,
                                         budget_cells=order.budget_cells), order.mode)
-            shape = registry.build_cached(name, resolution, **params)
+            shape = registry.build_within(name, resolution, cap, **params)
+            if shape.resolution < resolution and not order.quick:
+                finest = shape.resolution  # the extrapolated finest was past the cap
         except (GeometryError, KeyError) as exc:
             raise SceneError(str(exc)) from exc
         return build_level(name, shape, order.mode, finest, quick=order.quick,
@@ -375,8 +378,9 @@ class Scene:
             and level.resolution != shown.resolution
         if other_level and self.policy.detailed(name):
             # built for a view (or displays) that moved on: the next order is for this one; a
-            # quick mesh gives way to any level but one the displays cannot draw
-            if self.policy.over_budget(level, now):
+            # quick mesh gives way to any level but one the displays cannot draw, unless it is
+            # fewer cells than the one they draw now
+            if self.policy.over_budget(level, now) and level.cells >= shown.cells:
                 return None
             if not shown.quick and self.policy.wanted(
                     level, self._needed(level, view, translation), now) is not None:

@@ -6,6 +6,7 @@ import asyncio
 import numpy as np
 import pytest
 
+from server.fourd.shapes import registry
 from server.fourd.view import View4
 from server.lod import SERVER_DISPLAY, FrameBudget
 from server.scene import Scene
@@ -85,6 +86,42 @@ def test_a_display_s_fixed_cost_is_not_the_mesh_s():
     for k, cells in enumerate((1000, 4000)):
         slow.report(1, cells, 20.0 + 0.001 * cells, now=0.1 * k)
     assert slow.full_cells(0.2) == pytest.approx(6.25 / 0.001)
+
+
+def test_a_display_too_slow_for_the_coarsest_level_gets_it_and_the_builds_stop():
+    """A budget under the coarsest mesh's cells (a tube, its cells ~ n^2): the scene shows the
+    coarsest level, says it is budget-bound, and orders no more builds (it once rebuilt and
+    refused the coarsest level every frame, holding the builder's cores)."""
+    builder = HeldExecutor()
+    scene = Scene(SceneConfig(object_name="knotted-sphere", px_per_m=500.0, size_m=0.5,
+                              max_error_px=1.0, display_hz=30.0), builder=builder)
+    tube = output(View4(frame=np.eye(4), eye_distance=4.0, scale=1.0), name="knotted-sphere")
+    builds = []
+    for k in range(120):  # 4 s at 30 Hz, each build done before the next frame
+        now = k / 30.0
+        if scene.level is not None:  # 50 ms a frame for the quick mesh's 9000-odd cells
+            scene.report_render(1, scene.level.cells, 0.005 * scene.level.cells, now)
+        scene.update(tube, now=now)
+        builds.append(len(builder.jobs))
+        builder.finish()
+    coarsest = registry.SPECS["knotted-sphere"].min_resolution
+    assert scene.stats.resolution == coarsest and scene.stats.bound == "budget"
+    assert not scene.stats.building
+    assert sum(builds[-60:]) == 0  # the last two seconds: no build at all
+
+
+def test_a_level_holds_to_its_cell_budget_whatever_the_object_s_growth():
+    """finest_within extrapolates from the object's measured growth (a volume's cells ~ n^3,
+    a tube's ~ n^2); build_within holds the mesh to the count itself."""
+    for name, budget in (("3-sphere", 20_000), ("knotted-sphere", 20_000),
+                         ("flat-torus", 5_000), ("complex", 3_000)):
+        resolution = registry.finest_within(name, budget)
+        shape = registry.build_within(name, resolution, budget)
+        assert shape.cells <= budget, name
+        finer = registry.build(name, shape.resolution + 1)
+        assert finer.cells > 0.6 * budget, name  # the budget is used, not wasted
+    assert registry.build_within("knotted-sphere", 40, 1).resolution == \
+        registry.SPECS["knotted-sphere"].min_resolution  # no mesh is that small: the coarsest
 
 
 async def until(predicate, timeout: float = 30.0) -> bool:

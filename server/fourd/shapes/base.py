@@ -47,6 +47,11 @@ class Shape:
         """The main part: the first mesh listed."""
         return next(iter(self.meshes.values()))
 
+    @property
+    def cells(self) -> int:
+        """Cells of every part together: what a level of detail's cell budget counts."""
+        return sum(len(m.cells) for m in self.meshes.values())
+
 
 def orient_outward(vertices: np.ndarray, tets: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """Tetrahedra reordered so cross4(p1-p0, p2-p0, p3-p0) has a positive dot with `direction`.

@@ -3,7 +3,8 @@
 `build(name, resolution=None, **params)` builds one object; `resolution_for_error(name,
 max_error)` is the one level-of-detail search: the coarsest resolution whose stated geometric
 error (`Shape.error`, in object units) is at most `max_error`, within a finest resolution
-(`finest_within` turns a cell budget into one); `build_for_error` builds it; `error_at(name,
+(`finest_within` turns a cell budget into one, `build_within` holds a mesh to it);
+`build_for_error` builds it; `error_at(name,
 resolution)` is that error (cached; built, and kept a while in `build_cached`, where the shape
 states no cheaper `error_of`). `name` may also be `file:PATH` (Geomview 4OFF / nOFF, Stella
 4OFF; see `readers`).
@@ -167,17 +168,44 @@ def _reference(name: str, frozen: tuple) -> tuple[int, int, float]:
     """(default resolution, its cells, its stated error): the yardstick the search and the cell
     budget extrapolate from."""
     shape = _built(name, None, frozen)
-    return max(shape.resolution, 1), max(len(shape.primary.cells), 1), shape.error
+    return max(shape.resolution, 1), max(shape.cells, 1), shape.error
+
+
+@lru_cache(maxsize=64)
+def _cell_exponent(name: str, frozen: tuple) -> float:
+    """d in cells ~ resolution^d, measured between the default resolution and half of it: 3 for
+    a volume, 2 for a surface or a tube (a mesh of it, with the circle's segments fixed)."""
+    n0, cells0, _ = _reference(name, frozen)
+    n1 = max(_spec(name).min_resolution, n0 // 2)
+    if n1 >= n0:
+        return 3.0
+    cells1 = max(build(name, n1, **dict(frozen)).cells, 1)  # once: not one of the kept shapes
+    return min(max(math.log(cells0 / cells1) / math.log(n0 / n1), 1.0), 4.0)
 
 
 def finest_within(name: str, max_cells: int, **params: object) -> int:
-    """The finest resolution of about `max_cells` cells, extrapolated as n^3 from the default
-    resolution's count. For a surface (cells ~ n^2) this under-uses the budget, on purpose: a
-    surface projected with the eye close is clipped, and a clipped frame resends its topology."""
+    """The finest resolution of about `max_cells` cells, extrapolated from the default
+    resolution's count as n^d (d measured: `_cell_exponent`); `build_within` holds a mesh to
+    the count itself."""
     spec = _spec(name)
-    n0, cells0, _ = _reference(name, _frozen(name, params))
-    n = int(n0 * (max(max_cells, 1) / cells0) ** (1.0 / 3.0))
+    frozen = _frozen(name, params)
+    n0, cells0, _ = _reference(name, frozen)
+    n = int(n0 * (max(max_cells, 1) / cells0) ** (1.0 / _cell_exponent(name, frozen)))
     return max(spec.min_resolution, min(spec.max_resolution, n))
+
+
+def build_within(name: str, resolution: int, max_cells: int, **params: object) -> Shape:
+    """`build_cached` at `resolution`, or at the finest coarser one whose mesh has at most
+    `max_cells` cells where it has more: a cell budget is a promise to the displays, and
+    `finest_within` only extrapolates (a mesh at the smallest resolution is what it is)."""
+    spec = _spec(name)
+    exponent = _cell_exponent(name, _frozen(name, params))
+    shape = build_cached(name, resolution, **params)
+    while shape.cells > max_cells and resolution > spec.min_resolution:
+        shrink = (max(max_cells, 1) / shape.cells) ** (1.0 / exponent)
+        resolution = max(spec.min_resolution, min(resolution - 1, int(resolution * shrink)))
+        shape = build_cached(name, resolution, **params)
+    return shape
 
 
 def resolution_for_error(name: str, max_error: float, *, finest: int | None = None,
