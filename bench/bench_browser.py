@@ -23,8 +23,9 @@ def python_viewer(url: str, seconds: float) -> tuple[int, list[float]]:
 
     ctx = create_headless_context()
     off = Offscreen(ctx, SIZE, samples=0)
-    viewer = Viewer(ctx, ViewerSettings(server=url, wall=DESK_WALL, size=SIZE,
-                                        name="bench-python")).start()
+    # at full quality throughout, as the browser draws: the same pixels on both sides
+    viewer = Viewer(ctx, ViewerSettings(server=url, wall=DESK_WALL, size=SIZE, samples=0,
+                                        hold_rate=False, name="bench-python")).start()
     try:
         deadline = time.perf_counter() + seconds
         while time.perf_counter() < deadline:

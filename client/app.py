@@ -18,6 +18,7 @@ from client.controls import HELP_LINES
 from client.errors import ClientError
 from client.messages import SceneUpdater, merge_frames, walls_from_room
 from client.offaxis import Wall
+from client.quality import RenderQuality, ScaledTarget, ladder
 from client.renderer import Renderer, RenderOptions
 from client.scene import ClientScene
 from client.stereo import compose_frame
@@ -40,6 +41,7 @@ class ViewerSettings:
     eye_separation: float | None = None
     size: tuple[int, int] = (1280, 720)
     samples: int = 4
+    hold_rate: bool = True  # the render quality steps down to hold the display period
     render: RenderOptions = field(default_factory=RenderOptions)
     name: str = ""
     control_token: str | None = None
@@ -96,6 +98,8 @@ class Viewer:
         self._pending: tuple[int, float, float] | None = None  # frame id, arrival, decode ms
         self._last_status: tuple | None = None  # so the first update draws the status
         self._caption: tuple[list[str], float] | None = None  # lines, shown until (perf s)
+        self.quality = RenderQuality(ladder(settings.samples))
+        self._target: ScaledTarget | None = None  # the eyes' framebuffer below the best rung
 
     def show_caption(self, lines: list[str], seconds: float = 4.0) -> None:
         """Show these lines at the top left of the picture for `seconds` (a scene's title and
@@ -119,6 +123,10 @@ class Viewer:
         changed = False
         if box.welcome is not None:
             self.updater.welcome(box.welcome)
+            hz = float(box.welcome.display_hz)
+            # the period the server's level of detail is sized for: this display holds it
+            self.quality.period_ms = 1000.0 / hz if hz > 0 and self.settings.hold_rate \
+                else None
             if not self.settings.wall_from_config:
                 walls = walls_from_room(box.welcome.room)
                 if self.wall.name in walls:
@@ -161,17 +169,35 @@ class Viewer:
         self.renderer.sync(self.scene)
         compose_frame(self.renderer, self.scene, self.wall, self.mode, fbo, size,
                       self.settings.eye_separation, HELP_LINES if self.show_help else None,
-                      self.set_draw_buffer)
+                      self.set_draw_buffer, self._eyes_target(size))
         caption = self.caption
         if caption and not self.show_help:
             self.renderer.draw_text(fbo, (0, 0, size[0], size[1]), caption, "top-left", 22)
         self._draw_start = t0
+
+    def _eyes_target(self, size: tuple[int, int]) -> ScaledTarget | None:
+        """Where the eyes are drawn at the quality's rung: None (the window itself) at the best
+        one, and always in quad-buffer stereo (the window's own back buffers)."""
+        rung = self.quality.rung
+        if self.quality.index == 0 or self.mode == "quad-buffer":
+            rung = None
+        if self._target is not None and (rung is None or not self._target.fits(size, rung)):
+            self._target.release()
+            self._target = None
+        if rung is not None and self._target is None:
+            self._target = ScaledTarget(self.ctx, size, rung)
+        return self._target
 
     def frame_presented(self) -> None:
         """Call once the frame's pixels are done (after finish/read or swap): timing and stats."""
         now = time.perf_counter()
         render_ms = (now - self._draw_start) * 1e3
         self.render_ms.append(render_ms)
+        stepped = self.quality.frame(render_ms, now)
+        if stepped:
+            log.info("render quality: %s (frames of %.1f ms against a %.1f ms period)",
+                     self.quality.rung.label(), render_ms, self.quality.period_ms or 0.0)
+        adapting = stepped or self.quality.adapting(now)
         if self._pending is None:
             return
         frame_id, arrival, decode_ms = self._pending
@@ -182,7 +208,7 @@ class Viewer:
         self.connection.send(Stats(frame_id=frame_id, presented=True,
                                    latency_ms=latency if 0 <= latency < 1e6 else None,
                                    decode_ms=decode_ms, render_ms=render_ms,
-                                   dropped=self.dropped))
+                                   dropped=self.dropped, adapting=adapting))
 
     def timing_line(self) -> str:
         """One line of frame timing for the terminal."""
@@ -190,12 +216,16 @@ class Viewer:
                 f"p99 {percentile(self.render_ms, 99):.2f} ms  arrival->pixels p50 "
                 f"{percentile(self.arrival_to_pixels_ms, 50):.2f} ms p99 "
                 f"{percentile(self.arrival_to_pixels_ms, 99):.2f} ms  skipped {self.dropped}  "
+                f"{self.quality.rung.label()}  "
                 f"{'connected' if self.scene.connected else 'waiting for server'}"
                 f"  tracking {self.scene.tracking}")
 
     def close(self) -> None:
         """Stop the connection and free GL objects."""
         self.connection.stop()
+        if self._target is not None:
+            self._target.release()
+            self._target = None
         self.renderer.release()
 
 

@@ -96,6 +96,9 @@ class ClientConfig:
                            "window is on", table="client")
     samples: int = setting(Number(0, 32, integer=True), 4, "multisampling (0: none)",
                            table="client")
+    hold_rate: bool = setting(Flag(), True, "while frames take longer than the server's "
+                              "display period, draw with fewer samples, then fewer pixels "
+                              "(client.quality)", table="client")
     control_token: str | None = setting(Text(), None, "the token for sending controls",
                                         table="client")
     # read by `token()`, not at load

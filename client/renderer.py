@@ -459,6 +459,19 @@ class Renderer:
         self.ctx.disable(moderngl.BLEND)
         self.ctx.enable(moderngl.DEPTH_TEST)
 
+    def draw_picture(self, fbo: moderngl.Framebuffer, viewport: tuple[int, int, int, int],
+                     texture: moderngl.Texture) -> None:
+        """Fill the viewport with a picture (a frame drawn at another size: its filter
+        scales it)."""
+        self._bind(fbo, viewport)
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
+        texture.use(0)
+        self.overlay_prog["tex"].value = 0
+        # the overlays' rows run top to bottom; a framebuffer's, bottom to top
+        self.overlay_prog["rect"].value = (-1.0, 1.0, 1.0, -1.0)
+        self._quad.render(moderngl.TRIANGLE_STRIP)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+
     def draw_text(self, fbo: moderngl.Framebuffer, viewport: tuple[int, int, int, int],
                   lines: list[str], anchor: str = "top-left", size: int = 16) -> None:
         """Draw lines of text on a translucent panel."""

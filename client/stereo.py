@@ -16,6 +16,7 @@ import numpy as np
 
 from client.errors import StereoUnavailable, WallError
 from client.offaxis import Wall, eye_in_front
+from client.quality import ScaledTarget
 from client.renderer import Renderer
 from client.scene import ClientScene
 from protocol.config import STEREO_MODES  # declared with the walls' table, which names them
@@ -76,17 +77,24 @@ def resolve_mode(requested: str, fallback: str, quad_buffer_available: bool) -> 
 def compose_frame(renderer: Renderer, scene: ClientScene, wall: Wall, mode: str,
                   fbo: moderngl.Framebuffer, size: tuple[int, int], separation: float | None,
                   help_lines: list[str] | None = None,
-                  set_draw_buffer: Callable[[str], None] | None = None) -> None:
-    """Draw one complete frame of `scene` on `wall` in stereo `mode` into `fbo`."""
+                  set_draw_buffer: Callable[[str], None] | None = None,
+                  target: ScaledTarget | None = None) -> None:
+    """Draw one complete frame of `scene` on `wall` in stereo `mode` into `fbo`. With `target`
+    (a lower render quality: `client.quality`; not for quad-buffer) the eyes are drawn into it
+    and scaled up into `fbo`; the overlays are drawn at fbo's own resolution either way."""
+    if target is not None and mode == "quad-buffer":
+        raise ValueError("quad-buffer stereo draws into the window's own back buffers")
     width, height = size
-    full = (0, 0, width, height)
-    fbo.use()
-    fbo.color_mask = ALL
-    fbo.depth_mask = True
-    passes = eye_passes(mode, width, height)
+    eyes_fbo, (eyes_w, eyes_h) = (fbo, size) if target is None else (target.fbo, target.size)
+    eyes_full = (0, 0, eyes_w, eyes_h)
+    eyes_fbo.use()
+    eyes_fbo.color_mask = ALL
+    eyes_fbo.depth_mask = True
+    passes = eye_passes(mode, eyes_w, eyes_h)
+    notes: list[list[tuple[list[str], str]]] = []  # per pass: text lines and their anchor
     if mode != "quad-buffer":
-        renderer.clear(fbo, full)
-    for p in passes:
+        renderer.clear(eyes_fbo, eyes_full)
+    for p, shown in zip(passes, eye_passes(mode, width, height), strict=True):
         if p.draw_buffer is not None:
             if set_draw_buffer is None:
                 raise StereoUnavailable("quad-buffer needs a stereo window context")
@@ -95,27 +103,41 @@ def compose_frame(renderer: Renderer, scene: ClientScene, wall: Wall, mode: str,
             fbo.use()
             set_draw_buffer(buffer)
             fbo.color_mask = ALL
-            renderer.clear(fbo, full)
+            renderer.clear(fbo, eyes_full)
         if p.color_mask != ALL:
             # Only the depth is cleared between the two eyes: colour writes are masked, so
             # clearing colour too would wipe the other eye's channels.
-            fbo.color_mask = (False, False, False, False)
-            fbo.clear(depth=1.0, viewport=p.viewport)
-        fbo.color_mask = p.color_mask
+            eyes_fbo.color_mask = (False, False, False, False)
+            eyes_fbo.clear(depth=1.0, viewport=p.viewport)
+        eyes_fbo.color_mask = p.color_mask
+        notes.append([])
         try:
             # A head behind the wall (it walked through the screen) is drawn from just in front
             # of it, so the picture goes on, with a note saying so.
             eye, behind = eye_in_front(wall, np.asarray(scene.eye(p.eye, separation)))
-            renderer.draw_scene(scene, wall, eye, fbo, p.viewport)
+            renderer.draw_scene(scene, wall, eye, eyes_fbo, p.viewport)
             if behind:
-                fbo.color_mask = ALL
-                renderer.draw_text(fbo, p.viewport, [f"head behind wall {wall.name!r}: "
-                                                     "drawn from its front"], "bottom-left")
+                notes[-1].append(([f"head behind wall {wall.name!r}: drawn from its front"],
+                                  "bottom-left"))
         except WallError as exc:  # a broken head pose: show the reason, keep running
-            fbo.color_mask = ALL
-            renderer.draw_text(fbo, p.viewport, [str(exc)[:90]], "centre")
-        fbo.color_mask = ALL
-        renderer.draw_overlays(scene, fbo, p.viewport, help_lines)
+            notes[-1].append(([str(exc)[:90]], "centre"))
+        eyes_fbo.color_mask = ALL
+        if target is None:
+            _overlays(renderer, scene, fbo, shown.viewport, notes[-1], help_lines)
     if set_draw_buffer is not None and mode == "quad-buffer":
         renderer.after_bind = None
         set_draw_buffer("back")
+    if target is not None:
+        fbo.color_mask = ALL
+        renderer.draw_picture(fbo, (0, 0, width, height), target.resolve())
+        for shown, texts in zip(eye_passes(mode, width, height), notes, strict=True):
+            _overlays(renderer, scene, fbo, shown.viewport, texts, help_lines)
+
+
+def _overlays(renderer: Renderer, scene: ClientScene, fbo: moderngl.Framebuffer,
+              viewport: tuple[int, int, int, int], texts: list[tuple[list[str], str]],
+              help_lines: list[str] | None) -> None:
+    """One pass's notes, then the scene's overlays (status, legend, help), in its viewport."""
+    for lines, anchor in texts:
+        renderer.draw_text(fbo, viewport, lines, anchor)
+    renderer.draw_overlays(scene, fbo, viewport, help_lines)

@@ -201,10 +201,12 @@ class ServerApp:
         host, port = cfg.listen_host_port()
         self._source_given = source is not None
         self.source = source if source is not None else self._open_source()
+        scene = scene_config(cfg)
         self.broadcaster = Broadcaster(BroadcastConfig(
             host=host, port=port, control_token=cfg.control_token, sync=cfg.sync,
             sync_timeout_s=cfg.sync_timeout_s, tracker_rate_hz=cfg.rate_hz,
-            scene=public_name(cfg.object_name), mode=cfg.mode, room=cfg.room(),
+            display_hz=scene.display_hz, scene=public_name(cfg.object_name), mode=cfg.mode,
+            room=cfg.room(),
             allowed_origins=tuple(cfg.allowed_origins),
             max_connections_per_address=cfg.max_connections_per_address,
             max_controls_per_s=cfg.max_controls_per_s, ssl=cfg.tls_context(),
@@ -221,7 +223,7 @@ class ServerApp:
         # finer or coarser meshes are built here while the frames keep the one in use
         # Two: a new object's first mesh need not wait behind a level of detail being built.
         self._lod_builder = ThreadPoolExecutor(2, thread_name_prefix="hypercave-lod")
-        self.scene = Scene(scene_config(cfg), builder=self._lod_builder)
+        self.scene = Scene(scene, builder=self._lod_builder)
         self.files = DataFolder(Path(cfg.data_dir) if cfg.data_dir else None,
                                 cfg.max_file_bytes)
         if cfg.object_name.startswith(FILE_PREFIX):

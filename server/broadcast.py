@@ -94,6 +94,7 @@ class BroadcastConfig:
     sync_timeout_s: float = 0.1
     server_version: str = ""
     tracker_rate_hz: float = 80.0
+    display_hz: float = 0.0  # the frame rate displays are to hold (the scene's display_hz)
     scene: str = ""
     mode: str = "projection"
     room: dict[str, Any] = field(default_factory=dict)
@@ -370,7 +371,8 @@ class Broadcaster:
         return out
 
     def take_renders(self) -> list[tuple[int, int, float]]:
-        """(client id, frame id, render ms) of every display's `stats` since the last call."""
+        """(client id, frame id, render ms) of every display's `stats` since the last call,
+        but those of frames drawn while the display lowered its own quality (`adapting`)."""
         out = list(self._renders)
         self._renders.clear()
         return out
@@ -629,6 +631,7 @@ class Broadcaster:
         self._reply(client, client.session.send(Welcome(
             server_version=cfg.server_version, client_id=client.id, role=hello.role,
             tracker_rate_hz=cfg.tracker_rate_hz, frame_rate_hz=cfg.tracker_rate_hz,
+            display_hz=cfg.display_hz,
             sync=cfg.sync, control_allowed=client.authorized, scene=cfg.scene, mode=cfg.mode,
             room=cfg.room,
         )))
@@ -648,7 +651,8 @@ class Broadcaster:
 
     def _on_stats(self, client: ClientState, stats: Stats) -> None:
         self.counters.stats_received += 1
-        if stats.presented and stats.render_ms is not None and client.role == "display":
+        if stats.presented and stats.render_ms is not None and client.role == "display" \
+                and not stats.adapting:  # the display is making its frames cheaper itself
             self._renders.append((client.id, stats.frame_id, stats.render_ms))
         if stats.presented:
             if stats.latency_ms is not None:

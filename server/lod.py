@@ -17,6 +17,9 @@ level that makes it fall behind (its cells past what fills the period) is replac
 `headroom` under the period; a budget-bound level is refined only once the budget has grown
 `grow` times past it, and budget-driven changes are `settle_s` apart, so the level does not
 oscillate.
+A display that is lowering its own render quality to hold the period (`client.quality`: its
+pixels, not the mesh, cost the frame) marks those frames `adapting`, and they are left out:
+the mesh is coarsened for a display only once it can make its frames no cheaper itself.
 The server's own geometry counts as one more display (its compute time per recomputed frame),
 so a level the server cannot compute inside the period is not chosen either. Such a level is
 "budget"-bound: a display that cannot show a finer mesh is never sent one.

@@ -76,6 +76,7 @@ class DisplayProbe:
         eye: str = "mono",
         report: bool = False,
         render_ms: float | None = None,
+        adapting: bool = False,
         keep_frames: int = 100_000,
         ssl: Any = None,
     ) -> None:
@@ -85,6 +86,7 @@ class DisplayProbe:
                            capabilities=list(capabilities), token=token)
         self.report = report
         self.render_ms = render_ms  # what its `stats` say each draw took (a slow display)
+        self.adapting = adapting  # and whether it is lowering its own render quality
         self.keep_frames = keep_frames
         self.state = ProbeState()
         self.session = Session("client", stats=self.state.decode_stats)
@@ -195,6 +197,7 @@ class DisplayProbe:
                     frame_id=message.frame_id, presented=True,
                     latency_ms=max(0.0, (decoded - message.sensor_time) * 1000.0),
                     decode_ms=(decoded - received) * 1000.0, render_ms=self.render_ms,
+                    adapting=self.adapting,
                 )))
         elif isinstance(message, Swap):
             s.swaps.append(message)

@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
                             else cfg.eye_separation),
             size=args.size or ws.size or cfg.size,
             samples=args.samples if args.samples is not None else cfg.samples,
-            render=render, name=args.name or cfg.name,
+            hold_rate=cfg.hold_rate, render=render, name=args.name or cfg.name,
             control_token=args.control_token or cfg.token(),
             tls_ca=args.tls_ca or cfg.tls_ca,
         )

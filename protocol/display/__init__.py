@@ -12,7 +12,7 @@ message    direction   fields (``?`` optional)
 hello      C -> S      client, role (display|control|monitor), wall?, eye (mono|left|right|stereo),
                        capabilities [str], token?
 welcome    S -> C      server_version, client_id, role, protocol, tracker_rate_hz, frame_rate_hz,
-                       sync, control_allowed, scene, mode, room {plain data}
+                       display_hz, sync, control_allowed, scene, mode, room {plain data}
 mesh       S -> C      object_id, revision, cells (M,k) uint16|uint32|int32|int64 k=1..4,
                        positions (N,3) float, normals? (N,3), colors? (N,3|4), scalars {name: (N,)},
                        name
@@ -23,7 +23,8 @@ frame      S -> C      frame_id (increasing), sensor_time, sent_time, tracking (
                        objects [{object_id, revision, positions? (N,3), normals?, colors?,
                        scalars?, transform? mat4, draw_mode, coloring, visible,
                        color_range?, color_map, clip_scalar?}]
-stats      C -> S      frame_id (presented), presented, latency_ms?, decode_ms?, render_ms?, dropped
+stats      C -> S      frame_id (presented), presented, latency_ms?, decode_ms?, render_ms?,
+                       dropped, adapting
 swap       S -> C      frame_id (present it now), members
 control    C -> S      token?, mode?, object? (a name, next or previous), rotation6? (increments,
                        rad, in the xy xz xw yz yw zw planes), translation? vec4 increment,

@@ -165,6 +165,9 @@ class Stats(Record):
     decode_ms: float | None = None
     render_ms: float | None = None
     dropped: int = 0  # frames the client received but never presented
+    # the display is lowering its own render quality to hold its period (client.quality):
+    # this frame's render_ms is no reason for a coarser mesh
+    adapting: bool = False
 
     FIELDS: ClassVar[dict[str, Kind]] = {
         "frame_id": _ID,
@@ -173,6 +176,7 @@ class Stats(Record):
         "decode_ms": Optional(_MS),
         "render_ms": Optional(_MS),
         "dropped": Int(0, 2**63 - 1),
+        "adapting": Bool(),
     }
 
 
@@ -264,6 +268,9 @@ class Welcome(Record):
     protocol: str = PROTOCOL_VERSION
     tracker_rate_hz: float = 80.0
     frame_rate_hz: float = 80.0
+    # the frame rate every display is to hold: the server's level of detail is sized for it
+    # (0: not said)
+    display_hz: float = 0.0
     sync: bool = False
     control_allowed: bool = False
     scene: str = ""
@@ -277,6 +284,7 @@ class Welcome(Record):
         "protocol": Str(64),
         "tracker_rate_hz": Float(0.0, 1e6),
         "frame_rate_hz": Float(0.0, 1e6),
+        "display_hz": Float(0.0, 1e6),
         "sync": Bool(),
         "control_allowed": Bool(),
         "scene": Str(64),

@@ -56,9 +56,10 @@ class TinyDisplayServer:
     """Answers hello with welcome and the square's mesh, then streams frames at `rate_hz`."""
 
     def __init__(self, rate_hz: float = 60.0, x: float = 0.0, tracking: str = "ok",
-                 colour=(255, 255, 255), sync: bool = False) -> None:
+                 colour=(255, 255, 255), sync: bool = False, display_hz: float = 0.0) -> None:
         self.rate_hz = rate_hz
         self.sync = sync
+        self.display_hz = display_hz  # what the welcome says each display is to hold
         self.swaps = True  # with sync: send a swap after each frame while this is True
         self.x = x
         self.tracking = tracking
@@ -95,7 +96,7 @@ class TinyDisplayServer:
         self.hellos.append(hello)
         await ws.send(encode(Welcome(server_version="test", client_id=len(self.hellos),
                                      role="display", scene="square",
-                                     sync=self.sync)))
+                                     sync=self.sync, display_hz=self.display_hz)))
         for raw in self.extra_before_mesh:
             await ws.send(raw)
         await ws.send(encode(square_mesh(colour=self.colour)))

@@ -89,6 +89,25 @@ async def test_frames_arrive_are_drawn_and_reported(viewer):
         await server.stop()
 
 
+async def test_a_display_slower_than_the_server_s_period_lowers_its_quality(viewer):
+    """The welcome's display_hz is the period to hold: frames past it step the render quality
+    down (client.quality), the stats say the display is adapting, the picture stays."""
+    server = TinyDisplayServer(rate_hz=100, display_hz=5000.0)  # 0.2 ms: no frame is that fast
+    await server.start()
+    try:
+        v, off = viewer(server.url)
+        assert v.quality.period_ms is None  # no welcome yet: nothing to hold
+        await pump(v, off, lambda v: v.quality.index > 0)
+        assert v.quality.period_ms == pytest.approx(0.2)
+        stepped = v.presented
+        img = await pump(v, off, lambda v: v.presented > stepped)  # drawn at the lower rung
+        assert centre_lit(img)
+        assert any(s.adapting for s in server.stats)
+        assert v.quality.rung.label() in v.timing_line()
+    finally:
+        await server.stop()
+
+
 async def test_tracking_lost_is_shown(viewer):
     server = TinyDisplayServer(rate_hz=100, tracking="lost")
     await server.start()

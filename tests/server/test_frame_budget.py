@@ -2,6 +2,7 @@
 behind, finer when it catches up, steady in between (server.lod.FrameBudget)."""
 
 import asyncio
+import time
 
 import numpy as np
 import pytest
@@ -146,6 +147,21 @@ async def test_a_slow_display_on_a_real_server_is_sent_a_coarser_mesh():
             assert coarse < 30_000  # far under the error bound's level: 400 ms is far behind
             slow.render_ms = 0.01  # the display caught up
             assert await until(lambda: app.scene.stats.cells > coarse)
+
+
+async def test_a_display_lowering_its_own_quality_is_not_sent_a_coarser_mesh():
+    """Its slow frames are its pixels' to fix (client.quality): the budget leaves them out
+    until it says it can lower its quality no more; the welcome tells it the period to hold."""
+    async with tracked_server(object_name="3-sphere", max_error_px=0.5, display_hz=30.0
+                              ) as (_, app):
+        async with DisplayProbe(app.url, "adapting", report=True, render_ms=400.0,
+                                adapting=True) as display:
+            assert display.state.welcome.display_hz == 30.0
+            assert await until(lambda: app.read_figures().frame_id > 100)
+            assert app.read_figures().lod_bound == "error"
+            assert not app.scene.policy.budget.displays_reported(time.monotonic())
+            display.adapting = False  # at its lowest quality, still 400 ms: the mesh's turn
+            assert await until(lambda: app.read_figures().lod_bound == "budget")
 
 
 def test_the_server_s_own_geometry_counts_in_the_budget_but_is_no_display():
