@@ -63,8 +63,8 @@ class RenderQuality:
     """
 
     def __init__(self, rungs: tuple[Rung, ...], period_ms: float | None = None, *,
-                 high: float = 0.9, aim: float = 0.75, low: float = 0.6, window: int = 6,
-                 settle_s: float = 0.5, pays: float = 1.15, remember_s: float = 10.0) -> None:
+                 high: float = 0.9, aim: float = 0.75, low: float = 0.6, window: int = 4,
+                 settle_s: float = 0.25, pays: float = 1.15, remember_s: float = 10.0) -> None:
         self.rungs = rungs
         self.period_ms = period_ms  # None: no period to hold, the best rung
         self.high, self.aim, self.low = high, aim, low
