@@ -45,6 +45,7 @@ class Rung:
 
 def ladder(samples: int) -> tuple[Rung, ...]:
     """The rungs for a window of `samples` samples, best first: its own, 2, none, 3/4, 1/2."""
+    samples = samples if samples >= 2 else 0  # one sample is none
     rungs = [Rung(samples, 1.0)]
     rungs += [Rung(s, 1.0) for s in (2, 0) if s < samples]
     rungs += [Rung(0, 0.75), Rung(0, 0.5)]

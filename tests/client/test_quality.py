@@ -33,7 +33,7 @@ def pixels_cost(full_ms: float):
 def test_the_ladder_steps_from_the_window_s_samples_to_half_size():
     assert ladder(4) == (Rung(4, 1.0), Rung(2, 1.0), Rung(0, 1.0), Rung(0, 0.75),
                          Rung(0, 0.5))
-    assert ladder(0) == (Rung(0, 1.0), Rung(0, 0.75), Rung(0, 0.5))
+    assert ladder(0) == ladder(1) == (Rung(0, 1.0), Rung(0, 0.75), Rung(0, 0.5))
 
 
 def test_a_display_filling_too_many_pixels_steps_down_at_once_and_holds():
