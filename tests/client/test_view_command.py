@@ -84,28 +84,37 @@ def start_xvfb():
     return (proc, f":{number}"), ""
 
 
-async def test_window_back_end_opens_and_draws_under_xvfb(tmp_path):
+async def view_under_xvfb(server: TinyDisplayServer, png: Path, frames: int,
+                         *options: str) -> tuple[int, bytes, bytes]:
+    """`hypercave [options] view` of the CAVE's front wall in a window on a fresh Xvfb, against
+    `server` (started and stopped here), `frames` frames and a screenshot: (status, out, err);
+    skips where Xvfb cannot be had."""
     started, reason = start_xvfb()
     if started is None:
         pytest.skip(reason)
     xvfb, display = started
-    server = TinyDisplayServer(rate_hz=100)
     await server.start()
-    png = tmp_path / "window.png"
     try:
         env = {**os.environ, "DISPLAY": display}
         proc = await asyncio.create_subprocess_exec(
-            sys.executable, "-m", "hypercave", "view", "--server", server.url,
+            sys.executable, "-m", "hypercave", *options, "view", "--server", server.url,
             "--config", str(ROOT / "deploy/cave-4wall.toml"), "--wall", "front",
-            "--stereo", "mono", "--frames", "3", "--screenshot", str(png), "--size", "160x120",
-            "--timeout", "30", cwd=ROOT, env=env,
+            "--stereo", "mono", "--frames", str(frames), "--screenshot", str(png),
+            "--size", "160x120", "--timeout", "30", cwd=ROOT, env=env,
             stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
         out, err = await asyncio.wait_for(proc.communicate(), 60)
     finally:
         await server.stop()
         xvfb.kill()
         xvfb.wait()
-    assert proc.returncode == 0, err.decode()[-2000:]
+    return proc.returncode, out, err
+
+
+async def test_window_back_end_opens_and_draws_under_xvfb(tmp_path):
+    server = TinyDisplayServer(rate_hz=100)
+    png = tmp_path / "window.png"
+    status, out, err = await view_under_xvfb(server, png, 3)
+    assert status == 0, err.decode()[-2000:]
     assert b"frames 3" in out
     # The CAVE configuration asks for fullscreen: the window fills Xvfb's 640 x 480 screen.
     square_is_drawn(png, size=(640, 480))
@@ -115,27 +124,10 @@ async def test_window_back_end_opens_and_draws_under_xvfb(tmp_path):
 async def test_a_window_too_slow_for_the_server_s_period_draws_at_a_lower_quality(tmp_path):
     """The window's own framebuffer takes the scaled picture: a server asking for 5000 Hz
     (no frame is that fast) makes the viewer step down, and the square is still drawn."""
-    started, reason = start_xvfb()
-    if started is None:
-        pytest.skip(reason)
-    xvfb, display = started
     server = TinyDisplayServer(rate_hz=100, display_hz=5000.0)
-    await server.start()
     png = tmp_path / "window.png"
-    try:
-        env = {**os.environ, "DISPLAY": display}
-        proc = await asyncio.create_subprocess_exec(
-            sys.executable, "-m", "hypercave", "-v", "view", "--server", server.url,
-            "--config", str(ROOT / "deploy/cave-4wall.toml"), "--wall", "front",
-            "--stereo", "mono", "--frames", "12", "--screenshot", str(png),
-            "--timeout", "30", cwd=ROOT, env=env,
-            stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
-        out, err = await asyncio.wait_for(proc.communicate(), 60)
-    finally:
-        await server.stop()
-        xvfb.kill()
-        xvfb.wait()
-    assert proc.returncode == 0, err.decode()[-2000:]
+    status, _, err = await view_under_xvfb(server, png, 12, "-v")
+    assert status == 0, err.decode()[-2000:]
     assert b"render quality: " in err  # it stepped down (and drew through the scaled target)
     assert any(s.adapting for s in server.stats)
     square_is_drawn(png, size=(640, 480))
