@@ -18,7 +18,7 @@ from client.controls import HELP_LINES
 from client.errors import ClientError
 from client.messages import SceneUpdater, merge_frames, walls_from_room
 from client.offaxis import Wall
-from client.quality import RenderQuality, ScaledTarget, ladder
+from client.quality import MeshProbe, RenderQuality, Rung, ScaledTarget, ladder
 from client.renderer import Renderer, RenderOptions
 from client.scene import ClientScene
 from client.stereo import compose_frame
@@ -100,6 +100,10 @@ class Viewer:
         self._caption: tuple[list[str], float] | None = None  # lines, shown until (perf s)
         self.quality = RenderQuality(ladder(settings.samples))
         self._target: ScaledTarget | None = None  # the eyes' framebuffer below the best rung
+        self.probe = MeshProbe()
+        self._probe_target: ScaledTarget | None = None
+        self._size: tuple[int, int] = settings.size  # of the last frame drawn
+        self._sync_ms = 0.0  # its upload
 
     def show_caption(self, lines: list[str], seconds: float = 4.0) -> None:
         """Show these lines at the top left of the picture for `seconds` (a scene's title and
@@ -167,6 +171,8 @@ class Viewer:
         """Upload what changed and draw the whole frame (every eye pass) into `fbo`."""
         t0 = time.perf_counter()
         self.renderer.sync(self.scene)
+        self._sync_ms = (time.perf_counter() - t0) * 1e3
+        self._size = size
         compose_frame(self.renderer, self.scene, self.wall, self.mode, fbo, size,
                       self.settings.eye_separation, HELP_LINES if self.show_help else None,
                       self.set_draw_buffer, self._eyes_target(size))
@@ -208,7 +214,27 @@ class Viewer:
         self.connection.send(Stats(frame_id=frame_id, presented=True,
                                    latency_ms=latency if 0 <= latency < 1e6 else None,
                                    decode_ms=decode_ms, render_ms=render_ms,
-                                   dropped=self.dropped, adapting=adapting))
+                                   dropped=self.dropped, adapting=adapting,
+                                   mesh_ms=self.probe.mesh_ms(now)))
+        if self.probe.due(self.quality, now):
+            self._probe(now)
+
+    def _probe(self, now: float) -> None:
+        """Draw the eyes once more into next to no pixels, timed: with the upload, the part of
+        a frame its pixels do not cost (`MeshProbe`)."""
+        rung = Rung(0, 1.0 / self.probe.shrink)
+        if self._probe_target is None or not self._probe_target.fits(self._size, rung):
+            if self._probe_target is not None:
+                self._probe_target.release()
+            self._probe_target = ScaledTarget(self.ctx, self._size, rung)
+        tiny = self._probe_target
+        # the same passes as the frame's (quad-buffer's two eyes side by side)
+        mode = "side-by-side" if self.mode == "quad-buffer" else self.mode
+        t0 = time.perf_counter()
+        compose_frame(self.renderer, self.scene, self.wall, mode, tiny.fbo, tiny.size,
+                      self.settings.eye_separation)
+        self.ctx.finish()
+        self.probe.measured((time.perf_counter() - t0) * 1e3 + self._sync_ms, now)
 
     def timing_line(self) -> str:
         """One line of frame timing for the terminal."""
@@ -223,9 +249,10 @@ class Viewer:
     def close(self) -> None:
         """Stop the connection and free GL objects."""
         self.connection.stop()
-        if self._target is not None:
-            self._target.release()
-            self._target = None
+        for target in (self._target, self._probe_target):
+            if target is not None:
+                target.release()
+        self._target = self._probe_target = None
         self.renderer.release()
 
 

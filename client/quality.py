@@ -85,6 +85,11 @@ class RenderQuality:
         """The rung to draw the next frame at."""
         return self.rungs[self.index]
 
+    @property
+    def last_ms(self) -> float:
+        """The last frame's time."""
+        return self._last_ms
+
     def adapting(self, now: float | None = None) -> bool:
         """Whether the last frame was over the period with a rung below worth trying: the
         display is making its frames cheaper itself, and its frame time is no reason for a
@@ -140,6 +145,36 @@ class RenderQuality:
         self._changed_at = now
         self._frames.clear()
         return True
+
+
+class MeshProbe:
+    """How much of a frame its pixels do not cost: now and then, while the display is short of
+    its period or below its best rung, the eyes are drawn once more into a target of
+    1/`shrink` of each side (next to no pixels) and timed; that time, with the frame's upload,
+    is the mesh's part (`stats.mesh_ms`: the server's budget charges only it to the cells)."""
+
+    def __init__(self, every_s: float = 1.0, fresh_s: float = 3.0, shrink: int = 8) -> None:
+        self.every_s, self.fresh_s, self.shrink = every_s, fresh_s, shrink
+        self._last: tuple[float, float] | None = None  # (mesh ms, when)
+        self._at = -math.inf
+
+    def due(self, quality: RenderQuality, now: float) -> bool:
+        """Whether to probe after this frame: a period to hold, frames short of it or a rung
+        below the best, and `every_s` since the last probe."""
+        if quality.period_ms is None or now - self._at < self.every_s:
+            return False
+        return quality.index > 0 or quality.last_ms > quality.high * quality.period_ms
+
+    def measured(self, mesh_ms: float, now: float) -> None:
+        """A probe's result."""
+        self._last = (mesh_ms, now)
+        self._at = now
+
+    def mesh_ms(self, now: float) -> float | None:
+        """The last probe's mesh time while fresh, else None."""
+        if self._last is None or now - self._last[1] > self.fresh_s:
+            return None
+        return self._last[0]
 
 
 class ScaledTarget:

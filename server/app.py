@@ -401,10 +401,10 @@ class ServerApp:
 
     async def _publish(self, loop: asyncio.AbstractEventLoop, sample: Any) -> None:
         now = time.monotonic()
-        for client_id, frame_id, render_ms in self.broadcaster.take_renders():
+        for client_id, frame_id, render_ms, mesh_ms in self.broadcaster.take_renders():
             cells = self._frame_cells.get(frame_id)
             if cells is not None:
-                self.scene.report_render(client_id, cells, render_ms, now)
+                self.scene.report_render(client_id, cells, render_ms, now, mesh_ms)
         controls = self._loaded_controls + self._screen_objects(self.broadcaster.take_controls())
         self._loaded_controls = []
         try:

@@ -245,7 +245,7 @@ class Broadcaster:
         self._latency: deque[float] = deque(maxlen=2048)
         self._controls: deque[tuple[int, Control]] = deque()
         # (client id, frame id, render ms) of the displays' stats, for the frame budget
-        self._renders: deque[tuple[int, int, float]] = deque(maxlen=4096)
+        self._renders: deque[tuple[int, int, float, float | None]] = deque(maxlen=4096)
         # --sync state
         self._held: tuple[int, bytes] | None = None
         self._held_meshes: dict[str, bytes] = {}
@@ -370,9 +370,10 @@ class Broadcaster:
         self._controls.clear()
         return out
 
-    def take_renders(self) -> list[tuple[int, int, float]]:
-        """(client id, frame id, render ms) of every display's `stats` since the last call,
-        but those of frames drawn while the display lowered its own quality (`adapting`)."""
+    def take_renders(self) -> list[tuple[int, int, float, float | None]]:
+        """(client id, frame id, render ms, mesh ms) of every display's `stats` since the last
+        call, but those of frames drawn while the display lowered its own quality
+        (`adapting`)."""
         out = list(self._renders)
         self._renders.clear()
         return out
@@ -653,7 +654,7 @@ class Broadcaster:
         self.counters.stats_received += 1
         if stats.presented and stats.render_ms is not None and client.role == "display" \
                 and not stats.adapting:  # the display is making its frames cheaper itself
-            self._renders.append((client.id, stats.frame_id, stats.render_ms))
+            self._renders.append((client.id, stats.frame_id, stats.render_ms, stats.mesh_ms))
         if stats.presented:
             if stats.latency_ms is not None:
                 self._latency.append(stats.latency_ms)

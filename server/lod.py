@@ -20,6 +20,8 @@ oscillate.
 A display that is lowering its own render quality to hold the period (`client.quality`: its
 pixels, not the mesh, cost the frame) marks those frames `adapting`, and they are left out:
 the mesh is coarsened for a display only once it can make its frames no cheaper itself.
+A display that measured which part of its frames its pixels do not cost (`stats.mesh_ms`)
+has its cost per cell from that part alone: its pixels are not charged to the cells.
 The server's own geometry counts as one more display (its compute time per recomputed frame),
 so a level the server cannot compute inside the period is not chosen either. Such a level is
 "budget"-bound: a display that cannot show a finer mesh is never sent one.
@@ -67,12 +69,14 @@ class FrameBudget:
     """How many cells the slowest display draws inside its frame period; see the module
     docstring. Time is passed in (seconds, any monotonic clock).
 
-    A display's draw is modelled as a fixed cost plus a cost per cell, through the median draw
-    of its smallest and largest mesh among its reports of the last `window_s` (its newest
-    report is kept however old, so a display slower than the window still counts); a display
-    is forgotten after `forget_s` of silence. The fixed cost
-    (clearing, the legend, the swap) is not the mesh's to fix: the mesh gets what the period
-    leaves of it, and at least half the period.
+    A display's draw is modelled as a fixed cost plus a cost per cell: where the display
+    measured which part of its frames its pixels do not cost (`mesh_ms`, from
+    `client.quality.MeshProbe`), from that, the mesh getting what its pixels leave of the
+    period and at least a quarter of it; else through the median draw of its smallest and
+    largest mesh among its reports of the last `window_s` (its newest report is kept however
+    old, so a display slower than the window still counts), the fixed cost (clearing, the
+    legend, the swap) not the mesh's to fix: the mesh gets what the period leaves of it, and at
+    least half the period. A display is forgotten after `forget_s` of silence.
     """
 
     def __init__(self, period_ms: float, *, headroom: float = 0.75, grow: float = 2.0,
@@ -83,22 +87,33 @@ class FrameBudget:
         self.window_s = window_s
         self.settle_s = settle_s
         self.forget_s = forget_s
-        # display -> (time, cells, render ms) of its reports
-        self._reports: dict[int, deque[tuple[float, int, float]]] = {}
+        # display -> (time, cells, render ms, mesh ms or None) of its reports
+        self._reports: dict[int, deque[tuple[float, int, float, float | None]]] = {}
         self._changed_at = -math.inf
         self._full: tuple[float, float | None] | None = None  # (now, full_cells) since a report
 
-    def report(self, display: int, cells: int, render_ms: float, now: float) -> None:
-        """A display drew a frame of `cells` cells in `render_ms`."""
+    def report(self, display: int, cells: int, render_ms: float, now: float,
+               mesh_ms: float | None = None) -> None:
+        """A display drew a frame of `cells` cells in `render_ms`, `mesh_ms` of it not its
+        pixels where it measured that."""
         if cells <= 0 or not (math.isfinite(render_ms) and render_ms > 0):
             return
-        self._reports.setdefault(display, deque(maxlen=256)).append((now, cells, render_ms))
+        if mesh_ms is not None and not (math.isfinite(mesh_ms) and 0 < mesh_ms):
+            mesh_ms = None
+        self._reports.setdefault(display, deque(maxlen=256)).append(
+            (now, cells, render_ms, mesh_ms))
         self._full = None
 
-    def _fit(self, reports: deque[tuple[float, int, float]]) -> float:
+    def _fit(self, reports: deque[tuple[float, int, float, float | None]]) -> float:
         """The cells one display draws in a period, from its reports (newest last)."""
+        told = [(cells, ms, min(mesh, ms)) for _, cells, ms, mesh in reports
+                if mesh is not None]
+        if told:  # the display measured its mesh's part: the rest is pixels, whatever the mesh
+            fixed = float(np.median([ms - mesh for _, ms, mesh in told]))
+            per_cell = float(np.median([mesh / cells for cells, _, mesh in told]))
+            return max(self.period_ms - fixed, 0.25 * self.period_ms) / per_cell
         by_size: dict[int, list[float]] = {}
-        for _, cells, ms in reports:
+        for _, cells, ms, _ in reports:
             by_size.setdefault(cells, []).append(ms)
         # the median draw per mesh size: a frame slowed by the machine is not the mesh's cost
         sizes = sorted(by_size)

@@ -136,10 +136,12 @@ class Scene:
         """The object shown (the configured one before the first)."""
         return self.config.object_name if self._level is None else self._level.name
 
-    def report_render(self, display: int, cells: int, render_ms: float, now: float) -> None:
-        """A display drew a frame of a level of `cells` cells in `render_ms` (its frame
-        budget bounds the level of detail: `lod.FrameBudget`)."""
-        self.policy.budget.report(display, cells, render_ms, now)
+    def report_render(self, display: int, cells: int, render_ms: float, now: float,
+                      mesh_ms: float | None = None) -> None:
+        """A display drew a frame of a level of `cells` cells in `render_ms`, `mesh_ms` of it
+        not its pixels where it measured that (its frame budget bounds the level of detail:
+        `lod.FrameBudget`)."""
+        self.policy.budget.report(display, cells, render_ms, now, mesh_ms)
 
     def update(self, out: MappingOutput, now: float | None = None) -> SceneUpdate:
         """The scene for one MappingOutput (view, object transform, drawing mode, lighting);

@@ -24,7 +24,7 @@ frame      S -> C      frame_id (increasing), sensor_time, sent_time, tracking (
                        scalars?, transform? mat4, draw_mode, coloring, visible,
                        color_range?, color_map, clip_scalar?}]
 stats      C -> S      frame_id (presented), presented, latency_ms?, decode_ms?, render_ms?,
-                       dropped, adapting
+                       dropped, adapting, mesh_ms?
 swap       S -> C      frame_id (present it now), members
 control    C -> S      token?, mode?, object? (a name, next or previous), rotation6? (increments,
                        rad, in the xy xz xw yz yw zw planes), translation? vec4 increment,

@@ -168,6 +168,9 @@ class Stats(Record):
     # the display is lowering its own render quality to hold its period (client.quality):
     # this frame's render_ms is no reason for a coarser mesh
     adapting: bool = False
+    # the part of render_ms its pixels do not cost (the mesh's upload and vertices, the CPU's
+    # work), as the display measured it (client.quality.MeshProbe); None: not measured
+    mesh_ms: float | None = None
 
     FIELDS: ClassVar[dict[str, Kind]] = {
         "frame_id": _ID,
@@ -177,6 +180,7 @@ class Stats(Record):
         "render_ms": Optional(_MS),
         "dropped": Int(0, 2**63 - 1),
         "adapting": Bool(),
+        "mesh_ms": Optional(_MS),
     }
 
 

@@ -91,7 +91,8 @@ async def test_frames_arrive_are_drawn_and_reported(viewer):
 
 async def test_a_display_slower_than_the_server_s_period_lowers_its_quality(viewer):
     """The welcome's display_hz is the period to hold: frames past it step the render quality
-    down (client.quality), the stats say the display is adapting, the picture stays."""
+    down (client.quality), the stats say the display is adapting and, once probed, which part
+    of a frame its pixels do not cost; the picture stays."""
     server = TinyDisplayServer(rate_hz=100, display_hz=5000.0)  # 0.2 ms: no frame is that fast
     await server.start()
     try:
@@ -104,6 +105,10 @@ async def test_a_display_slower_than_the_server_s_period_lowers_its_quality(view
         assert centre_lit(img)
         assert any(s.adapting for s in server.stats)
         assert v.quality.rung.label() in v.timing_line()
+        # short of its period, it measured its mesh's part of a frame and says it
+        await pump(v, off, lambda v: any(s.mesh_ms for s in server.stats))
+        told = [s for s in server.stats if s.mesh_ms]
+        assert all(0 < s.mesh_ms < 1000 for s in told)
     finally:
         await server.stop()
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from client.headless import Offscreen
-from client.quality import RenderQuality, Rung, ScaledTarget, ladder
+from client.quality import MeshProbe, RenderQuality, Rung, ScaledTarget, ladder
 from client.renderer import Renderer, RenderOptions
 from client.stereo import compose_frame
 from tests.client.test_render import BG, quad, scene_of
@@ -74,6 +74,22 @@ def test_adapting_is_said_while_a_lower_rung_is_worth_trying():
     bottom = RenderQuality((Rung(0, 1.0),), PERIOD)
     bottom.frame(80.0, 0.0)
     assert not bottom.adapting(0.0)  # nothing lower: the server's mesh must be coarser
+
+
+def test_the_mesh_probe_runs_only_where_the_pixels_may_be_the_cost():
+    probe = MeshProbe(every_s=1.0, fresh_s=3.0)
+    quality = RenderQuality(ladder(4), None)
+    quality.frame(80.0, 0.0)
+    assert not probe.due(quality, 0.0)  # no period to hold
+    quality = RenderQuality(ladder(4), PERIOD)
+    quality.frame(10.0, 0.0)
+    assert not probe.due(quality, 0.0)  # inside the period at the best rung: no need
+    quality.frame(80.0, 0.1)
+    assert probe.due(quality, 0.1)  # short of the period
+    probe.measured(6.0, 0.1)
+    assert not probe.due(quality, 0.5)  # once a second at most
+    assert probe.due(quality, 1.2)
+    assert probe.mesh_ms(2.0) == 6.0 and probe.mesh_ms(3.5) is None  # fresh for 3 s
 
 
 @pytest.mark.parametrize("rung", [Rung(2, 1.0), Rung(0, 1.0), Rung(0, 0.5)])

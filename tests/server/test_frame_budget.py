@@ -125,6 +125,44 @@ def test_a_level_holds_to_its_cell_budget_whatever_the_object_s_growth():
         registry.SPECS["knotted-sphere"].min_resolution  # no mesh is that small: the coarsest
 
 
+def test_a_display_that_measured_its_mesh_s_part_is_not_charged_its_pixels():
+    """30 ms frames of which 6 ms are the mesh's (a display filling translucent layers): the
+    mesh gets what the pixels leave of the period, at its own cost per cell."""
+    period = 1000.0 / 30
+    told = FrameBudget(period)
+    told.report(1, 6000, 30.0, now=0.0, mesh_ms=6.0)
+    assert told.full_cells(0.0) == pytest.approx((period - 24.0) / (6.0 / 6000))
+    told.report(1, 6000, 36.0, now=0.1, mesh_ms=6.0)  # pixels past the period: a quarter of
+    told.report(1, 6000, 36.0, now=0.2, mesh_ms=6.0)  # it is the mesh's (median fixed 30 ms)
+    assert told.full_cells(0.2) == pytest.approx(0.25 * period / (6.0 / 6000))
+    untold = FrameBudget(period)
+    untold.report(1, 6000, 30.0, now=0.0)  # all of it charged to the cells
+    assert untold.full_cells(0.0) == pytest.approx(6000 * period / 30.0)
+    untold.report(1, 6000, 30.0, now=0.1, mesh_ms=float("nan"))  # a bad figure: not used
+    assert untold.full_cells(0.1) == pytest.approx(6000 * period / 30.0)
+
+
+def test_a_fill_bound_display_keeps_a_finer_level_once_it_says_so():
+    """The same display, its pixels past the period (20 ms of 12.5) and 1 ms of mesh: told,
+    the scene keeps the error bound's level throughout; untold, the budget coarsens it for
+    nothing (and, seeing two sizes cost the same, refines it again: it hunts)."""
+    seen = {}
+    for told in (False, True):
+        scene = budget_scene()
+        scene.update(NEAR, now=0.0)
+        fine = scene.stats.cells
+        seen[told] = set()
+        for k in range(80):  # 4 s at 20 Hz: each frame 20 ms of pixels plus the mesh's
+            now = 1.0 + k / 20
+            cells = scene.level.cells
+            mesh = 1.0 * cells / fine  # 1 ms for the error bound's level
+            scene.report_render(1, cells, 20.0 + mesh, now, mesh if told else None)
+            scene.update(NEAR, now=now)
+            seen[told].add((scene.stats.cells, scene.stats.bound))
+    assert any(bound == "budget" for _, bound in seen[False])
+    assert seen[True] == {(fine, "error")}
+
+
 async def until(predicate, timeout: float = 30.0) -> bool:
     """Poll `predicate` until it holds (True) or the timeout passes (False)."""
     end = asyncio.get_running_loop().time() + timeout
