@@ -184,15 +184,22 @@ class Viewer:
     def _eyes_target(self, size: tuple[int, int]) -> ScaledTarget | None:
         """Where the eyes are drawn at the quality's rung: None (the window itself) at the best
         one, and always in quad-buffer stereo (the window's own back buffers)."""
-        rung = self.quality.rung
         if self.quality.index == 0 or self.mode == "quad-buffer":
-            rung = None
-        if self._target is not None and (rung is None or not self._target.fits(size, rung)):
-            self._target.release()
+            if self._target is not None:
+                self._target.release()
             self._target = None
-        if rung is not None and self._target is None:
-            self._target = ScaledTarget(self.ctx, size, rung)
+        else:
+            self._target = self._fitted(self._target, size, self.quality.rung)
         return self._target
+
+    def _fitted(self, target: ScaledTarget | None, size: tuple[int, int], rung: Rung
+                ) -> ScaledTarget:
+        """`target` where it is the one for `size` at `rung`, else a new one (the old freed)."""
+        if target is not None and target.fits(size, rung):
+            return target
+        if target is not None:
+            target.release()
+        return ScaledTarget(self.ctx, size, rung)
 
     def frame_presented(self) -> None:
         """Call once the frame's pixels are done (after finish/read or swap): timing and stats."""
@@ -222,12 +229,8 @@ class Viewer:
     def _probe(self, now: float) -> None:
         """Draw the eyes once more into next to no pixels, timed: with the upload, the part of
         a frame its pixels do not cost (`MeshProbe`)."""
-        rung = Rung(0, 1.0 / self.probe.shrink)
-        if self._probe_target is None or not self._probe_target.fits(self._size, rung):
-            if self._probe_target is not None:
-                self._probe_target.release()
-            self._probe_target = ScaledTarget(self.ctx, self._size, rung)
-        tiny = self._probe_target
+        tiny = self._probe_target = self._fitted(self._probe_target, self._size,
+                                                 Rung(0, 1.0 / self.probe.shrink))
         # the same passes as the frame's (quad-buffer's two eyes side by side)
         mode = "side-by-side" if self.mode == "quad-buffer" else self.mode
         t0 = time.perf_counter()
