@@ -86,17 +86,16 @@ class RenderQuality:
         return self.rungs[self.index]
 
     @property
-    def last_ms(self) -> float:
-        """The last frame's time."""
-        return self._last_ms
+    def behind(self) -> bool:
+        """Whether the last frame took longer than `high` of the period to hold."""
+        return self.period_ms is not None and self._last_ms > self.high * self.period_ms
 
     def adapting(self, now: float | None = None) -> bool:
-        """Whether the last frame was over the period with a rung below worth trying: the
-        display is making its frames cheaper itself, and its frame time is no reason for a
-        coarser mesh (the server's frame budget leaves such frames out)."""
+        """Whether the last frame was behind with a rung below worth trying: the display is
+        making its frames cheaper itself, and its frame time is no reason for a coarser mesh
+        (the server's frame budget leaves such frames out)."""
         now = time.monotonic() if now is None else now
-        return self.period_ms is not None and self._last_ms > self.high * self.period_ms \
-            and self._may_step_down(now)
+        return self.behind and self._may_step_down(now)
 
     def frame(self, render_ms: float, now: float | None = None) -> bool:
         """One frame took `render_ms` at the current rung; True when the rung changes."""
@@ -163,7 +162,7 @@ class MeshProbe:
         below the best, and `every_s` since the last probe."""
         if quality.period_ms is None or now - self._at < self.every_s:
             return False
-        return quality.index > 0 or quality.last_ms > quality.high * quality.period_ms
+        return quality.index > 0 or quality.behind
 
     def measured(self, mesh_ms: float, now: float) -> None:
         """A probe's result."""
