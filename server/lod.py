@@ -48,6 +48,11 @@ QUICK_CELLS = 10_000
 QUICK_WAIT_S = 1.0
 #: The budget's reporter id for the server's own geometry (displays' are client ids, >= 0).
 SERVER_DISPLAY = -1
+#: The share of a draw two mesh sizes may differ by before the difference is the mesh's cost.
+NOISE = 0.02
+#: How near (a share of the draw) one size's draws must stay to a display's last two-size fit
+#: for the fit to still be the display's.
+AGREE = 0.25
 
 
 @dataclass(frozen=True)
@@ -76,7 +81,12 @@ class FrameBudget:
     largest mesh among its reports of the last `window_s` (its newest report is kept however
     old, so a display slower than the window still counts), the fixed cost (clearing, the
     legend, the swap) not the mesh's to fix: the mesh gets what the period leaves of it, and at
-    least half the period. A display is forgotten after `forget_s` of silence.
+    least half the period. The fit of the last two sizes seen stays the display's while it
+    draws one size and its draws agree with the fit (within `AGREE`): a display whose pixels,
+    not its mesh, cost the frame is coarsened once, seen to gain nothing, and refined for good,
+    not charged again for every cell the moment the coarser mesh leaves the window; one that
+    became slower or faster is charged all of its draw again, until two sizes fit it anew. A
+    display is forgotten after `forget_s` of silence.
     """
 
     def __init__(self, period_ms: float, *, headroom: float = 0.75, grow: float = 2.0,
@@ -89,6 +99,7 @@ class FrameBudget:
         self.forget_s = forget_s
         # display -> (time, cells, render ms, mesh ms or None) of its reports
         self._reports: dict[int, deque[tuple[float, int, float, float | None]]] = {}
+        self._fits: dict[int, tuple[float, float]] = {}  # display -> its last two sizes' fit
         self._changed_at = -math.inf
         self._full: tuple[float, float | None] | None = None  # (now, full_cells) since a report
 
@@ -104,7 +115,8 @@ class FrameBudget:
             (now, cells, render_ms, mesh_ms))
         self._full = None
 
-    def _fit(self, reports: deque[tuple[float, int, float, float | None]]) -> float:
+    def _fit(self, display: int, reports: deque[tuple[float, int, float, float | None]]
+             ) -> float:
         """The cells one display draws in a period, from its reports (newest last)."""
         told = [(cells, ms, min(mesh, ms)) for _, cells, ms, mesh in reports
                 if mesh is not None]
@@ -119,10 +131,15 @@ class FrameBudget:
         sizes = sorted(by_size)
         small, big = sizes[0], sizes[-1]
         ms_small, ms_big = (float(np.median(by_size[n])) for n in (small, big))
-        fixed, per_cell = 0.0, ms_big / big
-        if big >= 1.5 * small and ms_big > ms_small:  # two sizes tell fixed and per cell apart
-            per_cell = (ms_big - ms_small) / (big - small)
-            fixed = max(ms_small - per_cell * small, 0.0)
+        if big >= 1.5 * small:  # two sizes tell fixed and per cell apart
+            # a difference within NOISE of the draw is the machine's, not the mesh's cost
+            per_cell = max(ms_big - ms_small, NOISE * ms_big) / (big - small)
+            self._fits[display] = (max(ms_small - per_cell * small, 0.0), per_cell)
+        fixed, per_cell = self._fits.get(display, (0.0, ms_big / big))
+        if per_cell > ms_big / big or abs(fixed + per_cell * big - ms_big) > AGREE * ms_big:
+            # no fit, one that charges the cells more than the whole draw, or the display
+            # changed: all of it the cells'
+            fixed, per_cell = 0.0, ms_big / big
         return max(self.period_ms - fixed, 0.5 * self.period_ms) / per_cell
 
     def full_cells(self, now: float) -> float | None:
@@ -134,10 +151,11 @@ class FrameBudget:
         for display, reports in list(self._reports.items()):
             if now - reports[-1][0] > self.forget_s:
                 del self._reports[display]
+                self._fits.pop(display, None)
                 continue
             while len(reports) > 1 and now - reports[0][0] > self.window_s:
                 reports.popleft()
-            full = self._fit(reports)
+            full = self._fit(display, reports)
             slowest = full if slowest is None else min(slowest, full)
         self._full = (now, slowest)
         return slowest

@@ -144,23 +144,47 @@ def test_a_display_that_measured_its_mesh_s_part_is_not_charged_its_pixels():
 
 def test_a_fill_bound_display_keeps_a_finer_level_once_it_says_so():
     """The same display, its pixels past the period (20 ms of 12.5) and 1 ms of mesh: told,
-    the scene keeps the error bound's level throughout; untold, the budget coarsens it for
-    nothing (and, seeing two sizes cost the same, refines it again: it hunts)."""
+    the scene keeps the error bound's level throughout; untold, the budget coarsens it once,
+    sees the coarser mesh cost the same, and refines it for good (it once hunted: charged every
+    cell again as soon as the coarser mesh left the window, it coarsened again)."""
     seen = {}
     for told in (False, True):
         scene = budget_scene()
         scene.update(NEAR, now=0.0)
         fine = scene.stats.cells
-        seen[told] = set()
-        for k in range(80):  # 4 s at 20 Hz: each frame 20 ms of pixels plus the mesh's
+        seen[told] = []
+        for k in range(200):  # 10 s at 20 Hz: each frame 20 ms of pixels plus the mesh's
             now = 1.0 + k / 20
             cells = scene.level.cells
             mesh = 1.0 * cells / fine  # 1 ms for the error bound's level
             scene.report_render(1, cells, 20.0 + mesh, now, mesh if told else None)
             scene.update(NEAR, now=now)
-            seen[told].add((scene.stats.cells, scene.stats.bound))
-    assert any(bound == "budget" for _, bound in seen[False])
-    assert seen[True] == {(fine, "error")}
+            seen[told].append((scene.stats.cells, scene.stats.bound))
+    assert set(seen[True]) == {(fine, "error")}
+    untold = seen[False]
+    assert any(bound == "budget" for _, bound in untold)
+    changes = sum(a != b for a, b in zip(untold, untold[1:], strict=False))
+    assert changes <= 2  # down once, up once
+    assert set(untold[-120:]) == {(fine, "error")}  # the last 6 s at the error bound's level
+
+
+def test_a_display_s_cost_per_cell_outlives_the_window_of_its_two_sizes():
+    """Two sizes gave the fixed cost and the cost per cell; with one size left in the window
+    the fit stays while the draws agree with it (all of it was once charged to the cells), and
+    a display whose draws no longer do is charged all of them again."""
+    budget = FrameBudget(12.5, window_s=1.0)
+    budget.report(1, 1000, 6.0, now=0.0)
+    budget.report(1, 4000, 9.0, now=0.1)  # 1 us a cell, 5 ms fixed
+    assert budget.full_cells(0.1) == pytest.approx((12.5 - 5.0) / 0.001)
+    budget.report(1, 4000, 10.0, now=2.0)  # the 1000-cell draw has left the window
+    assert budget.full_cells(2.0) == pytest.approx((12.5 - 5.0) / 0.001)
+    budget.report(1, 4000, 20.0, now=4.0)  # twice the fit's draw: the display changed
+    assert budget.full_cells(4.0) == pytest.approx(12.5 / (20.0 / 4000))
+    same = FrameBudget(12.5)  # two sizes that cost the same: the mesh is not the cost
+    same.report(1, 1000, 20.0, now=0.0)
+    same.report(1, 4000, 20.0, now=0.1)
+    assert same.full_cells(0.1) == pytest.approx(6.25 / (0.02 * 20.0 / 3000))
+    assert same.full_cells(0.1) > 4 * 4000
 
 
 async def until(predicate, timeout: float = 30.0) -> bool:
