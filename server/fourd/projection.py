@@ -161,11 +161,18 @@ def project_vertices(vertices: np.ndarray, view: View4, *, orthographic: bool = 
     (or astype(np.float32) for the wire) makes it C-ordered.
     """
     frame, eye = _frame_and_distance(view)
-    c = float(image_offset)
+    return _project_placed(vertices, eye, _placement(frame, rotation, translation),
+                           orthographic, float(image_offset), near)
+
+
+def _project_placed(vertices: np.ndarray, eye: float,
+                    placed: tuple[np.ndarray, np.ndarray | None], orthographic: bool, c: float,
+                    near: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """`project_vertices` for a view frame already checked and composed with the motion."""
     if not orthographic and c >= eye:
         raise GeometryError(f"image hyperplane offset {c} must be below the eye distance {eye}")
     points = np.asarray(vertices, dtype=np.float64)
-    matrix, shift = _placement(frame, rotation, translation)
+    matrix, shift = placed
     # (4, 4) @ (4, N): every later step runs along long contiguous rows, and the (N, 3) result
     # is the transpose of three of them (no copy)
     rows = _frame_rows(matrix, points, shift)
@@ -193,19 +200,18 @@ def project(mesh: Mesh4, view: View4, *, orthographic: bool = False,
             ) -> Projected:
     """Project a mesh (perspective by Eq. 2, or orthographic), clipping at the near hyperplane;
     with `rotation` / `translation`, the mesh moved by x -> R x + t (not built)."""
-    image, depth = project_vertices(mesh.vertices, view, orthographic=orthographic,
-                                    image_offset=image_offset, near=near, rotation=rotation,
-                                    translation=translation)
+    frame, eye = _frame_and_distance(view)
+    placed = _placement(frame, rotation, translation)
+    image, depth = _project_placed(mesh.vertices, eye, placed, orthographic,
+                                   float(image_offset), near)
     scalars = dict(mesh.scalars)
     scalars["depth4"] = depth
     name = f"{mesh.name} projection"
     if orthographic:
         return Projected(Mesh3.trusted(image, mesh.cells, scalars, name=name), True)
-    frame, eye = _frame_and_distance(view)
     nr = _near(near, eye)
     if not len(depth) or depth.min() >= nr:
         return Projected(Mesh3.trusted(image, mesh.cells, scalars, name=name), True)
-    placed = _placement(frame, rotation, translation)
     return _clipped(mesh, placed, eye, nr, float(image_offset), image, depth, scalars, name)
 
 
