@@ -73,6 +73,12 @@ def _measure_size(ctx, off, wall, eye: np.ndarray, n: int, repeats: int) -> list
     scene.add(obj)
     renderer = Renderer(ctx, RenderOptions(legend=False))
     moved = [pos, pos + np.float32(0.001)]
+    # the same sheet half transparent: blended, its triangles sorted far to near every frame
+    veil = DrawObject("veil", 1, pos, tris, np.zeros((0, 2)), np.zeros(0), colors=colors,
+                      intensity=inten, opacity=0.5)
+    veiled = ClientScene(connected=True, head_position=eye)
+    veiled.add(veil)
+    veil_renderer = Renderer(ctx, RenderOptions(legend=False))
 
     def client_positions() -> None:
         obj.set_positions(moved[obj.positions_version % 2])
@@ -85,6 +91,16 @@ def _measure_size(ctx, off, wall, eye: np.ndarray, n: int, repeats: int) -> list
         obj.set_transform(m)
         renderer.sync(scene)
         compose_frame(renderer, scene, wall, "mono", off.fbo, SIZE, None)
+
+    turns = [0]
+
+    def client_translucent() -> None:
+        turns[0] ^= 1
+        m = np.eye(4)
+        m[0, 3] = 0.001 * turns[0]
+        veil.set_transform(m)
+        veil_renderer.sync(veiled)
+        compose_frame(veil_renderer, veiled, wall, "mono", off.fbo, SIZE, None)
 
     prog = ctx.program(vertex_shader=BARE_VS, fragment_shader=BARE_FS)
     vbo, cbo, ibo_i = ctx.buffer(pos.tobytes()), ctx.buffer(colors.tobytes()), \
@@ -110,12 +126,14 @@ def _measure_size(ctx, off, wall, eye: np.ndarray, n: int, repeats: int) -> list
 
     reps = max(3, repeats if n <= 10**5 else repeats // 4)
     t = time_interleaved({"pos": client_positions, "tr": client_transform, "bare": bare,
-                          "bare_up": bare_upload}, ctx.finish, reps)
+                          "bare_up": bare_upload, "veil": client_translucent}, ctx.finish, reps)
     t_pos, t_tr, t_bare, t_bare_up = t["pos"], t["tr"], t["bare"], t["bare_up"]
-    row = [len(tris), t_pos, t_bare_up, t_pos / t_bare_up, t_tr, t_bare, t_tr / t_bare]
+    row = [len(tris), t_pos, t_bare_up, t_pos / t_bare_up, t_tr, t_bare, t_tr / t_bare,
+           t["veil"]]
     for b in (vao, vbo, cbo, ibo_i, ibo, prog):
         b.release()
     renderer.release()
+    veil_renderer.release()
     return row
 
 
@@ -233,7 +251,8 @@ def run(quick: bool) -> None:
     sizes = [10**3, 10**4, 10**5] if quick else [10**3, 10**4, 10**5, 10**6]
     rows = frame_time_rows(sizes, repeats=5 if quick else 15)
     cols = ["triangles", "client new positions ms", "bare draw + upload ms", "ratio",
-            "client transform only ms", "bare draw ms", "ratio (transform)"]
+            "client transform only ms", "bare draw ms", "ratio (transform)",
+            "client translucent ms"]
     write_results("client_frame_time", cols, rows,
                   title=f"client frame time vs triangles, {SIZE[0]}x{SIZE[1]} headless EGL "
                         "(llvmpipe unless a GPU is present), mono, median",
@@ -241,7 +260,10 @@ def run(quick: bool) -> None:
                          "overlays) + glFinish; bare = the same buffers, one program, one draw "
                          "+ glFinish",
                          "'new positions' writes the N x 3 float32 vertex buffer every frame, "
-                         "as for a 4D view change; 'transform only' uploads nothing"])
+                         "as for a 4D view change; 'transform only' uploads nothing",
+                         "'translucent': the same sheet at opacity 0.5, transform only: blended "
+                         "after the opaque objects, its triangles sorted far to near from the "
+                         "eye every frame (up to 200 000 triangles; beyond, in mesh order)"])
     try:
         import matplotlib
 

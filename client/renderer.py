@@ -415,10 +415,19 @@ class Renderer:
 
     @staticmethod
     def _sorted_triangles(obj: DrawObject, model: np.ndarray, eye: np.ndarray) -> np.ndarray:
-        """Triangle indices ordered far to near from the eye (for blending)."""
-        centroids = obj.positions[obj.triangles].mean(axis=1) @ model[:3, :3].T + model[:3, 3]
-        d2 = np.einsum("ij,ij->i", centroids - eye, centroids - eye)
-        return np.ascontiguousarray(obj.triangles[np.argsort(-d2, kind="stable")])
+        """Triangle indices ordered far to near from the eye (for blending), by the distance of
+        each centroid."""
+        # each vertex's offset from the eye, then per axis the sum of a triangle's three: one
+        # gather of T floats per corner and axis costs far less than one of (T, 3, 3) rows
+        offsets = np.ascontiguousarray((obj.positions @ model[:3, :3].T.astype(np.float32)
+                                        + (model[:3, 3] - eye).astype(np.float32)).T)
+        corners = np.ascontiguousarray(obj.triangles.T)
+        d2 = np.zeros(len(obj.triangles), np.float32)
+        for axis in offsets:
+            s = axis[corners[0]] + axis[corners[1]] + axis[corners[2]]
+            d2 += s * s
+        # introsort: a fifth of a stable sort's time; equal distances take some fixed order
+        return np.ascontiguousarray(obj.triangles[np.argsort(-d2)])
 
     # -- overlays --------------------------------------------------------------------------
     def _texture(self, key: tuple, make) -> tuple[moderngl.Texture, int, int]:

@@ -210,6 +210,28 @@ def test_transparent_triangles_of_one_object_are_sorted(gl):
     np.testing.assert_allclose(img[32, 32], 255 * expected, atol=3)
 
 
+
+def test_the_blending_order_is_far_to_near_by_each_centroid_in_the_room():
+    """Small triangles of mixed sizes, placed by a turned, scaled and shifted model: the
+    order is that of their centroids' distances from the eye in the room (a key that summed
+    each corner's distance would put the big triangles farther than they are)."""
+    rng = np.random.default_rng(3)
+    centres = rng.uniform(-1, 1, (400, 3))
+    sizes = np.where(rng.random(400) < 0.5, 0.01, 0.3)[:, None, None]
+    corners = centres[:, None, :] + sizes * rng.standard_normal((400, 3, 3))
+    obj = DrawObject("t", 1, corners.reshape(-1, 3), np.arange(1200).reshape(-1, 3),
+                     np.zeros((0, 2)), np.zeros(0))
+    turn, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    model = np.eye(4)
+    model[:3, :3] = 0.4 * turn
+    model[:3, 3] = (0.1, 1.5, -1.0)
+    eye = np.array([0.2, 1.4, 0.3])
+    order = Renderer._sorted_triangles(obj, model, eye)[:, 0] // 3
+    room = corners.mean(axis=1) @ model[:3, :3].T + model[:3, 3]
+    distance = np.linalg.norm(room - eye, axis=1)
+    assert sorted(order) == list(range(400))
+    assert np.all(np.diff(distance[order]) <= 1e-6)  # far to near
+
 def test_help_overlay_and_an_eye_behind_the_wall(gl):
     from client.controls import HELP_LINES
 
