@@ -6,7 +6,7 @@ every shipped room on the simulated walk.
 Runs the real tour (simulated walk, server, websocket, EGL viewer) and keeps the contact sheet
 and a few scenes' tiles, each stop at its level of detail for the error bound: the frame
 budget is relaxed to DOCS_DISPLAY_HZ, so the pictures show what a display that keeps up (a
-GPU) shows, not the coarser meshes a CPU-drawn demo takes to keep 30 frames/s; then serves
+GPU) shows, not the coarser meshes a CPU-drawn demo takes to keep 40 frames/s; then serves
 each room of deploy/ (the desk, Murata's screen, the CAVE) staged by its own files, holds the
 walk at the same moment in each, and keeps one picture per room (the CAVE's four walls
 unfolded as a cross), each well under 300 KB.

@@ -26,7 +26,7 @@ DEMO_WALL = {
 DEMO_MAX_CELLS = 120_000
 #: The frame rate the demo's viewer is to keep: the level of detail coarsens until it draws a
 #: frame inside 1 / DEMO_DISPLAY_HZ (`server.lod.FrameBudget`, from the viewer's render_ms).
-DEMO_DISPLAY_HZ = 30.0
+DEMO_DISPLAY_HZ = 40.0
 
 
 @dataclass(frozen=True)
