@@ -47,7 +47,7 @@ async def browser_client(http_url: str, seconds: float) -> tuple[int, list[float
     from hypercave.chromium import Chromium
 
     async with await Chromium.launch(size=SIZE) as browser:
-        page = await browser.new_page(f"{http_url}/?name=bench-browser&antialias=0")
+        page = await browser.new_page(f"{http_url}/?name=bench-browser&antialias=0&hold_rate=0")
         await page.wait_for("window.hypercave && window.hypercave.state.presented >= 5", 60)
         start = await page.evaluate("window.hypercave.state.presented")
         await page.evaluate("window.hypercave.state.arrivalToPixelsMs.length = 0")

@@ -17,9 +17,10 @@ level that makes it fall behind (its cells past what fills the period) is replac
 `headroom` under the period; a budget-bound level is refined only once the budget has grown
 `grow` times past it, and budget-driven changes are `settle_s` apart, so the level does not
 oscillate.
-A display that is lowering its own render quality to hold the period (`client.quality`: its
-pixels, not the mesh, cost the frame) marks those frames `adapting`, and they are left out:
-the mesh is coarsened for a display only once it can make its frames no cheaper itself.
+A display that is lowering its own render quality to hold the period (`client.quality`, the
+page's `quality.js`: its pixels, not the mesh, cost the frame) marks those frames `adapting`,
+and they are left out: the mesh is coarsened for a display only once it can make its frames no
+cheaper itself.
 A display that measured which part of its frames its pixels do not cost (`stats.mesh_ms`)
 has its cost per cell from that part alone: its pixels are not charged to the cells.
 The server's own geometry counts as one more display (its compute time per recomputed frame),

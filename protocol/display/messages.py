@@ -165,8 +165,8 @@ class Stats(Record):
     decode_ms: float | None = None
     render_ms: float | None = None
     dropped: int = 0  # frames the client received but never presented
-    # the display is lowering its own render quality to hold its period (client.quality):
-    # this frame's render_ms is no reason for a coarser mesh
+    # the display is lowering its own render quality to hold its period (client.quality, the
+    # page's quality.js): this frame's render_ms is no reason for a coarser mesh
     adapting: bool = False
     # the part of render_ms its pixels do not cost (the mesh's upload and vertices, the CPU's
     # work), as the display measured it (client.quality.MeshProbe); None: not measured

@@ -135,6 +135,30 @@ async def test_the_page_draws_the_scene_reports_stats_and_follows_the_view(serve
     assert app.broadcaster.counters.controls_accepted >= 1
 
 
+async def test_a_page_slower_than_its_period_draws_fewer_pixels_and_says_so(serve, open_page):
+    """The welcome's display_hz is the period to hold (5000 Hz: no frame is that fast): the
+    page draws its canvas at a lower scale, which the browser scales up, says `adapting` in
+    its stats (the server's budget leaves those frames out) and still shows the object;
+    ?hold_rate=0 keeps the full scale."""
+    app = await serve(tracker="sim:still", display_hz=5000.0)
+    page = await open_page(f"http://127.0.0.1:{app.port}/?name=slow-page", size=(480, 320))
+    await page.wait_for("window.hypercave && window.hypercave.state.scale < 1", 60)
+    await page.wait_for("window.hypercave.state.adaptingSent >= 1", 30)
+    backing, shown_px = await page.evaluate(
+        "[document.getElementById('view').width,"
+        " document.getElementById('view').clientWidth * (window.devicePixelRatio || 1)]")
+    assert backing < 0.8 * shown_px  # fewer pixels drawn than the page shows
+    state = await page.evaluate("window.hypercave.state")
+    assert state["errors"] == [] and app.broadcaster.counters.malformed == 0
+    mask = drawn(picture(await page.screenshot()))
+    assert mask.mean() > 0.03, f"only {mask.mean():.1%} of the picture is the object"
+    full = await open_page(f"http://127.0.0.1:{app.port}/?name=full-page&hold_rate=0",
+                           size=(480, 320))
+    await shown(full, 10)
+    state = await full.evaluate("window.hypercave.state")
+    assert state["scale"] == 1 and state["adaptingSent"] == 0
+
+
 async def test_over_https_the_page_connects_with_wss(tmp_path, serve, open_page):
     import trustme
 

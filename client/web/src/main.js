@@ -1,8 +1,10 @@
 // The browser display: connects to the server that served the page (ws://, or wss:// when the
 // page came over https), says hello as one more display, draws every frame it can and reports
-// each presented one with `stats` (render_ms included: the server's level of detail reads it).
+// each presented one with `stats` (render_ms included: the server's level of detail reads it),
+// its canvas drawn at fewer pixels while its frames pass the server's display_hz (quality.js).
 import * as THREE from "three";
 import { ControlState, keyName } from "./controls.js";
+import { RenderQuality } from "./quality.js";
 import { Renderer, eyePositions, hueColour, offAxis, useAssets } from "./render.js";
 import { ClientScene, mergeFrames, useSceneRules } from "./scene.js";
 import { ProtocolError, Session } from "./wire.js";
@@ -27,6 +29,9 @@ class App {
     this.controls = new ControlState(assets.controls, vocabulary.rotation6_planes,
       params.get("token"));
     this.stereo = params.get("stereo") === "anaglyph" ? "anaglyph" : "mono";
+    // the canvas's scale holds the server's display_hz; ?hold_rate=0 keeps the full scale
+    this.quality = new RenderQuality();
+    this.holdRate = params.get("hold_rate") !== "0";
     this.showHelp = false;
     this.ws = null;
     this.session = null;
@@ -38,7 +43,7 @@ class App {
     // what tests and the bench read (window.hypercave.state)
     this.state = { connected: false, presented: 0, dropped: 0, statsSent: 0, frameId: -1,
       eye4d: null, errors: [], renderMs: [], arrivalToPixelsMs: [], xrViews: 0,
-      posesSent: 0, clientId: null, controlAllowed: false };
+      posesSent: 0, clientId: null, controlAllowed: false, scale: 1, adaptingSent: 0 };
     this.xr = new XrSession(this);
   }
 
@@ -113,6 +118,8 @@ class App {
     switch (msg.type) {
       case "welcome":
         this.scene.welcome(msg);
+        this.quality.periodMs = this.holdRate && msg.display_hz > 0 ? 1000 / msg.display_hz
+          : null;
         this.state.clientId = msg.client_id;
         this.state.controlAllowed = msg.control_allowed;
         this.setConnected(true);
@@ -187,7 +194,7 @@ class App {
   }
 
   resize() {
-    const dpr = window.devicePixelRatio || 1;
+    const dpr = (window.devicePixelRatio || 1) * this.quality.scale;
     const w = Math.round(this.canvas.clientWidth * dpr);
     const h = Math.round(this.canvas.clientHeight * dpr);
     if (this.canvas.width !== w || this.canvas.height !== h) {
@@ -234,6 +241,15 @@ class App {
     const renderMs = now - t0;
     this.state.renderMs.push(renderMs);
     if (this.state.renderMs.length > 4096) this.state.renderMs.shift();
+    // the scale is the canvas's: an XR session draws into its own layer, charged in full
+    const xr = this.xr.active;
+    const stepped = !xr && this.quality.frame(renderMs, now);
+    if (stepped) {
+      this.state.scale = this.quality.scale;
+      console.info(`render scale ${this.quality.scale} (frames of ${renderMs.toFixed(1)} ms `
+        + `against a ${this.quality.periodMs.toFixed(1)} ms period)`);
+    }
+    const adapting = !xr && (stepped || this.quality.adapting(now));
     if (!next) return;
     this.state.presented += 1;
     this.state.frameId = next.frame.frame_id;
@@ -243,9 +259,12 @@ class App {
     if (this.state.arrivalToPixelsMs.length > 4096) this.state.arrivalToPixelsMs.shift();
     const latency = Date.now() - this.scene.sensorTime * 1000;
     const stats = { type: "stats", frame_id: next.frame.frame_id, presented: true,
-      decode_ms: next.decodeMs, render_ms: renderMs, dropped: this.state.dropped };
+      decode_ms: next.decodeMs, render_ms: renderMs, dropped: this.state.dropped, adapting };
     if (latency >= 0 && latency < 1e6) stats.latency_ms = latency;
-    if (this.send(stats)) this.state.statsSent += 1;
+    if (this.send(stats)) {
+      this.state.statsSent += 1;
+      if (adapting) this.state.adaptingSent += 1;
+    }
   }
 
   drawOverlays() {
