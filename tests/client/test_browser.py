@@ -141,13 +141,14 @@ async def test_a_page_slower_than_its_period_draws_fewer_pixels_and_says_so(serv
     its stats (the server's budget leaves those frames out) and still shows the object;
     ?hold_rate=0 keeps the full scale."""
     app = await serve(tracker="sim:still", display_hz=5000.0)
-    page = await open_page(f"http://127.0.0.1:{app.port}/?name=slow-page", size=(480, 320))
-    await page.wait_for("window.hypercave && window.hypercave.state.scale < 1", 60)
+    page = await open_page(f"http://127.0.0.1:{app.port}/?name=slow-page", size=(960, 600))
+    # fewer pixels drawn than the page shows (a step that bought nothing is taken back after
+    # a few frames: where the pixels are not the cost, the scale returns to 1)
+    await page.wait_for("window.hypercave && window.hypercave.state.scale < 1 && "
+                        "document.getElementById('view').width < 0.8 * "
+                        "document.getElementById('view').clientWidth * "
+                        "(window.devicePixelRatio || 1)", 60, interval=0.02)
     await page.wait_for("window.hypercave.state.adaptingSent >= 1", 30)
-    backing, shown_px = await page.evaluate(
-        "[document.getElementById('view').width,"
-        " document.getElementById('view').clientWidth * (window.devicePixelRatio || 1)]")
-    assert backing < 0.8 * shown_px  # fewer pixels drawn than the page shows
     state = await page.evaluate("window.hypercave.state")
     assert state["errors"] == [] and app.broadcaster.counters.malformed == 0
     mask = drawn(picture(await page.screenshot()))
