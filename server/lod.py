@@ -14,9 +14,11 @@ The frame budget bounds it too (`FrameBudget`): displays report how long each fr
 draw (`stats.render_ms`) and the server knows how many cells that frame had, so the slowest
 display's cost (fixed, and per cell) says how many cells it draws inside its frame period. A
 level that makes it fall behind (its cells past what fills the period) is replaced by one
-`headroom` under the period; a budget-bound level is refined only once the budget has grown
-`grow` times past it, and budget-driven changes are `settle_s` apart, so the level does not
-oscillate.
+`headroom` under the period; a budget-bound level is refined only once the budget holds the
+next finer resolution `room` times over (its cells counted by the builder beside the level:
+a tube's next level may be a tenth bigger, a volume's a third), or, where that count is not
+known, has grown `grow` times past the level; budget-driven changes are `settle_s` apart, so
+the level does not oscillate.
 A display that is lowering its own render quality to hold the period (`client.quality`, the
 page's `quality.js`: its pixels, not the mesh, cost the frame) marks those frames `adapting`,
 and they are left out: the mesh is coarsened for a display only once it can make its frames no
@@ -91,10 +93,12 @@ class FrameBudget:
     """
 
     def __init__(self, period_ms: float, *, headroom: float = 0.75, grow: float = 2.0,
-                 window_s: float = 1.0, settle_s: float = 1.0, forget_s: float = 5.0) -> None:
+                 room: float = 1.25, window_s: float = 1.0, settle_s: float = 1.0,
+                 forget_s: float = 5.0) -> None:
         self.period_ms = period_ms
         self.headroom = headroom
         self.grow = grow
+        self.room = room
         self.window_s = window_s
         self.settle_s = settle_s
         self.forget_s = forget_s
@@ -230,12 +234,15 @@ class LevelPolicy:
 
     def under_budget(self, level: Level, needed: float, now: float) -> bool:
         """Whether a budget-bound level above the error bound may now be refined: the displays'
-        budget has grown `grow` times past its cells."""
+        budget holds the next finer resolution's cells `room` times over (where the builder
+        counted them), else has grown `grow` times past the level's."""
         target = self.budget.target_cells(now)
         if level.budget_cells is None or not _capped(level) or level.shape.error <= needed:
             return False
-        return (target is None or target >= self.budget.grow * level.cells) \
-            and self.budget.settled(now)
+        budget = self.budget
+        wanted = budget.grow * level.cells if level.finer_cells is None \
+            else budget.room * level.finer_cells
+        return (target is None or target >= wanted) and budget.settled(now)
 
     def wanted(self, level: Level, needed: float, now: float = 0.0) -> str | None:
         """Why the level shown should be replaced, or None: "quick" (a quick first mesh always

@@ -134,6 +134,9 @@ class Level:
     finest: int | None = None  # the finest resolution the cell budget allows (smooth objects)
     quick: bool = False  # a new object's first mesh, shown until its level for the view is built
     budget_cells: int | None = None  # the displays' frame budget that set `finest`, if one did
+    # where that budget capped the level: the cells of the next finer resolution (what the
+    # budget must hold before the level is refined)
+    finer_cells: int | None = None
 
     @property
     def resolution(self) -> int:
@@ -149,7 +152,8 @@ class Level:
 
 
 def build_level(name: str, shape: Shape, mode: str, finest: int | None = None,
-                quick: bool = False, budget_cells: int | None = None) -> Level:
+                quick: bool = False, budget_cells: int | None = None,
+                finer_cells: int | None = None) -> Level:
     """A shape prepared to draw: base meshes with their normals, only the vertices used, and
     what `mode` needs (see `for_mode`)."""
     parts = {}
@@ -174,7 +178,7 @@ def build_level(name: str, shape: Shape, mode: str, finest: int | None = None,
                   size_radius=float(np.percentile(r, 90)),
                   cue_range=cue_range(shape, cue) if cue is not None else None,
                   cells=shape.cells, finest=finest,
-                  quick=quick, budget_cells=budget_cells)
+                  quick=quick, budget_cells=budget_cells, finer_cells=finer_cells)
     return for_mode(level, mode)
 
 

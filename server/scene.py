@@ -351,14 +351,28 @@ class Scene:
                     name, order.aim, finest=finest, **params)
             if base is not None and resolution == base.resolution and base.cells <= cap:
                 return for_mode(replace(base, quick=False, finest=finest,
-                                        budget_cells=order.budget_cells), order.mode)
+                                        budget_cells=order.budget_cells,
+                                        finer_cells=self._finer_cells(order, resolution, finest,
+                                                                      params)), order.mode)
             shape = registry.build_within(name, resolution, cap, **params)
             if shape.resolution < resolution and not order.quick:
                 finest = shape.resolution  # the extrapolated finest was past the cap
+            finer = self._finer_cells(order, shape.resolution, finest, params)
         except (GeometryError, KeyError) as exc:
             raise SceneError(str(exc)) from exc
         return build_level(name, shape, order.mode, finest, quick=order.quick,
-                           budget_cells=order.budget_cells)
+                           budget_cells=order.budget_cells, finer_cells=finer)
+
+    @staticmethod
+    def _finer_cells(order: Order, resolution: int, finest: int, params: dict) -> int | None:
+        """On the builder, where a display's budget capped the level at `resolution`: the cells
+        of the next finer one, built beside it (and kept by build_cached for the refinement),
+        since an object's growth between coarse resolutions is no power law to extrapolate."""
+        spec = registry.SPECS.get(order.name)
+        if order.budget_cells is None or order.quick or resolution < finest or spec is None \
+                or resolution >= spec.max_resolution:
+            return None
+        return registry.build_cached(order.name, resolution + 1, **params).cells
 
     def _collect(self, job: _Job, name: str, view: View4, translation: np.ndarray, now: float
                  ) -> str | None:

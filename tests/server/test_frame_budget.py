@@ -111,6 +111,32 @@ def test_a_display_too_slow_for_the_coarsest_level_gets_it_and_the_builds_stop()
     assert sum(builds[-60:]) == 0  # the last two seconds: no build at all
 
 
+def test_a_budget_bound_tube_is_refined_once_its_next_level_fits():
+    """A tube's next level is barely bigger (the knotted sphere: 6584 cells at its coarsest,
+    7232 and 9088 at the next two): a display that slowed the level to the coarsest, then got
+    faster, is sent a finer level once the budget holds the next one with room, not only once
+    it is twice the coarsest (which kept the demo's knot at its coarsest), and it stays."""
+    builder = HeldExecutor()
+    scene = Scene(SceneConfig(object_name="knotted-sphere", px_per_m=500.0, size_m=0.5,
+                              max_error_px=1.0, display_hz=30.0), builder=builder)
+    tube = output(View4(frame=np.eye(4), eye_distance=4.0, scale=1.0), name="knotted-sphere")
+    period = 1000.0 / 30
+    seen = []
+    for k in range(300):  # 10 s at 30 Hz: 3 s at a budget of 7000 cells, then 14000
+        now = k / 30.0
+        full = 7000 if now < 3.0 else 14000
+        if scene.level is not None:
+            scene.report_render(1, scene.level.cells, period * scene.level.cells / full, now)
+        scene.update(tube, now=now)
+        builder.finish()
+        seen.append((scene.stats.resolution, scene.stats.bound))
+    coarsest = registry.SPECS["knotted-sphere"].min_resolution
+    assert (coarsest, "budget") in seen[:90]  # the slow display: the coarsest, said so
+    assert scene.stats.resolution > coarsest and scene.stats.bound == "budget"
+    assert scene.stats.cells <= 0.75 * 14000  # inside the period, with headroom
+    assert len(set(seen[-120:])) == 1  # the last 4 s: one level
+
+
 def test_a_level_holds_to_its_cell_budget_whatever_the_object_s_growth():
     """finest_within extrapolates from the object's measured growth (a volume's cells ~ n^3,
     a tube's ~ n^2); build_within holds the mesh to the count itself."""
