@@ -36,6 +36,9 @@ from hypercave.demo.scenes import DEMO_WALL
 FIRST_FRAME_TIMEOUT_S = 30.0
 #: How long a scene's title shows on the window as the scene starts (s).
 CAPTION_S = 4.0
+#: A contact sheet tile whose object covers this share of it shows a wall of colour, not the
+#: object: another moment of the stop is taken where there is one.
+TILE_FULL_COVERAGE = 0.8
 
 
 def emit(event: str, **fields: Any) -> None:
@@ -133,7 +136,7 @@ class HeadlessScreen:
             emit("first_frame", index=index)
             start = time.monotonic()
             last_draw = last_grab = -math.inf
-            best_dt = math.inf
+            best = (True, math.inf)
             while True:
                 now = time.monotonic()
                 t = now - start
@@ -167,9 +170,12 @@ class HeadlessScreen:
                     self.gif_frames.append(label(
                         picture.resize(self.gif_size, Image.Resampling.LANCZOS),
                         stop["label"], f"walk t = {t:4.1f} s"))
-                    dt = abs(t - float(stop["tile_at_s"]))
-                    if dt < best_dt and coverages[-1] > 0.0:
-                        best_dt, tile, tile_coverage = dt, picture, coverages[-1]
+                    # the picture nearest the stop's moment that shows the object, preferring
+                    # one where it does not fill the frame (1/z's pole passing the eye)
+                    shown = coverages[-1]
+                    rank = (shown >= TILE_FULL_COVERAGE, abs(t - float(stop["tile_at_s"])))
+                    if shown > 0.0 and rank < best:
+                        best, tile, tile_coverage = rank, picture, shown
                         triangles = _triangles(viewer)
                 else:
                     time.sleep(0.001)
