@@ -372,7 +372,10 @@ class Scene:
         if order.budget_cells is None or order.quick or resolution < finest or spec is None \
                 or resolution >= spec.max_resolution:
             return None
-        return registry.build_cached(order.name, resolution + 1, **params).cells
+        try:
+            return registry.build_cached(order.name, resolution + 1, **params).cells
+        except (GeometryError, MemoryError):  # the level itself is built: it refines as before
+            return None
 
     def _collect(self, job: _Job, name: str, view: View4, translation: np.ndarray, now: float
                  ) -> str | None:

@@ -137,6 +137,34 @@ def test_a_budget_bound_tube_is_refined_once_its_next_level_fits():
     assert len(set(seen[-120:])) == 1  # the last 4 s: one level
 
 
+def test_a_next_level_that_cannot_be_counted_leaves_the_old_rule(monkeypatch):
+    """The next finer resolution is built only to count it: where that build fails, the level
+    is kept without the count, and refined once the budget is twice its cells."""
+    from dataclasses import replace
+
+    from server.fourd.mesh import GeometryError
+    from server.lod import Order
+
+    scene = Scene(SceneConfig(object_name="knotted-sphere"))
+    order = Order("knotted-sphere", "projection", aim=1e-9, budget_cells=6800)
+    level = scene._built(order)
+    assert level.finer_cells == registry.build("knotted-sphere", level.resolution + 1).cells
+
+    def failing(*args, **kwargs):
+        raise GeometryError("no room for it")
+
+    monkeypatch.setattr(registry, "build_cached", failing)
+    assert scene._finer_cells(order, level.resolution, level.resolution, {}) is None
+    uncounted = replace(level, finer_cells=None)
+    period = 1000.0 / scene.config.display_hz
+    # a display that fills its period with `full` cells: the target is 3/4 of them
+    for full, without_count in ((1.8 * level.finer_cells, False), (4 * level.cells, True)):
+        budget = scene.policy.budget = type(scene.policy.budget)(period)
+        budget.report(1, level.cells, period * level.cells / full, now=10.0)
+        assert scene.policy.under_budget(level, 1e-9, 10.0)  # holds the next one 1.25x over
+        assert scene.policy.under_budget(uncounted, 1e-9, 10.0) == without_count  # 2x its own
+
+
 def test_a_level_holds_to_its_cell_budget_whatever_the_object_s_growth():
     """finest_within extrapolates from the object's measured growth (a volume's cells ~ n^3,
     a tube's ~ n^2); build_within holds the mesh to the count itself."""
