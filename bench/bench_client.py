@@ -85,22 +85,22 @@ def _measure_size(ctx, off, wall, eye: np.ndarray, n: int, repeats: int) -> list
         renderer.sync(scene)
         compose_frame(renderer, scene, wall, "mono", off.fbo, SIZE, None)
 
-    def client_transform() -> None:
-        m = np.eye(4)
-        m[0, 3] = 0.001 * (obj.positions_version % 2)
-        obj.set_transform(m)
-        renderer.sync(scene)
-        compose_frame(renderer, scene, wall, "mono", off.fbo, SIZE, None)
+    def transform_only(renderer: Renderer, scene: ClientScene, obj: DrawObject):  # noqa: ANN202
+        """A frame that moves `obj` by a new transform (turn by turn 0 and 1 mm), no upload."""
+        turns = [0]
 
-    turns = [0]
+        def draw() -> None:
+            turns[0] ^= 1
+            m = np.eye(4)
+            m[0, 3] = 0.001 * turns[0]
+            obj.set_transform(m)
+            renderer.sync(scene)
+            compose_frame(renderer, scene, wall, "mono", off.fbo, SIZE, None)
 
-    def client_translucent() -> None:
-        turns[0] ^= 1
-        m = np.eye(4)
-        m[0, 3] = 0.001 * turns[0]
-        veil.set_transform(m)
-        veil_renderer.sync(veiled)
-        compose_frame(veil_renderer, veiled, wall, "mono", off.fbo, SIZE, None)
+        return draw
+
+    client_transform = transform_only(renderer, scene, obj)
+    client_translucent = transform_only(veil_renderer, veiled, veil)
 
     prog = ctx.program(vertex_shader=BARE_VS, fragment_shader=BARE_FS)
     vbo, cbo, ibo_i = ctx.buffer(pos.tobytes()), ctx.buffer(colors.tobytes()), \

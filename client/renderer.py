@@ -426,7 +426,7 @@ class Renderer:
         for axis in offsets:
             s = axis[corners[0]] + axis[corners[1]] + axis[corners[2]]
             d2 += s * s
-        # introsort: a fifth of a stable sort's time; equal distances take some fixed order
+        # introsort, far quicker than a stable sort; equal distances take some fixed order
         return np.ascontiguousarray(obj.triangles[np.argsort(-d2)])
 
     # -- overlays --------------------------------------------------------------------------

@@ -16,9 +16,9 @@ display's cost (fixed, and per cell) says how many cells it draws inside its fra
 level that makes it fall behind (its cells past what fills the period) is replaced by one
 `headroom` under the period; a budget-bound level is refined only once the budget holds the
 next finer resolution `room` times over (its cells counted by the builder beside the level:
-a tube's next level may be a tenth bigger, a volume's a third), or, where that count is not
-known, has grown `grow` times past the level; budget-driven changes are `settle_s` apart, so
-the level does not oscillate.
+a tube's next level may be barely bigger than it, a volume's much bigger), or, where that
+count is not known, has grown `grow` times past the level; budget-driven changes are
+`settle_s` apart, so the level does not oscillate.
 A display that is lowering its own render quality to hold the period (`client.quality`, the
 page's `quality.js`: its pixels, not the mesh, cost the frame) marks those frames `adapting`,
 and they are left out: the mesh is coarsened for a display only once it can make its frames no
