@@ -191,7 +191,7 @@ def filter_sweep(quick: bool) -> None:
                "beta 0 is a first-order low-pass: lag = atan(f / fc) / (2 pi f), 148 ms at 1 Hz",
                "filter off by default; when on, defaults min_cutoff 0.5 Hz, beta 32 /m; a lead "
                "(prediction at the filtered velocity) buys lag back at the cost of jitter",
-               f"chart: {results_dir() / 'mapping_filter.png'}"])
+               "chart: mapping_filter.png"])
     chart(raw, curves, lead_points)
 
 

@@ -98,5 +98,5 @@ def run(quick: bool) -> None:
                "share of sends over 1 ms late (default schedule): "
                f"{100 * np.mean(series[cases[0][0]] > 1.0):.1f} %",
                f"load average at the end: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores",
-               *([f"chart: {chart}"] if chart else [])],
+               *([f"chart: {chart.name}"] if chart else [])],
         extra=extra)

@@ -131,7 +131,7 @@ def _chart(lat_ms: np.ndarray, name: str) -> str | None:
     path = results_dir() / f"{name}.png"
     fig.savefig(path, dpi=100)
     plt.close(fig)
-    return str(path)
+    return path.name  # beside the results: no machine path in a note
 
 
 TARGET_RATIO = 1.5  # p99 against the bare peer's, in the same run (issue 19)

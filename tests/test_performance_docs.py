@@ -37,3 +37,15 @@ def test_the_page_s_measured_part_is_marked():
     page = (ROOT / "docs" / "performance.md").read_text()
     mp = load_script()
     assert page.count(mp.BEGIN) == 1 and page.count(mp.END) == 1
+
+
+def test_the_documents_name_no_path_of_the_machine_that_wrote_them():
+    import re
+    import subprocess
+
+    tracked = subprocess.run(["git", "ls-files", "*.md"], cwd=ROOT, capture_output=True,
+                             text=True, check=True).stdout.split()
+    machine_path = re.compile(r"(?<![\w.])/(?:work|home|tmp|root|Users|mnt)/\w")
+    found = [(name, m.group(0)) for name in tracked
+             for m in machine_path.finditer((ROOT / name).read_text(encoding="utf-8"))]
+    assert found == []
