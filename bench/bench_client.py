@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from bench.results import results_dir, write_results
+from bench.results import gl_renderer, results_dir, write_results
 from bench.timing import RoundRobin
 
 SIZE = (1280, 720)
@@ -255,7 +255,7 @@ def run(quick: bool) -> None:
             "client translucent ms"]
     write_results("client_frame_time", cols, rows,
                   title=f"client frame time vs triangles, {SIZE[0]}x{SIZE[1]} headless EGL "
-                        "(llvmpipe unless a GPU is present), mono, median",
+                        f"({gl_renderer()}), mono, median",
                   notes=["client = sync + compose_frame (clear, off-axis matrices, draw, "
                          "overlays) + glFinish; bare = the same buffers, one program, one draw "
                          "+ glFinish",

@@ -11,7 +11,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from bench.results import results_dir, write_results
+from bench.results import gl_renderer, results_dir, write_results
+from hypercave.demo.scenes import DEMO_REFRESH_HZ
 
 #: The tour's length, as `hypercave demo` runs it by default.
 TOUR_S = 30.0
@@ -21,24 +22,25 @@ LOD_SCENE, LOD_PARAMS = "superquadric", {"g": 2.0}
 LEVELS = (3, 4, 6, 8, 10, 13)
 
 
-def _tour(scenes: list, seconds: float, *, bare: bool,
+def _tour(scenes: list, seconds: float, *, bare: bool, refresh_hz: float,
           scene_keys: dict[str, Any] | None = None) -> Any:
     """One headless tour in a scratch folder (its pictures are not kept)."""
     from hypercave.demo.tour import run_headless_tour
 
     with tempfile.TemporaryDirectory(prefix="hypercave-bench-") as tmp:
         return run_headless_tour(scenes, seconds, Path(tmp), bare=bare, progress_out=None,
-                                 scene_keys=scene_keys)
+                                 max_fps=refresh_hz, scene_keys=scene_keys)
 
 
 def _ratio(a: float, b: float) -> float:
     return a / b if b > 0 else float("nan")
 
 
-def tour_rows(scenes: list, seconds: float) -> tuple[list[list], dict[str, Any]]:
+def tour_rows(scenes: list, seconds: float, refresh_hz: float = DEMO_REFRESH_HZ
+              ) -> tuple[list[list], dict[str, Any]]:
     """Per stop (and the whole tour): the demo's figures and the bare pipeline's."""
-    full = _tour(scenes, seconds, bare=False)
-    bare = _tour(scenes, seconds, bare=True)
+    full = _tour(scenes, seconds, bare=False, refresh_hz=refresh_hz)
+    bare = _tour(scenes, seconds, bare=True, refresh_hz=refresh_hz)
     rows = []
     for f, b in zip(full.stops, bare.stops, strict=True):
         rows.append([f.stop.label, f.resolution, f.error_px, f.triangles, f.frames_per_s,
@@ -56,7 +58,8 @@ def tour_rows(scenes: list, seconds: float) -> tuple[list[list], dict[str, Any]]
     return rows, figures
 
 
-def lod_rows(levels: tuple[int, ...], seconds: float) -> list[list]:
+def lod_rows(levels: tuple[int, ...], seconds: float, refresh_hz: float = DEMO_REFRESH_HZ
+             ) -> list[list]:
     """One stop at each forced resolution: its error on the wall, frame rate and latency,
     drawn and bare."""
     from hypercave.demo.scenes import select
@@ -65,8 +68,8 @@ def lod_rows(levels: tuple[int, ...], seconds: float) -> list[list]:
     rows = []
     for level in levels:
         keys = {"resolution": level}
-        f = _tour([scene], seconds, bare=False, scene_keys=keys).stops[0]
-        b = _tour([scene], seconds, bare=True, scene_keys=keys).stops[0]
+        f = _tour([scene], seconds, bare=False, refresh_hz=refresh_hz, scene_keys=keys).stops[0]
+        b = _tour([scene], seconds, bare=True, refresh_hz=refresh_hz, scene_keys=keys).stops[0]
         rows.append([level, f.triangles, f.error_px, f.frames_per_s, f.latency(50),
                      f.latency(99), b.frames_per_s, b.latency(50), b.latency(99)])
     return rows
@@ -96,15 +99,18 @@ def chart(rows: list[list], path: Path) -> None:
     plt.close(fig)
 
 
-def run(quick: bool) -> None:
-    """The tour's table, drawn and bare; the level-of-detail table and chart."""
+def run(quick: bool, refresh_hz: float = DEMO_REFRESH_HZ) -> None:
+    """The tour's table, drawn and bare; the level-of-detail table and chart. `refresh_hz`:
+    the viewer's display refresh (the tracker's rate shows whether every sample can reach
+    the screen)."""
     from hypercave.demo.scenes import select
 
     load = os.getloadavg()[0]
     scenes = select(["tesseract-projection", "gaussian", "knotted-sphere"] if quick else None)
-    rows, figures = tour_rows(scenes, 6.0 if quick else TOUR_S)
-    machine = [f"load average {load:.2f} at the start ({os.cpu_count()} cores); llvmpipe "
-               "unless a GPU is present; 640x360, 4x multisampling, at most 60 presents/s"]
+    rows, figures = tour_rows(scenes, 6.0 if quick else TOUR_S, refresh_hz)
+    machine = [f"load average {load:.2f} at the start ({os.cpu_count()} cores); drawn by "
+               f"{gl_renderer()}; 640x360, 4x multisampling, at most {refresh_hz:g} presents/s "
+               "(the display's refresh)"]
     write_results(
         "demo_latency",
         ["stop", "level", "error px", "triangles", "frames/s", "p50 ms", "p99 ms",
@@ -120,7 +126,7 @@ def run(quick: bool) -> None:
                f"s drawn, {figures['bare_elapsed_s']:.1f} s bare"],
         extra={"figures": figures, "load_average": load})
     levels = (3, 6, 13) if quick else LEVELS
-    lod = lod_rows(levels, 2.5 if quick else 5.0)
+    lod = lod_rows(levels, 2.5 if quick else 5.0, refresh_hz)
     write_results(
         "demo_latency_lod",
         ["resolution", "triangles", "error px", "frames/s", "p50 ms", "p99 ms",

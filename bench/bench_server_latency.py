@@ -306,13 +306,14 @@ def _row(label: str, runs: list[dict], peers: list[dict]) -> list:
             float(h99[2]), int(np.median([r["bytes"] for r in runs]))]
 
 
-def run(quick: bool) -> None:
-    """Every scene at 1, 4 and 16 screens against the peer, back to back; a table, a chart."""
+def run(quick: bool, repeats: int | None = None) -> None:
+    """Every scene at 1, 4 and 16 screens against the peer, back to back, `repeats` times
+    (default 3; quick: once, without 16 screens); a table, a chart."""
     from bench.results import results_dir, write_results
 
     duration = 2.0 if quick else 6.0
     counts = (1, 4) if quick else (1, 4, 16)
-    repeats = 1 if quick else 3
+    repeats = repeats or (1 if quick else 3)
     rows, results = [], []
     for scene in SCENES:
         for n in counts:

@@ -20,6 +20,21 @@ def results_dir() -> Path:
     return RESULTS_DIR
 
 
+def gl_renderer() -> str:
+    """The OpenGL renderer a headless context gets on this machine (llvmpipe, a GPU's name), or
+    why there is none: what a bench's drawing figures were drawn with."""
+    try:
+        from client.headless import create_headless_context
+
+        ctx = create_headless_context()
+    except Exception as exc:  # noqa: BLE001 - a machine without EGL still gets its other figures
+        return f"no OpenGL ({type(exc).__name__})"
+    try:
+        return str(ctx.info.get("GL_RENDERER", "unknown"))
+    finally:
+        ctx.release()
+
+
 def _cell(value: Any) -> str:
     if isinstance(value, float):
         if math.isnan(value):
@@ -64,6 +79,7 @@ def write_results(
         "when": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "machine": platform.machine(),
         "python": platform.python_version(),
+        "cores": os.cpu_count(),
         "load": os.getloadavg()[0],  # the 1-minute load average: what the figures ran beside
         "columns": list(columns),
         "rows": [list(r) for r in rows],

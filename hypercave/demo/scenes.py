@@ -27,6 +27,8 @@ DEMO_MAX_CELLS = 120_000
 #: The frame rate the demo's viewer is to keep: the level of detail coarsens until it draws a
 #: frame inside 1 / DEMO_DISPLAY_HZ (`server.lod.FrameBudget`, from the viewer's render_ms).
 DEMO_DISPLAY_HZ = 40.0
+#: The headless viewer's display refresh (a desk monitor's): it presents at most this often.
+DEMO_REFRESH_HZ = 60.0
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ from typing import Any
 
 from hypercave.demo.pictures import animated_gif, coverage, label
 from hypercave.demo.processes import DemoError, die_with_parent
-from hypercave.demo.scenes import DEMO_WALL
+from hypercave.demo.scenes import DEMO_REFRESH_HZ, DEMO_WALL
 
 #: The first picture of a stop must come within this (shape builds are well under it).
 FIRST_FRAME_TIMEOUT_S = 30.0
@@ -98,7 +98,8 @@ class HeadlessScreen:
     """The offscreen viewer of the headless tour: one stop at a time, pictures kept."""
 
     def __init__(self, size: tuple[int, int], out_dir: Path, *, bare: bool = False,
-                 max_fps: float = 60.0, gif_fps: float = 6.0, gif_width: int = 320) -> None:
+                 max_fps: float = DEMO_REFRESH_HZ, gif_fps: float = 6.0,
+                 gif_width: int = 320) -> None:
         from client.app import Viewer
         from client.errors import ClientError
         from client.headless import Offscreen, create_headless_context
@@ -290,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=_size, default=(640, 360))
     parser.add_argument("--out", default=".", help="headless: where the tiles go")
     parser.add_argument("--bare", action="store_true", help="headless: take frames, draw none")
-    parser.add_argument("--max-fps", type=float, default=60.0,
+    parser.add_argument("--max-fps", type=float, default=DEMO_REFRESH_HZ,
                         help="headless: at most this many presents a second (a display's "
                         "refresh)")
     parser.add_argument("--gif-fps", type=float, default=6.0)

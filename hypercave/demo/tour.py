@@ -37,6 +37,7 @@ from hypercave.demo.processes import (
     interrupted_by_signals,
 )
 from hypercave.demo.scenes import (
+    DEMO_REFRESH_HZ,
     DEMO_WALL,
     Stop,
     TourScene,
@@ -325,7 +326,7 @@ def run_headless_tour(scenes: list[TourScene], duration_s: float, out_dir: Path,
                       gif_width: int = 320, progress_out: TextIO | None = sys.stderr,
                       sheet_name: str = "contact-sheet.png", gif_name: str = "walk.gif",
                       tiles_dir: Path | None = None, bare: bool = False,
-                      max_fps: float = 60.0, level_first: bool = False,
+                      max_fps: float = DEMO_REFRESH_HZ, level_first: bool = False,
                       scene_keys: dict[str, Any] | None = None) -> TourResult:
     """Tour `scenes` for about `duration_s` (plus shape builds), offscreen; write the pictures.
 
