@@ -18,13 +18,19 @@ level that makes it fall behind (its cells past what fills the period) is replac
 next finer resolution `room` times over (its cells counted by the builder beside the level:
 a tube's next level may be barely bigger than it, a volume's much bigger), or, where that
 count is not known, has grown `grow` times past the level; budget-driven changes are
-`settle_s` apart, so the level does not oscillate.
+`settle_s` apart, so the level does not oscillate. A refinement climbs to the next resolution
+(or to `grow` times under the period, whichever is more), drawn and measured before the next,
+while a display that falls behind is answered at once; and the cells of a level the displays
+fell behind drawing cap its object's refinements for `CEILING_S`, unless the budget grows `grow`
+times past them: the estimates can err by more than the step between a tube's levels.
 A display that is lowering its own render quality to hold the period (`client.quality`, the
 page's `quality.js`: its pixels, not the mesh, cost the frame) marks those frames `adapting`,
 and they are left out: the mesh is coarsened for a display only once it can make its frames no
 cheaper itself.
 A display that measured which part of its frames its pixels do not cost (`stats.mesh_ms`)
-has its cost per cell from that part alone: its pixels are not charged to the cells.
+has its cost per cell from that part alone: its pixels are not charged to the cells; once it
+has drawn two sizes, what they cost apart bounds the cells too (its measure can miss a part of
+the mesh's cost that grows with the picture).
 The server's own geometry counts as one more display (its compute time per recomputed frame),
 so a level the server cannot compute inside the period is not chosen either. Such a level is
 "budget"-bound: a display that cannot show a finer mesh is never sent one.
@@ -56,6 +62,9 @@ NOISE = 0.02
 #: How near (a share of the draw) one size's draws must stay to a display's last two-size fit
 #: for the fit to still be the display's.
 AGREE = 0.25
+#: How long the cells of a level the displays fell behind drawing bound the budget's
+#: refinements of its object (s): a level seen to fail outweighs an estimate that it fits.
+CEILING_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -77,19 +86,21 @@ class FrameBudget:
     """How many cells the slowest display draws inside its frame period; see the module
     docstring. Time is passed in (seconds, any monotonic clock).
 
-    A display's draw is modelled as a fixed cost plus a cost per cell: where the display
-    measured which part of its frames its pixels do not cost (`mesh_ms`, from
-    `client.quality.MeshProbe`), from that, the mesh getting what its pixels leave of the
-    period and at least a quarter of it; else through the median draw of its smallest and
-    largest mesh among its reports of the last `window_s` (its newest report is kept however
-    old, so a display slower than the window still counts), the fixed cost (clearing, the
-    legend, the swap) not the mesh's to fix: the mesh gets what the period leaves of it, and at
-    least half the period. The fit of the last two sizes seen stays the display's while it
-    draws one size and its draws agree with the fit (within `AGREE`): a display whose pixels,
-    not its mesh, cost the frame is coarsened once, seen to gain nothing, and refined for good,
-    not charged again for every cell the moment the coarser mesh leaves the window; one that
-    became slower or faster is charged all of its draw again, until two sizes fit it anew. A
-    display is forgotten after `forget_s` of silence.
+    A display's draw is modelled as a fixed cost plus a cost per cell: through the median
+    draw of its smallest and largest mesh among its reports of the last `window_s` (its newest
+    report is kept however old, so a display slower than the window still counts), the fixed
+    cost (clearing, the legend, the swap) not the mesh's to fix: the mesh gets what the period
+    leaves of it, and at least half the period. The fit of the last two sizes seen stays the
+    display's while it draws one size and its draws agree with the fit (within `AGREE`): a
+    display whose pixels, not its mesh, cost the frame is coarsened once, seen to gain nothing,
+    and refined for good, not charged again for every cell the moment the coarser mesh leaves
+    the window. Where the display measured which part of its frames its pixels do not cost
+    (`mesh_ms`, from `client.quality.MeshProbe`), that gives a second count, the mesh getting
+    what its pixels leave of the period and at least a quarter of it, and the fewer cells of
+    the two wins (a translucent tube refined on the probe's word alone hunted between levels:
+    on a CPU renderer the probe misses part of the mesh's cost). With neither, all of the
+    draw is charged to the cells (a display that became slower or faster, too, until two
+    sizes fit it anew). A display is forgotten after `forget_s` of silence.
     """
 
     def __init__(self, period_ms: float, *, headroom: float = 0.75, grow: float = 2.0,
@@ -123,12 +134,6 @@ class FrameBudget:
     def _fit(self, display: int, reports: deque[tuple[float, int, float, float | None]]
              ) -> float:
         """The cells one display draws in a period, from its reports (newest last)."""
-        told = [(cells, ms, min(mesh, ms)) for _, cells, ms, mesh in reports
-                if mesh is not None]
-        if told:  # the display measured its mesh's part: the rest is pixels, whatever the mesh
-            fixed = float(np.median([ms - mesh for _, ms, mesh in told]))
-            per_cell = float(np.median([mesh / cells for cells, _, mesh in told]))
-            return max(self.period_ms - fixed, 0.25 * self.period_ms) / per_cell
         by_size: dict[int, list[float]] = {}
         for _, cells, ms, _ in reports:
             by_size.setdefault(cells, []).append(ms)
@@ -140,12 +145,28 @@ class FrameBudget:
             # a difference within NOISE of the draw is the machine's, not the mesh's cost
             per_cell = max(ms_big - ms_small, NOISE * ms_big) / (big - small)
             self._fits[display] = (max(ms_small - per_cell * small, 0.0), per_cell)
-        fixed, per_cell = self._fits.get(display, (0.0, ms_big / big))
-        if per_cell > ms_big / big or abs(fixed + per_cell * big - ms_big) > AGREE * ms_big:
-            # no fit, one that charges the cells more than the whole draw, or the display
-            # changed: all of it the cells'
-            fixed, per_cell = 0.0, ms_big / big
-        return max(self.period_ms - fixed, 0.5 * self.period_ms) / per_cell
+        counts = []
+        fit = self._fits.get(display)
+        if fit is not None and fit[1] <= ms_big / big \
+                and abs(fit[0] + fit[1] * big - ms_big) <= AGREE * ms_big:
+            fixed, per_cell = fit
+            counts.append(max(self.period_ms - fixed, 0.5 * self.period_ms) / per_cell)
+        told = [(cells, ms, min(mesh, ms)) for _, cells, ms, mesh in reports
+                if mesh is not None]
+        if told:  # the display measured its mesh's part: the rest is pixels, whatever the mesh
+            fixed = float(np.median([ms - mesh for _, ms, mesh in told]))
+            per_cell = float(np.median([mesh / cells for cells, _, mesh in told]))
+            counts.append(max(self.period_ms - fixed, 0.25 * self.period_ms) / per_cell)
+        # Both can err on the mesh's side: the display's own split misses a part of the mesh's
+        # cost that grows with the picture (a CPU renderer bins each triangle into every tile
+        # it covers; the probe's small target has few), and two nearby sizes whose draws
+        # differ by the noise floor let a fill-bound display's cells look nearly free. The
+        # fewer cells wins.
+        if counts:
+            return min(counts)
+        # no fit, one that charges the cells more than the whole draw, or the display changed:
+        # all of it the cells'
+        return self.period_ms * big / ms_big
 
     def full_cells(self, now: float) -> float | None:
         """The cells that fill the slowest display's frame period; None when none report.
@@ -190,6 +211,7 @@ class LevelPolicy:
     def __init__(self, config: SceneConfig) -> None:
         self.config = config
         self.budget = FrameBudget(1000.0 / config.display_hz)
+        self._ceilings: dict[str, tuple[int, float]] = {}  # object -> (cells, since when)
 
     def detailed(self, name: str) -> bool:
         """Whether the object's resolution follows the view (a smooth object, no fixed one)."""
@@ -235,14 +257,38 @@ class LevelPolicy:
     def under_budget(self, level: Level, needed: float, now: float) -> bool:
         """Whether a budget-bound level above the error bound may now be refined: the displays'
         budget holds the next finer resolution's cells `room` times over (where the builder
-        counted them), else has grown `grow` times past the level's."""
+        counted them), else has grown `grow` times past the level's; and that resolution is
+        under the object's ceiling (`fell_behind`)."""
         target = self.budget.target_cells(now)
         if level.budget_cells is None or not _capped(level) or level.shape.error <= needed:
+            return False
+        ceiling = self.ceiling(level.name, now)
+        if ceiling is not None and (level.finer_cells or ceiling) >= ceiling:
             return False
         budget = self.budget
         wanted = budget.grow * level.cells if level.finer_cells is None \
             else budget.room * level.finer_cells
         return (target is None or target >= wanted) and budget.settled(now)
+
+    def fell_behind(self, level: Level, now: float) -> None:
+        """The displays fell behind drawing the level: for `CEILING_S` its cells bound the
+        refinements of its object (the estimates of what a display draws err by more than the
+        step between a tube's levels, and refined on them it hunted), unless the budget grows
+        `grow` times past them (a display that got faster)."""
+        ceiling = self.ceiling(level.name, now)
+        self._ceilings[level.name] = (min(level.cells, ceiling or level.cells), now)
+
+    def ceiling(self, name: str, now: float) -> int | None:
+        """The cells no level of the object may reach now (`fell_behind`), or None."""
+        entry = self._ceilings.get(name)
+        if entry is None:
+            return None
+        cells, since = entry
+        full = self.budget.full_cells(now)
+        if now - since > CEILING_S or (full is not None and full >= self.budget.grow * cells):
+            del self._ceilings[name]
+            return None
+        return cells
 
     def wanted(self, level: Level, needed: float, now: float = 0.0) -> str | None:
         """Why the level shown should be replaced, or None: "quick" (a quick first mesh always
@@ -256,12 +302,20 @@ class LevelPolicy:
             return "error"
         return None
 
-    def max_cells(self, now: float) -> tuple[int, bool]:
-        """The cells a new level may have, and whether the displays' budget (not the
-        configured `max_cells`) sets it."""
+    def max_cells(self, now: float, level: Level | None = None) -> tuple[int, bool]:
+        """The cells a level to replace `level` may have, and whether the displays' budget (not
+        the configured `max_cells`) sets it: their frame period, the object's ceiling, and
+        from a budget-bound level the next resolution or `grow` times under the period,
+        whichever is more (a step up is drawn and measured before the next, since an estimate
+        may be far off; a display that falls behind is answered at once)."""
         target = self.budget.target_cells(now)
+        ceiling = None if level is None else self.ceiling(level.name, now)
+        if ceiling is not None:
+            target = ceiling - 1 if target is None else min(target, ceiling - 1)
+        if level is not None and level.finer_cells is not None and target is not None:
+            target = min(target, max(level.finer_cells, int(target / self.budget.grow)))
         if target is not None and target < self.config.max_cells:
-            return target, True
+            return max(target, 1), True
         return self.config.max_cells, False
 
     def aim(self, needed: float) -> float:

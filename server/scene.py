@@ -320,7 +320,9 @@ class Scene:
             if why is not None:
                 if why == "budget":
                     policy.budget.changed(now)
-                cells, by_budget = policy.max_cells(now)
+                    if policy.over_budget(level, now):
+                        policy.fell_behind(level, now)
+                cells, by_budget = policy.max_cells(now, level)
                 return Order(name, view.mode, aim=policy.aim(needed), base=level,
                              budget_cells=cells if by_budget else None)
         if view.mode not in level.modes:

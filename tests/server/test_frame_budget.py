@@ -9,7 +9,7 @@ import pytest
 
 from server.fourd.shapes import registry
 from server.fourd.view import View4
-from server.lod import SERVER_DISPLAY, FrameBudget
+from server.lod import CEILING_S, SERVER_DISPLAY, FrameBudget
 from server.scene import Scene
 from server.scene_config import SceneConfig
 from tests.display_probe import DisplayProbe
@@ -220,6 +220,62 @@ def test_a_fill_bound_display_keeps_a_finer_level_once_it_says_so():
     changes = sum(a != b for a, b in zip(untold, untold[1:], strict=False))
     assert changes <= 2  # down once, up once
     assert set(untold[-120:]) == {(fine, "error")}  # the last 6 s at the error bound's level
+
+
+def test_two_sizes_drawn_outweigh_a_display_s_own_split_of_its_frame():
+    """A display whose probe sees half its mesh's cost (a CPU renderer bins each triangle
+    into every tile it covers; its small probe target has few): its frames are 4 ms plus 1 us
+    a cell, it says 0.5 us a cell is the mesh's. Its own split had the level hunt between two
+    resolutions every second, the finer one past its period; what two sizes drew holds one
+    level that fits."""
+    scene = budget_scene()
+    scene.update(NEAR, now=0.0)
+    seen = []
+    for k in range(400):  # 10 s at 40 Hz
+        now = 1.0 + k / 40
+        cells = scene.level.cells
+        scene.report_render(1, cells, 4.0 + 1e-3 * cells, now, 0.5e-3 * cells)
+        scene.update(NEAR, now=now)
+        seen.append((scene.stats.cells, scene.stats.bound))
+    changes = sum(a != b for a, b in zip(seen, seen[1:], strict=False))
+    assert changes <= 2
+    assert len(set(seen[-200:])) == 1  # the last 5 s at one level
+    cells, bound = seen[-1]
+    assert bound == "budget" and 4.0 + 1e-3 * cells <= 12.5  # inside the display's period
+
+
+def test_of_two_sizes_and_a_display_s_own_split_the_fewer_cells_win():
+    """Two sizes drawn in the same 20 ms (the noise floor makes the cells nearly free) by a
+    display that measured 1 us a cell of mesh: its own count holds; a display whose own split
+    says less than two sizes show gets the two sizes' count."""
+    period = 12.5
+    flat = FrameBudget(period)
+    flat.report(1, 1000, 20.0, now=0.0, mesh_ms=1.0)
+    flat.report(1, 4000, 20.0, now=0.1, mesh_ms=4.0)
+    assert flat.full_cells(0.1) == pytest.approx(0.25 * period / 0.001)
+    steep = FrameBudget(period)
+    steep.report(1, 1000, 5.0, now=0.0, mesh_ms=0.5)  # 4 ms + 1 us a cell; it says 0.5 us
+    steep.report(1, 4000, 8.0, now=0.1, mesh_ms=2.0)
+    assert steep.full_cells(0.1) == pytest.approx((period - 4.0) / 0.001)
+
+
+def test_a_level_the_displays_fell_behind_drawing_caps_its_object_for_a_while():
+    """Its cells bound the object's levels for CEILING_S, whatever the estimates say, unless
+    the budget grows to twice them (a display that really got faster)."""
+    scene = budget_scene()
+    scene.update(NEAR, now=0.0)
+    level, policy = scene.level, scene.policy
+    cells = level.cells
+    policy.fell_behind(level, now=0.0)
+    policy.budget.report(1, cells, 12.5 / 1.5, now=1.0)  # the estimate: 1.5x its cells fit
+    assert policy.ceiling(level.name, 1.0) == cells
+    assert policy.max_cells(1.0, level) == (cells - 1, True)
+    assert policy.ceiling("tesseract", 1.0) is None  # another object's levels are its own
+    policy.budget.report(1, cells, 12.5 / 1.5, now=CEILING_S + 1)
+    assert policy.ceiling(level.name, CEILING_S + 1) is None  # tried again after a while
+    policy.fell_behind(level, now=100.0)
+    policy.budget.report(1, cells, 12.5 / 2.5, now=101.0)  # 2.5x: the display got faster
+    assert policy.ceiling(level.name, 101.0) is None
 
 
 def test_a_display_s_cost_per_cell_outlives_the_window_of_its_two_sizes():
