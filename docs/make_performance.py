@@ -28,6 +28,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from bench.bench_tracker_latency import TARGET_P99_MS as TRACKER_P99_MS  # noqa: E402
 from bench.results import RESULTS_DIR, format_table  # noqa: E402
 
 PAGE = ROOT / "docs" / "performance.md"
@@ -59,8 +60,8 @@ GPU_SECTIONS = (
      ("demo_latency_lod.png",)),
     ("Screens", ("client_frame_time", "client_arrival_to_pixels"), ("client_frame_time.png",)),
 )
-#: Issue 19's absolute targets for a GPU machine.
-GPU_TRACKER_P99_MS = 1.0
+#: Issue 19's absolute target for a GPU machine's server with 16 screens (the tracker's is
+#: its bench's own, `TRACKER_P99_MS`).
 GPU_SERVER_16_P99_MS = 5.0
 #: The benches that write those results (`hypercave bench NAME`).
 BENCHES = ("tracker_latency", "server_latency", "demo_latency", "client", "browser", "slicing",
@@ -130,8 +131,8 @@ def gpu_targets(results_dir: Path) -> list[str]:
     tracker = [r for r in _rows(results_dir, "tracker_latency")
                if str(r["path"]).startswith("MotionStar")]
     p99 = float(tracker[0]["p99 ms"]) if tracker else None
-    out.append(line("chassis to `Sample`, p99 ms", p99, f"under {GPU_TRACKER_P99_MS:g}",
-                    p99 is not None and p99 < GPU_TRACKER_P99_MS))
+    out.append(line("chassis to `Sample`, p99 ms", p99, f"under {TRACKER_P99_MS:g}",
+                    p99 is not None and p99 < TRACKER_P99_MS))
     sixteen = [r for r in _rows(results_dir, "server_latency")
                if not str(r["scene"]).startswith(" ") and int(r["screens"]) == 16]
     for r in sixteen or [{"scene": "server", "p99 ms": None}]:

@@ -263,8 +263,8 @@ class LevelPolicy:
         if level.budget_cells is None or not _capped(level) or level.shape.error <= needed:
             return False
         ceiling = self.ceiling(level.name, now)
-        if ceiling is not None and (level.finer_cells or ceiling) >= ceiling:
-            return False
+        if ceiling is not None and (level.finer_cells is None or level.finer_cells >= ceiling):
+            return False  # the next level reaches the one that failed (or may: not counted)
         budget = self.budget
         wanted = budget.grow * level.cells if level.finer_cells is None \
             else budget.room * level.finer_cells
