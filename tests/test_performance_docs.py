@@ -96,3 +96,23 @@ def test_the_documents_name_no_path_of_the_machine_that_wrote_them():
     found = [(name, m.group(0)) for name in tracked
              for m in machine_path.finditer((ROOT / name).read_text(encoding="utf-8"))]
     assert found == []
+
+
+def test_every_picture_a_document_shows_is_in_the_repository():
+    import re
+    import subprocess
+
+    def tracked(pattern: str) -> list[str]:
+        return subprocess.run(["git", "ls-files", pattern], cwd=ROOT, capture_output=True,
+                              text=True, check=True).stdout.split()
+
+    files = set(tracked("*"))
+    missing = []
+    for name in tracked("*.md"):
+        page = ROOT / name
+        for link in re.findall(r"!\[[^\]]*\]\(([^)\s]+)\)", page.read_text(encoding="utf-8")):
+            if "://" not in link:
+                target = (page.parent / link).resolve().relative_to(ROOT).as_posix()
+                if target not in files:
+                    missing.append((name, link))
+    assert missing == []
