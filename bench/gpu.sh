@@ -68,7 +68,7 @@ run() {
     describe | tee "$out/machine.md"
     # The demo on a display refreshing at the tracker's rate (only there can every sample
     # reach the screen); the server once per configuration, not three times (the call must
-    # leave room for a second try inside the machine's lease).
+    # leave minutes of the machine's lease for a shorter second try).
     local demo='from bench import bench_demo_latency as b
 from hypercave.demo.tour import TRACKER_RATE_HZ
 b.run(False, refresh_hz=TRACKER_RATE_HZ)'
