@@ -11,7 +11,7 @@ WEB_STAMP  := $(WEB)/node_modules/.installed
 WEB_BUNDLE := $(WEB)/dist/hypercave.js
 WEB_ASSETS := $(WEB)/dist/client.json
 WEB_PYTHON := $(addprefix client/,webassets.py controls.py renderer.py messages.py scene.py \
-                colormap.py config.py)
+                colormap.py config.py quality.py)
 
 .PHONY: demo test bench lint venv web clean gpu-kit
 

@@ -71,6 +71,7 @@ class RenderQuality:
         self.high, self.aim, self.low = high, aim, low
         self.settle_s = settle_s
         self.pays, self.remember_s = pays, remember_s
+        self.window = window  # the frames whose median is judged
         self.index = 0
         self._frames: deque[float] = deque(maxlen=window)
         self._changed_at = -math.inf
@@ -104,7 +105,7 @@ class RenderQuality:
             return False
         self._frames.append(render_ms)
         self._last_ms = render_ms
-        if len(self._frames) < self._frames.maxlen:
+        if len(self._frames) < self.window:
             return False
         median = float(np.median(self._frames))
         if self._came is not None:

@@ -1,7 +1,8 @@
 """What the browser client takes from the Python viewer instead of a copy by hand: the key
 table, steps and help (`client.controls`), which scalars light and colour (`client.messages`),
 the look (`client.renderer`: its shaders, in GLSL ES 3.0 for WebGL 2, the headlight, the
-background) and the default wall (`client.config.DESK_WALL`).
+background), how it holds its frame period (`client.quality`: the canvas has no multisampling
+rungs, only its scales) and the default wall (`client.config.DESK_WALL`).
 
 `make` writes them next to the bundle (`python -m client.webassets client/web/dist/client.json`)
 and the server serves that file with the page, so the two viewers draw from one source.
@@ -16,7 +17,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from client import controls, messages, renderer, scene
+from client import controls, messages, quality, renderer, scene
 from client.config import DESK_WALL
 
 #: Colouring variants the page draws with (GRID is the Python viewer's floor grid only).
@@ -36,8 +37,18 @@ def gles(source: str) -> str:
     return header + body
 
 
+def web_quality() -> dict[str, Any]:
+    """`client.quality.RenderQuality`'s policy for a canvas: its scales (the ladder's rungs
+    without multisampling) and thresholds, times in ms as the page counts them."""
+    q = quality.RenderQuality(quality.ladder(0))
+    return {"scales": [r.scale for r in q.rungs], "high": q.high, "aim": q.aim, "low": q.low,
+            "window": q.window, "settleMs": 1000.0 * q.settle_s, "pays": q.pays,
+            "rememberMs": 1000.0 * q.remember_s}
+
+
 def web_assets() -> dict[str, Any]:
-    """The Python viewer's tables, look and shaders as JSON-ready data."""
+    """The Python viewer's tables, look, shaders and render-quality policy as JSON-ready
+    data."""
     options = renderer.RenderOptions()
     wall = DESK_WALL
     return {
@@ -65,6 +76,7 @@ def web_assets() -> dict[str, Any]:
         "shaders": {v: {"vertex": gles(renderer.mesh_vertex_shader(v)),
                         "fragment": gles(renderer.mesh_fragment_shader(v))}
                     for v in WEB_VARIANTS},
+        "quality": web_quality(),
         "desk_wall": {"name": wall.name, "lower_left": list(wall.lower_left),
                       "lower_right": list(wall.lower_right), "upper_left": list(wall.upper_left)},
     }

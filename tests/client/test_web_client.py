@@ -10,7 +10,7 @@ import pytest
 from websockets.asyncio.client import connect
 from websockets.exceptions import InvalidStatus
 
-from client import controls, messages, renderer
+from client import controls, messages, quality, renderer
 from client.webassets import web_assets
 from protocol.display import SUBPROTOCOL, Hello, decode, encode
 from protocol.display.vocabulary import vocabulary
@@ -78,3 +78,8 @@ def test_the_page_takes_the_python_viewers_tables_look_and_shaders():
             assert "#version" not in text and "uniform mat4 mvp" not in text, (variant, stage)
             assert f"#define VARIANT_{variant}\n" in text
     assert "hue_map" in assets["shaders"]["HUE"]["fragment"]
+    # the canvas's render-quality policy is the Python viewer's, its rungs without samples
+    held = quality.RenderQuality(quality.ladder(0))
+    assert assets["quality"]["scales"] == [1.0, 0.75, 0.5]
+    assert (assets["quality"]["high"], assets["quality"]["window"]) == (held.high, held.window)
+    assert assets["quality"]["settleMs"] == 1000 * held.settle_s

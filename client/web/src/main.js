@@ -30,7 +30,7 @@ class App {
       params.get("token"));
     this.stereo = params.get("stereo") === "anaglyph" ? "anaglyph" : "mono";
     // the canvas's scale holds the server's display_hz; ?hold_rate=0 keeps the full scale
-    this.quality = new RenderQuality();
+    this.quality = new RenderQuality(assets.quality);
     this.holdRate = params.get("hold_rate") !== "0";
     this.showHelp = false;
     this.ws = null;

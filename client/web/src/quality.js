@@ -1,4 +1,5 @@
-// Render scale that holds the display's frame period: the page's side of client/quality.py.
+// Render scale that holds the display's frame period: the page's side of client/quality.py,
+// its scales and thresholds from there (client.json's `quality`, client/webassets.py).
 //
 // A browser on a weak GPU (or a software rasteriser) can spend most of a frame filling pixels,
 // which no coarser mesh makes cheaper. So the page draws its canvas at fewer pixels, scaled up
@@ -11,8 +12,6 @@
 // rung above, predicted from the ratio measured on the way down, fits `low`; a step that
 // bought less than `pays` is taken back and not tried again for `rememberMs`.
 
-export const SCALES = [1, 0.75, 0.5];
-
 function median(values) {
   const s = [...values].sort((a, b) => a - b);
   const m = s.length >> 1;
@@ -20,9 +19,8 @@ function median(values) {
 }
 
 export class RenderQuality {
-  constructor({ high = 0.9, aim = 0.75, low = 0.6, window = 4, settleMs = 250, pays = 1.15,
-    rememberMs = 10000 } = {}) {
-    Object.assign(this, { high, aim, low, window, settleMs, pays, rememberMs });
+  constructor({ scales, high, aim, low, window, settleMs, pays, rememberMs }) {
+    Object.assign(this, { scales, high, aim, low, window, settleMs, pays, rememberMs });
     this.periodMs = null; // null: no period to hold, the full scale
     this.index = 0;
     this.frames = [];
@@ -33,7 +31,7 @@ export class RenderQuality {
     this.useless = new Map(); // rung -> until when stepping down from it is not worth it
   }
 
-  get scale() { return SCALES[this.index]; }
+  get scale() { return this.scales[this.index]; }
 
   /** Whether the last frame took longer than `high` of the period. */
   get behind() { return this.periodMs !== null && this.lastMs > this.high * this.periodMs; }
@@ -56,10 +54,10 @@ export class RenderQuality {
     }
     if (now - this.changedAt < this.settleMs) return false;
     const period = this.periodMs;
-    const cost = (i) => SCALES[i] ** 2;
+    const cost = (i) => this.scales[i] ** 2;
     if (m > this.high * period && this.mayStepDown(now)) {
-      let to = SCALES.length - 1;
-      for (let j = this.index + 1; j < SCALES.length; j++) {
+      let to = this.scales.length - 1;
+      for (let j = this.index + 1; j < this.scales.length; j++) {
         if (m * cost(j) / cost(this.index) <= this.aim * period) { to = j; break; }
       }
       this.came = [this.index, m];
@@ -80,7 +78,7 @@ export class RenderQuality {
   }
 
   mayStepDown(now) {
-    return this.index + 1 < SCALES.length && (this.useless.get(this.index) ?? -1) < now;
+    return this.index + 1 < this.scales.length && (this.useless.get(this.index) ?? -1) < now;
   }
 
   move(index, now) {
